@@ -1,0 +1,7 @@
+//! The `assur` command line.
+
+mod cli;
+
+fn main() {
+    std::process::exit(cli::main());
+}
