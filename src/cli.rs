@@ -14,7 +14,11 @@ use assur::screw::Pose;
 use assur::urdf::{self, LoadOptions};
 
 #[derive(Parser)]
-#[command(name = "assur", version, about = "Screw-theory redundancy resolution with Assur virtual chains")]
+#[command(
+    name = "assur",
+    version,
+    about = "Screw-theory redundancy resolution with Assur virtual chains"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -166,7 +170,12 @@ fn fk(chain: &ChainArgs, q: &str, json: bool) -> Result<()> {
     let r = tip.rotation.matrix();
     for i in 0..3 {
         let label = if i == 0 { "tip rotation" } else { "" };
-        println!("{label:<14} [{:9.6} {:9.6} {:9.6}]", r[(i, 0)], r[(i, 1)], r[(i, 2)]);
+        println!(
+            "{label:<14} [{:9.6} {:9.6} {:9.6}]",
+            r[(i, 0)],
+            r[(i, 1)],
+            r[(i, 2)]
+        );
     }
     Ok(())
 }

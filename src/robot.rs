@@ -284,8 +284,7 @@ impl Robot {
     pub fn update_unchecked(&self, q: &[f64], k: &mut Kinematics) {
         for (i, j) in self.joints.iter().enumerate() {
             let before = k.prefix[i];
-            k.screws
-                .set_column(i, &screw::transform_twist(&before, &j.screw));
+            k.screws.set_column(i, &screw::transform_twist(&before, &j.screw));
             let d = match j.kind {
                 JointKind::Revolute => screw::displacement(&j.axis, &j.point, q[i], 0.0),
                 JointKind::Prismatic => screw::displacement(&j.axis, &j.point, 0.0, q[i]),
@@ -320,7 +319,13 @@ impl Robot {
     /// The point Jacobian of the point `p` (base frame) carried by `link`: column `i` is the
     /// velocity of `p` per unit rate of joint `i` (`v_i + ω_i × p`; zero for joints after
     /// the link). Writes into `out` (3 × dof).
-    pub fn point_jacobian_into(&self, k: &Kinematics, link: LinkId, p: &Vector3<f64>, out: &mut Matrix3xX<f64>) {
+    pub fn point_jacobian_into(
+        &self,
+        k: &Kinematics,
+        link: LinkId,
+        p: &Vector3<f64>,
+        out: &mut Matrix3xX<f64>,
+    ) {
         let body = self.links[link.0].body;
         out.fill(0.0);
         for i in 0..body {

@@ -166,7 +166,11 @@ pub fn log_rotation(r: &Rotation3<f64>) -> Vector3<f64> {
     let m = r.matrix();
     let cos = ((m.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
     let theta = cos.acos();
-    let vee = Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]);
+    let vee = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    );
     if theta < 1e-6 {
         return 0.5 * vee;
     }

@@ -256,11 +256,14 @@ impl<'a> Tree<'a> {
                 return Err(UrdfError::DuplicateJoint(j.name.clone()));
             }
             let find = |role, name: &str| {
-                link_index.get(name).copied().ok_or_else(|| UrdfError::UndefinedLink {
-                    joint: j.name.clone(),
-                    role,
-                    link: name.to_string(),
-                })
+                link_index
+                    .get(name)
+                    .copied()
+                    .ok_or_else(|| UrdfError::UndefinedLink {
+                        joint: j.name.clone(),
+                        role,
+                        link: name.to_string(),
+                    })
             };
             let p = find("parent", &j.parent.link)?;
             let c = find("child", &j.child.link)?;
@@ -373,7 +376,10 @@ fn check_joint(j: &urdf_rs::Joint) -> Result<(), UrdfError> {
             return Err(UrdfError::ZeroAxis(j.name.clone()));
         }
     }
-    if matches!(j.joint_type, urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic) {
+    if matches!(
+        j.joint_type,
+        urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic
+    ) {
         let l = &j.limit;
         if l.lower.is_nan() || l.upper.is_nan() {
             return Err(UrdfError::NonFinite {
@@ -573,16 +579,22 @@ fn build(urdf: &urdf_rs::Robot, dir: Option<&Path>, options: &LoadOptions) -> Re
     }
     let base = match &options.base {
         None => tree.root(),
-        Some(name) => *tree.link_index.get(name.as_str()).ok_or_else(|| UrdfError::UnknownBase {
-            name: name.clone(),
-            known: tree.known(),
-        })?,
+        Some(name) => *tree
+            .link_index
+            .get(name.as_str())
+            .ok_or_else(|| UrdfError::UnknownBase {
+                name: name.clone(),
+                known: tree.known(),
+            })?,
     };
     let tip = match &options.tip {
-        Some(name) => *tree.link_index.get(name.as_str()).ok_or_else(|| UrdfError::UnknownTip {
-            name: name.clone(),
-            known: tree.known(),
-        })?,
+        Some(name) => *tree
+            .link_index
+            .get(name.as_str())
+            .ok_or_else(|| UrdfError::UnknownTip {
+                name: name.clone(),
+                known: tree.known(),
+            })?,
         None => {
             let leaves = tree.leaves_below(base);
             if leaves.len() != 1 {
@@ -600,8 +612,9 @@ fn build(urdf: &urdf_rs::Robot, dir: Option<&Path>, options: &LoadOptions) -> Re
     })?;
     for &ji in &path {
         let j = &urdf.joints[ji];
-        if let t @ (urdf_rs::JointType::Floating | urdf_rs::JointType::Planar | urdf_rs::JointType::Spherical) =
-            &j.joint_type
+        if let t @ (urdf_rs::JointType::Floating
+        | urdf_rs::JointType::Planar
+        | urdf_rs::JointType::Spherical) = &j.joint_type
         {
             return Err(UrdfError::UnsupportedJoint {
                 joint: j.name.clone(),

@@ -1,0 +1,93 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use assur::screw::Pose;
+use nalgebra::{Rotation3, Translation3, Unit, Vector3};
+
+/// Path of a file in the crate.
+pub fn crate_path(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+/// A small deterministic generator (SplitMix64) so tests need no extra crate.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// Forward kinematics the URDF way, independent of assur's screws: walk the joints from the
+/// base to `tip_link`, composing `origin · motion(q)` (rotation about / translation along the
+/// local axis), straight from the urdf-rs structures.
+pub fn urdf_chain_fk(urdf: &urdf_rs::Robot, tip_link: &str, q: &[f64]) -> Pose {
+    let mut joints = Vec::new();
+    let mut at = tip_link.to_string();
+    while let Some(j) = urdf.joints.iter().find(|j| j.child.link == at) {
+        joints.push(j);
+        at = j.parent.link.clone();
+    }
+    joints.reverse();
+    let mut pose = Pose::identity();
+    let mut qi = 0;
+    for j in joints {
+        let o = &j.origin;
+        let origin = Pose::from_parts(
+            Translation3::new(o.xyz[0], o.xyz[1], o.xyz[2]),
+            Rotation3::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]),
+        );
+        let axis = Unit::new_normalize(Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]));
+        let motion = match j.joint_type {
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                qi += 1;
+                Pose::from_parts(
+                    Translation3::identity(),
+                    Rotation3::from_axis_angle(&axis, q[qi - 1]),
+                )
+            }
+            urdf_rs::JointType::Prismatic => {
+                qi += 1;
+                Pose::from_parts(
+                    Translation3::from(axis.into_inner() * q[qi - 1]),
+                    Rotation3::identity(),
+                )
+            }
+            _ => Pose::identity(),
+        };
+        pose = pose * origin * motion;
+    }
+    assert_eq!(qi, q.len(), "posture length");
+    pose
+}
+
+/// Largest entry-wise difference of two poses' homogeneous matrices.
+pub fn pose_diff(a: &Pose, b: &Pose) -> f64 {
+    (a.to_homogeneous() - b.to_homogeneous()).abs().max()
+}
+
+/// A random posture inside the joint limits (continuous joints in [−π, π]).
+pub fn random_posture(robot: &assur::robot::Robot, rng: &mut Rng) -> Vec<f64> {
+    robot
+        .joints
+        .iter()
+        .map(|j| {
+            let lo = j.limits.lower.max(-std::f64::consts::PI);
+            let hi = j.limits.upper.min(std::f64::consts::PI);
+            rng.uniform(lo, hi)
+        })
+        .collect()
+}
