@@ -13,3 +13,11 @@
 pub mod robot;
 pub mod screw;
 pub mod urdf;
+pub mod annihilator;
+pub mod graph;
+pub mod mechanism;
+pub mod p6r;
+pub mod partition;
+pub mod solver;
+pub mod system;
+pub mod virtual_chain;

@@ -1,0 +1,251 @@
+//! Solving the extended system (seed Eq. 12, 16–19) with a singularity monitor and a policy
+//! near singular postures.
+//!
+//! The annihilator solve is `q̇_sa = −(K N_sa)⁻¹ K N_p q̇_p` (Eq. 18) by LU. Every solve
+//! reports `det(K N_sa)`, the smallest singular value and the condition number. Below the
+//! caller's threshold on `σ_min` the policy either damps (damped least squares with a damping
+//! that grows as `σ_min` falls) or stops (no motion, [`Status::Singular`]). No NaN or infinity
+//! leaves the solver.
+
+use nalgebra::{DMatrix, DVector};
+use serde::Serialize;
+use thiserror::Error;
+
+/// What to do when `σ_min(K N_sa)` falls below `threshold`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "policy", rename_all = "snake_case")]
+pub enum Policy {
+    /// Damped least squares: damping `λ² = λ_max² (1 − (σ_min/threshold)²)` below the
+    /// threshold, zero above it.
+    Damp {
+        /// σ_min below which damping starts.
+        threshold: f64,
+        /// Damping λ_max reached at σ_min = 0.
+        max_damping: f64,
+    },
+    /// No motion below the threshold; the status says [`Status::Singular`].
+    Stop {
+        /// σ_min below which the solver stops.
+        threshold: f64,
+    },
+}
+
+impl Default for Policy {
+    fn default() -> Self {
+        Policy::Damp {
+            threshold: 1e-3,
+            max_damping: 0.05,
+        }
+    }
+}
+
+/// How a solve went.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum Status {
+    /// Well conditioned: the exact solution.
+    Regular,
+    /// Near a singularity: damped least squares with this damping λ.
+    Damped {
+        /// λ used.
+        damping: f64,
+    },
+    /// Singular (policy `stop`, or no finite solution exists): zero rates.
+    Singular,
+}
+
+/// The singularity monitor of one solve.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Monitor {
+    /// det(K N_sa).
+    pub det: f64,
+    /// Smallest singular value of K N_sa.
+    pub sigma_min: f64,
+    /// Largest singular value of K N_sa.
+    pub sigma_max: f64,
+    /// σ_max / σ_min (`f64::MAX` when σ_min = 0).
+    pub condition: f64,
+}
+
+/// Rates of the secondary active joints with the monitor and the status.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Solution {
+    /// q̇_sa, in the order of the active columns.
+    pub rates: DVector<f64>,
+    /// Singularity monitor.
+    pub monitor: Monitor,
+    /// How the solve went.
+    pub status: Status,
+}
+
+/// Bad input to a solve.
+#[derive(Debug, Error, PartialEq)]
+pub enum SolverError {
+    /// The extended Jacobian is not square.
+    #[error(
+        "K N_sa is not square: {constraint_rows} constraint rows for {active_joints} active joints (the task and collision chains must use exactly the robot's degrees of freedom)"
+    )]
+    NotSquare {
+        /// Rows of K N_sa (task rows plus one per collision chain, in the usual set-up).
+        constraint_rows: usize,
+        /// Active joints (the robot's joints).
+        active_joints: usize,
+    },
+    /// A vector of the wrong length.
+    #[error("{what} has {got} entries, expected {expected}")]
+    LengthMismatch {
+        /// Which vector.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// NaN or infinity in the input.
+    #[error("{0} contains NaN or infinity")]
+    NonFinite(&'static str),
+    /// The Davies system N_s q̇_s = −N_p q̇_p has no exact solution.
+    #[error("N_s is rank deficient (rank {rank} < {columns} secondary joints)")]
+    RankDeficient {
+        /// Numerical rank.
+        rank: usize,
+        /// Columns.
+        columns: usize,
+    },
+}
+
+fn check_finite_matrix(what: &'static str, m: &DMatrix<f64>) -> Result<(), SolverError> {
+    if m.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(SolverError::NonFinite(what))
+    }
+}
+
+/// The monitor of a square matrix: determinant by LU, singular values by SVD.
+pub fn monitor(a: &DMatrix<f64>) -> Monitor {
+    let det = a.clone().lu().determinant();
+    let sv = a.singular_values();
+    let sigma_min = sv.min();
+    let sigma_max = sv.max();
+    let condition = if sigma_min > 0.0 { sigma_max / sigma_min } else { f64::MAX };
+    Monitor {
+        det,
+        sigma_min,
+        sigma_max,
+        condition: condition.min(f64::MAX),
+    }
+}
+
+/// Solves `A x = b` for the square extended Jacobian `A = K N_sa` and `b = −K N_p q̇_p`
+/// (seed Eq. 17–18) under `policy`.
+pub fn solve(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Result<Solution, SolverError> {
+    if a.nrows() != a.ncols() {
+        return Err(SolverError::NotSquare {
+            constraint_rows: a.nrows(),
+            active_joints: a.ncols(),
+        });
+    }
+    if b.len() != a.nrows() {
+        return Err(SolverError::LengthMismatch {
+            what: "right-hand side",
+            expected: a.nrows(),
+            got: b.len(),
+        });
+    }
+    check_finite_matrix("K N_sa", a)?;
+    if b.iter().any(|x| !x.is_finite()) {
+        return Err(SolverError::NonFinite("right-hand side"));
+    }
+    let m = monitor(a);
+    let zero = || DVector::zeros(a.ncols());
+    let (rates, status) = match *policy {
+        Policy::Stop { threshold } if m.sigma_min < threshold => (zero(), Status::Singular),
+        Policy::Damp {
+            threshold,
+            max_damping,
+        } if m.sigma_min < threshold => {
+            let ratio = m.sigma_min / threshold;
+            let lambda = max_damping * (1.0 - ratio * ratio).max(0.0).sqrt();
+            // x = Aᵀ (A Aᵀ + λ² I)⁻¹ b
+            let aat = a * a.transpose() + DMatrix::identity(a.nrows(), a.nrows()) * (lambda * lambda);
+            match aat.cholesky() {
+                Some(ch) => (a.transpose() * ch.solve(b), Status::Damped { damping: lambda }),
+                None => (zero(), Status::Singular),
+            }
+        }
+        _ => match a.clone().lu().solve(b) {
+            Some(x) => (x, Status::Regular),
+            None => (zero(), Status::Singular),
+        },
+    };
+    if rates.iter().all(|x| x.is_finite()) {
+        Ok(Solution {
+            rates,
+            monitor: m,
+            status,
+        })
+    } else {
+        Ok(Solution {
+            rates: zero(),
+            monitor: m,
+            status: Status::Singular,
+        })
+    }
+}
+
+/// The plain Davies solve `q̇_s = −N_s⁻¹ N_p q̇_p` (seed Eq. 12). `N_s` may have more rows
+/// than columns when the mechanism's motion lies in a subspace (a planar linkage written
+/// with 6-row screws): it must then have full column rank, and the least-squares solution
+/// is exact.
+pub fn davies_solve(
+    n_s: &DMatrix<f64>,
+    n_p: &DMatrix<f64>,
+    qdot_p: &DVector<f64>,
+) -> Result<DVector<f64>, SolverError> {
+    if n_p.ncols() != qdot_p.len() {
+        return Err(SolverError::LengthMismatch {
+            what: "q̇_p",
+            expected: n_p.ncols(),
+            got: qdot_p.len(),
+        });
+    }
+    if n_s.nrows() != n_p.nrows() {
+        return Err(SolverError::LengthMismatch {
+            what: "N_p rows",
+            expected: n_s.nrows(),
+            got: n_p.nrows(),
+        });
+    }
+    if n_s.nrows() < n_s.ncols() {
+        return Err(SolverError::NotSquare {
+            constraint_rows: n_s.nrows(),
+            active_joints: n_s.ncols(),
+        });
+    }
+    check_finite_matrix("N_s", n_s)?;
+    check_finite_matrix("N_p", n_p)?;
+    if qdot_p.iter().any(|x| !x.is_finite()) {
+        return Err(SolverError::NonFinite("q̇_p"));
+    }
+    let rhs = -(n_p * qdot_p);
+    if n_s.is_square()
+        && let Some(x) = n_s.clone().lu().solve(&rhs)
+        && x.iter().all(|v| v.is_finite())
+    {
+        return Ok(x);
+    }
+    let svd = n_s.clone().svd(true, true);
+    let tol = crate::annihilator::RANK_TOL * svd.singular_values.max().max(1.0);
+    let rank = svd.rank(tol);
+    if rank < n_s.ncols() {
+        return Err(SolverError::RankDeficient {
+            rank,
+            columns: n_s.ncols(),
+        });
+    }
+    svd.solve(&rhs, tol).map_err(|_| SolverError::RankDeficient {
+        rank,
+        columns: n_s.ncols(),
+    })
+}
