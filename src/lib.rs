@@ -7,7 +7,12 @@
 //! screws leaves a square extended Jacobian whose determinant shows the real singularities.
 //!
 //! Modules, one concept each: [`screw`] (twists, wrenches, displacements, adjoint),
-//! [`robot`] and [`urdf`] (the model and its loading).
+//! [`robot`] and [`urdf`] (the model and its loading), [`graph`] (kinematic graph, circuits,
+//! network matrix), [`partition`] (joint roles), [`virtual_chain`] (3P3R task and collision
+//! chains), [`annihilator`] (reciprocal screws, K), [`mechanism`] (graph + roles → K N_sa,
+//! K N_p), [`solver`] (Eq. 12 and 18, singularity monitor, policies), [`system`] (a robot
+//! closed by virtual chains), [`p6r`] (closed forms of Eq. 31), [`task`] (trajectories, pose
+//! feedback), [`integrate`] (Euler, RK4).
 #![warn(missing_docs)]
 
 pub mod robot;
@@ -15,9 +20,11 @@ pub mod screw;
 pub mod urdf;
 pub mod annihilator;
 pub mod graph;
+pub mod integrate;
 pub mod mechanism;
 pub mod p6r;
 pub mod partition;
 pub mod solver;
 pub mod system;
+pub mod task;
 pub mod virtual_chain;

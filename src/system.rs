@@ -210,6 +210,22 @@ impl RobotSystem {
         self.primary_rates(&picked, z_rates)
     }
 
+    /// At the posture held in `k`: updates the screws, forms `q̇_p` from the task rates
+    /// `[v; ω]` (commanded entries taken) and one `ż_c` per collision chain, and solves
+    /// (Eq. 18).
+    pub fn solve_at(
+        &mut self,
+        robot: &Robot,
+        k: &Kinematics,
+        task: &[f64; 6],
+        z_rates: &[f64],
+        policy: &Policy,
+    ) -> Result<(Analysis, Solution), SystemError> {
+        self.update(robot, k);
+        let qdot_p = self.primary_from_twist(task, z_rates)?;
+        self.solve(&qdot_p, policy)
+    }
+
     /// Solves for the robot's joint rates (Eq. 18).
     pub fn solve(&self, qdot_p: &DVector<f64>, policy: &Policy) -> Result<(Analysis, Solution), SystemError> {
         let a = self.analyze()?;
