@@ -70,7 +70,12 @@ fn normalise(w: &Screw) -> Screw {
 }
 
 /// Builds K for the network matrix `n` of `graph`'s `circuits` under `partition`.
-pub fn annihilator(graph: &Graph, circuits: &[Circuit], n: &DMatrix<f64>, partition: &Partition) -> Annihilator {
+pub fn annihilator(
+    graph: &Graph,
+    circuits: &[Circuit],
+    n: &DMatrix<f64>,
+    partition: &Partition,
+) -> Annihilator {
     let mut blocks = Vec::with_capacity(circuits.len());
     let mut row = 0;
     for (ci, c) in circuits.iter().enumerate() {
@@ -128,10 +133,12 @@ pub fn annihilator(graph: &Graph, circuits: &[Circuit], n: &DMatrix<f64>, partit
     for b in &blocks {
         let col = 6 * b.circuit;
         if b.identity {
-            k.view_mut((b.rows.start, col), (6, 6)).copy_from(&Matrix6::<f64>::identity());
+            k.view_mut((b.rows.start, col), (6, 6))
+                .copy_from(&Matrix6::<f64>::identity());
         } else {
             for (i, w) in b.reciprocal.iter().enumerate() {
-                k.view_mut((b.rows.start + i, col), (1, 6)).copy_from(&w.transpose());
+                k.view_mut((b.rows.start + i, col), (1, 6))
+                    .copy_from(&w.transpose());
             }
         }
     }

@@ -9,9 +9,14 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use serde::Serialize;
 
+use assur::p6r;
 use assur::robot::Robot;
 use assur::screw::Pose;
+use assur::solver;
+use assur::system::RobotSystem;
 use assur::urdf::{self, LoadOptions};
+use assur::virtual_chain::{CollisionChain, TaskMask, plane_frame};
+use nalgebra::Vector3;
 
 #[derive(Parser)]
 #[command(
@@ -64,6 +69,25 @@ enum Command {
         /// Joint values in chain order, comma separated (radians, metres).
         #[arg(long, allow_hyphen_values = true)]
         q: String,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The seed's system at a posture: task chain at the tip, plane collision chain at a
+    /// link; prints det(K N_sa), the singularity monitor, K's reciprocal screws, K N_sa, K N_p.
+    Analyze {
+        #[command(flatten)]
+        chain: ChainArgs,
+        /// Joint values in chain order, comma separated (radians, metres).
+        #[arg(long, allow_hyphen_values = true)]
+        q: String,
+        /// Plane angles θx,θy (rad): normal Rx(θx)·Ry(θy)·ẑ in the base frame.
+        #[arg(long, allow_hyphen_values = true)]
+        plane_angles: String,
+        /// Attachment LINK:x,y,z (point in the link's frame). Default for the P6R: link 3 at
+        /// the $4 axis (the seed's elbow).
+        #[arg(long, allow_hyphen_values = true)]
+        attach: Option<String>,
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
@@ -180,9 +204,131 @@ fn fk(chain: &ChainArgs, q: &str, json: bool) -> Result<()> {
     Ok(())
 }
 
+#[derive(Serialize)]
+struct AnalyzeJson {
+    det: f64,
+    det_closed_form: Option<f64>,
+    factors: Option<p6r::Factors>,
+    sigma_min: f64,
+    condition: f64,
+    reciprocal_screws: Vec<[f64; 6]>,
+    kn_sa: Vec<Vec<f64>>,
+    kn_p: Vec<Vec<f64>>,
+    network_shape: [usize; 2],
+}
+
+fn rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
+    m.row_iter().map(|r| r.iter().copied().collect()).collect()
+}
+
+/// Parses `LINK:x,y,z`.
+fn parse_attach(robot: &Robot, text: &str) -> Result<(assur::robot::LinkId, Vector3<f64>)> {
+    let (link, point) = text
+        .rsplit_once(':')
+        .with_context(|| format!("--attach `{text}` is not LINK:x,y,z"))?;
+    let p = parse_list("--attach", point)?;
+    if p.len() != 3 {
+        bail!("--attach point has {} coordinates, expected 3", p.len());
+    }
+    Ok((robot.link_id(link)?, Vector3::new(p[0], p[1], p[2])))
+}
+
+fn analyze(chain: &ChainArgs, q: &str, plane: &str, attach: Option<&str>, json: bool) -> Result<()> {
+    let robot = chain.load()?;
+    let q = parse_list("--q", q)?;
+    check_len("--q", &q, &robot)?;
+    let angles = parse_list("--plane-angles", plane)?;
+    if angles.len() != 2 {
+        bail!("--plane-angles has {} values, expected θx,θy", angles.len());
+    }
+    let (tx, ty) = (angles[0], angles[1]);
+    let dims = p6r::detect(&robot);
+    let (link, local_point) = match (attach, dims) {
+        (Some(a), _) => parse_attach(&robot, a)?,
+        (None, Some(_)) => p6r::elbow(&robot)?,
+        (None, None) => bail!("--attach LINK:x,y,z is required: `{}` is not the P6R", robot.name),
+    };
+    let is_elbow = dims.is_some()
+        && p6r::elbow(&robot).is_ok_and(|(l, p)| l == link && (p - local_point).norm() < 1e-12);
+    let collision = CollisionChain {
+        link,
+        local_point,
+        frame: plane_frame(tx, ty),
+    };
+    let mut sys = RobotSystem::new(&robot, TaskMask::POSE, vec![collision])?;
+    let k = robot.forward(&q)?;
+    sys.update(&robot, &k);
+    let a = sys.analyze()?;
+    let m = solver::monitor(&a.kn_sa);
+    let closed = dims.filter(|_| is_elbow).map(|d| {
+        let q7: [f64; 7] = std::array::from_fn(|i| q[i]);
+        (
+            p6r::det_closed_form(&d, &q7, tx, ty),
+            p6r::factors(&d, &q7, tx, ty),
+        )
+    });
+    let reciprocal: Vec<[f64; 6]> = a
+        .annihilator
+        .blocks
+        .iter()
+        .flat_map(|b| b.reciprocal.iter().map(|w| std::array::from_fn(|i| w[i])))
+        .collect();
+    if json {
+        let out = AnalyzeJson {
+            det: m.det,
+            det_closed_form: closed.map(|c| c.0),
+            factors: closed.map(|c| c.1),
+            sigma_min: m.sigma_min,
+            condition: m.condition,
+            reciprocal_screws: reciprocal,
+            kn_sa: rows(&a.kn_sa),
+            kn_p: rows(&a.kn_p),
+            network_shape: [a.n.nrows(), a.n.ncols()],
+        };
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
+    println!(
+        "network matrix N: {} × {} ({} circuits); K N_sa: {} × {}",
+        a.n.nrows(),
+        a.n.ncols(),
+        sys.mechanism.circuits.len(),
+        a.kn_sa.nrows(),
+        a.kn_sa.ncols()
+    );
+    println!("det(K N_sa)     {:.12e}", m.det);
+    if let Some((det, f)) = closed {
+        println!("closed form     {det:.12e}   (Eq. 31 corrected)");
+        println!(
+            "factors         s3 = {:.6}, s6 = {:.6}, a2 + a3c3 + a4c34 = {:.6}, u·y4 = {:.6}",
+            f.s3, f.s6, f.f3, f.u_dot_y4
+        );
+        let fams = p6r::families(&f, 1e-6);
+        if !fams.is_empty() {
+            println!("singular family {fams:?}");
+        }
+    }
+    println!(
+        "σ_min           {:.6e}   condition {:.3e}",
+        m.sigma_min, m.condition
+    );
+    for w in &reciprocal {
+        let s: Vec<String> = w.iter().map(|x| format!("{x:9.5}")).collect();
+        println!("reciprocal      [{}]", s.join(" "));
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Fk { chain, q, json } => fk(&chain, &q, json),
+        Command::Analyze {
+            chain,
+            q,
+            plane_angles,
+            attach,
+            json,
+        } => analyze(&chain, &q, &plane_angles, attach.as_deref(), json),
     }
 }
 

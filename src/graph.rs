@@ -120,7 +120,12 @@ impl Graph {
         if screw.iter().any(|x| !x.is_finite()) {
             return Err(GraphError::NonFiniteScrew(name));
         }
-        self.edges.push(Edge { name, from, to, screw });
+        self.edges.push(Edge {
+            name,
+            from,
+            to,
+            screw,
+        });
         Ok(EdgeId(self.edges.len() - 1))
     }
 
@@ -172,7 +177,10 @@ impl Graph {
         if let Some(v) = (0..self.vertices).find(|&v| find(&mut parent, v) != root) {
             return Err(GraphError::Disconnected(v));
         }
-        Ok(chords.into_iter().map(|c| self.circuit_of(c, &tree_adj)).collect())
+        Ok(chords
+            .into_iter()
+            .map(|c| self.circuit_of(c, &tree_adj))
+            .collect())
     }
 
     /// The circuit of chord `c = (a → b)`: `b → a` along the chord (sign −), then the tree

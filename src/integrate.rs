@@ -41,7 +41,9 @@ pub fn step<E>(
             let mut k4 = vec![0.0; n];
             let mut tmp = vec![0.0; n];
             let add = |tmp: &mut [f64], q: &[f64], k: &[f64], h: f64| {
-                tmp.iter_mut().zip(q.iter().zip(k)).for_each(|(t, (a, b))| *t = a + h * b);
+                tmp.iter_mut()
+                    .zip(q.iter().zip(k))
+                    .for_each(|(t, (a, b))| *t = a + h * b);
             };
             f(t, q, &mut k1)?;
             add(&mut tmp, q, &k1, 0.5 * dt);

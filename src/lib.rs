@@ -15,16 +15,16 @@
 //! feedback), [`integrate`] (Euler, RK4).
 #![warn(missing_docs)]
 
-pub mod robot;
-pub mod screw;
-pub mod urdf;
 pub mod annihilator;
 pub mod graph;
 pub mod integrate;
 pub mod mechanism;
 pub mod p6r;
 pub mod partition;
+pub mod robot;
+pub mod screw;
 pub mod solver;
 pub mod system;
 pub mod task;
+pub mod urdf;
 pub mod virtual_chain;

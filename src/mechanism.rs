@@ -56,7 +56,9 @@ impl Mechanism {
     /// Checks the graph's connectivity and computes its circuits.
     pub fn new(graph: Graph, partition: Partition) -> Result<Self, MechanismError> {
         if partition.roles.len() != graph.edges().len() {
-            return Err(PartitionError::NoRole(EdgeId(partition.roles.len().min(graph.edges().len()))).into());
+            return Err(
+                PartitionError::NoRole(EdgeId(partition.roles.len().min(graph.edges().len()))).into(),
+            );
         }
         let circuits = graph.circuits()?;
         if circuits.is_empty() {
@@ -116,7 +118,8 @@ impl Mechanism {
         } else {
             let svd = n_sp.svd(true, true);
             let tol = annihilator::RANK_TOL * svd.singular_values.max().max(1.0);
-            svd.solve(&rhs, tol).unwrap_or_else(|_| DVector::zeros(p.passive.len()))
+            svd.solve(&rhs, tol)
+                .unwrap_or_else(|_| DVector::zeros(p.passive.len()))
         };
         let mut all = DVector::zeros(p.roles.len());
         for (ids, vals) in [(&p.primary, qdot_p), (&p.active, qdot_sa), (&p.passive, &qdot_sp)] {

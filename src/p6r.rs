@@ -116,21 +116,60 @@ pub fn urdf_text(dims: &Dims) -> String {
             xyz[0], xyz[1], xyz[2]
         )
     };
-    let links: String = ["base_link", "link1", "link2", "link3", "link4", "link5", "link6", "link7"]
-        .iter()
-        .map(|l| format!(r#"<link name="{l}"/>"#))
-        .collect();
+    let links: String = [
+        "base_link",
+        "link1",
+        "link2",
+        "link3",
+        "link4",
+        "link5",
+        "link6",
+        "link7",
+    ]
+    .iter()
+    .map(|l| format!(r#"<link name="{l}"/>"#))
+    .collect();
     let joints = [
         j("j1", "prismatic", "base_link", "link1", [0.0; 3], "0 -1 0"),
         j("j2", "revolute", "link1", "link2", [0.0; 3], "0 -1 0"),
         j("j3", "revolute", "link2", "link3", [dims.a2, 0.0, 0.0], "0 0 1"),
         j("j4", "revolute", "link3", "link4", [dims.a3, 0.0, 0.0], "0 0 1"),
-        j("j5", "revolute", "link4", "link5", [dims.a4, 0.0, -dims.d4], "1 0 0"),
+        j(
+            "j5",
+            "revolute",
+            "link4",
+            "link5",
+            [dims.a4, 0.0, -dims.d4],
+            "1 0 0",
+        ),
         j("j6", "revolute", "link5", "link6", [0.0; 3], "0 0 1"),
         j("j7", "revolute", "link6", "link7", [0.0; 3], "1 0 0"),
     ]
     .concat();
     format!(r#"<?xml version="1.0"?><robot name="p6r">{links}{joints}</robot>"#)
+}
+
+/// Recognises a P6R: seven joints named `j1`…`j7` whose zero-posture screws equal those of
+/// [`robot`] for the dimensions read off the joint positions. Returns those dimensions.
+pub fn detect(robot: &Robot) -> Option<Dims> {
+    let names = ["j1", "j2", "j3", "j4", "j5", "j6", "j7"];
+    if robot.dof() != 7 || robot.joints.iter().zip(names).any(|(j, n)| j.name != n) {
+        return None;
+    }
+    let p = |i: usize| robot.joints[i].point;
+    let dims = Dims {
+        a2: p(2).x,
+        a3: p(3).x - p(2).x,
+        a4: p(4).x - p(3).x,
+        d4: -p(4).z,
+    };
+    let reference = self::robot(&dims).ok()?;
+    let same = robot
+        .joints
+        .iter()
+        .zip(&reference.joints)
+        .all(|(a, b)| a.kind == b.kind && (a.screw - b.screw).amax() < 1e-9);
+    same.then_some(dims)
 }
 
 /// The parameterised P6R as a [`Robot`].
@@ -143,7 +182,10 @@ pub fn robot(dims: &Dims) -> Result<Robot, UrdfError> {
 pub fn elbow(robot: &Robot) -> Result<(LinkId, Vector3<f64>), crate::robot::KinematicsError> {
     let link = robot.link_id("link3")?;
     let j4 = robot.joint(robot.joint_id("j4")?);
-    let local = robot.link(link).zero_pose.inverse_transform_point(&j4.point.into());
+    let local = robot
+        .link(link)
+        .zero_pose
+        .inverse_transform_point(&j4.point.into());
     Ok((link, local.coords))
 }
 

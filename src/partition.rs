@@ -82,9 +82,8 @@ impl Partition {
             .enumerate()
             .map(|(i, r)| r.ok_or(PartitionError::NoRole(EdgeId(i))))
             .collect::<Result<_, _>>()?;
-        let pick = |want: Role| -> Vec<EdgeId> {
-            (0..edges).filter(|&i| roles[i] == want).map(EdgeId).collect()
-        };
+        let pick =
+            |want: Role| -> Vec<EdgeId> { (0..edges).filter(|&i| roles[i] == want).map(EdgeId).collect() };
         Ok(Partition {
             primary: pick(Role::Primary),
             active: pick(Role::Active),

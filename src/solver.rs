@@ -128,7 +128,11 @@ pub fn monitor(a: &DMatrix<f64>) -> Monitor {
     let sv = a.singular_values();
     let sigma_min = sv.min();
     let sigma_max = sv.max();
-    let condition = if sigma_min > 0.0 { sigma_max / sigma_min } else { f64::MAX };
+    let condition = if sigma_min > 0.0 {
+        sigma_max / sigma_min
+    } else {
+        f64::MAX
+    };
     Monitor {
         det,
         sigma_min,

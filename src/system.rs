@@ -90,14 +90,18 @@ impl RobotSystem {
                     link: link.name.clone(),
                 });
             }
-            if !(c.local_point.iter().all(|x| x.is_finite()) && c.frame.matrix().iter().all(|x| x.is_finite())) {
+            if !(c.local_point.iter().all(|x| x.is_finite())
+                && c.frame.matrix().iter().all(|x| x.is_finite()))
+            {
                 return Err(SystemError::NonFiniteChain(i));
             }
         }
         let mut g = Graph::new(dof + 1);
         let mut roles = Vec::new();
         for (i, j) in robot.joints.iter().enumerate() {
-            let e = g.add_edge(j.name.clone(), i, i + 1, j.screw).map_err(MechanismError::from)?;
+            let e = g
+                .add_edge(j.name.clone(), i, i + 1, j.screw)
+                .map_err(MechanismError::from)?;
             roles.push((e, Role::Active));
         }
         let tip_body = robot.link(robot.tip).body;
@@ -123,7 +127,13 @@ impl RobotSystem {
         let mut collision_edges = Vec::new();
         for (i, c) in collisions.iter().enumerate() {
             let end = robot.link(c.link).body;
-            collision_edges.push(chain(&mut g, COLLISION_JOINTS, &format!("c{i}."), end, &collision_role)?);
+            collision_edges.push(chain(
+                &mut g,
+                COLLISION_JOINTS,
+                &format!("c{i}."),
+                end,
+                &collision_role,
+            )?);
         }
         let edges = g.edges().len();
         let partition = Partition::new(edges, &roles).map_err(MechanismError::from)?;

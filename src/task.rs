@@ -60,7 +60,11 @@ impl Line {
     /// The desired pose and feed-forward rates at `t`.
     pub fn sample(&self, t: f64) -> Sample {
         let (s, ds) = self.scaling.eval(t / self.duration);
-        let sdot = if t > self.duration || t < 0.0 { 0.0 } else { ds / self.duration };
+        let sdot = if t > self.duration || t < 0.0 {
+            0.0
+        } else {
+            ds / self.duration
+        };
         let dp = self.end.translation.vector - self.start.translation.vector;
         let w = screw::log_rotation(&(self.end.rotation * self.start.rotation.inverse()));
         let pose = Pose::from_parts(

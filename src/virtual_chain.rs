@@ -58,7 +58,8 @@ impl TaskMask {
 /// its columns are the directions of `x_c`, `y_c` (tangent) and `z_c` (the normal
 /// `u = Rx(θx) Ry(θy) ẑ`, Eq. 22 and 32).
 pub fn plane_frame(theta_x: f64, theta_y: f64) -> Rotation3<f64> {
-    Rotation3::from_axis_angle(&Vector3::x_axis(), theta_x) * Rotation3::from_axis_angle(&Vector3::y_axis(), theta_y)
+    Rotation3::from_axis_angle(&Vector3::x_axis(), theta_x)
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), theta_y)
 }
 
 /// A frame whose third column is `n`, with tangents chosen continuously for a general normal.
@@ -118,7 +119,11 @@ mod tests {
 
     #[test]
     fn frame_from_normal_is_orthonormal_and_keeps_the_normal() {
-        for n in [Vector3::new(0.0, 0.0, 1.0), Vector3::new(1.0, 2.0, -0.5), Vector3::new(-1.0, 0.0, 0.0)] {
+        for n in [
+            Vector3::new(0.0, 0.0, 1.0),
+            Vector3::new(1.0, 2.0, -0.5),
+            Vector3::new(-1.0, 0.0, 0.0),
+        ] {
             let n = Unit::new_normalize(n);
             let f = frame_from_normal(&n);
             let m = f.matrix();

@@ -53,7 +53,12 @@ fn four_bar_velocity_ratio_equals_the_closed_form() {
         let jb = g.add_edge("B", 1, 2, screw::revolute(&z, &p[1])).unwrap();
         let jc = g.add_edge("C", 2, 3, screw::revolute(&z, &p[2])).unwrap();
         let jd = g.add_edge("D", 0, 3, screw::revolute(&z, &p[3])).unwrap();
-        let roles = [(ja, Role::Primary), (jb, Role::Active), (jc, Role::Active), (jd, Role::Active)];
+        let roles = [
+            (ja, Role::Primary),
+            (jb, Role::Active),
+            (jc, Role::Active),
+            (jd, Role::Active),
+        ];
         let m = Mechanism::new(g, Partition::new(4, &roles).unwrap()).unwrap();
         assert_eq!(m.circuits.len(), 1);
         let n = m.network_matrix();
@@ -61,7 +66,10 @@ fn four_bar_velocity_ratio_equals_the_closed_form() {
         // Secondary order: B, C, D. D's rate is the rocker's angular velocity.
         let ratio = rates[2];
         let closed = a * (theta - phi_b).sin() / (c * (phi_c - phi_b).sin());
-        assert!((ratio - closed).abs() < 1e-10 * closed.abs().max(1.0), "θ={theta}: {ratio} vs {closed}");
+        assert!(
+            (ratio - closed).abs() < 1e-10 * closed.abs().max(1.0),
+            "θ={theta}: {ratio} vs {closed}"
+        );
         // The circuit closes.
         let all = DVector::from_vec(vec![1.0, rates[0], rates[1], rates[2]]);
         assert!((&n * all).amax() < 1e-12);
@@ -133,9 +141,17 @@ fn position_task_on_the_7dof_arm_leaves_4_degrees_for_up_to_4_collision_chains()
 #[test]
 fn constraint_count_must_match_the_active_joints() {
     let robot = iiwa();
-    let normals = [Vector3::x(), Vector3::y(), Vector3::z(), -Vector3::x(), -Vector3::y()];
+    let normals = [
+        Vector3::x(),
+        Vector3::y(),
+        Vector3::z(),
+        -Vector3::x(),
+        -Vector3::y(),
+    ];
     for m in [0usize, 1, 2, 3, 5] {
-        let chains: Vec<_> = (0..m).map(|i| chain_on(&robot, "iiwa_link_4", normals[i])).collect();
+        let chains: Vec<_> = (0..m)
+            .map(|i| chain_on(&robot, "iiwa_link_4", normals[i]))
+            .collect();
         match RobotSystem::new(&robot, TaskMask::POSITION, chains) {
             Err(SystemError::Solver(SolverError::NotSquare {
                 constraint_rows,
@@ -153,13 +169,27 @@ fn constraint_count_must_match_the_active_joints() {
         }
     }
     // A full pose task on the 7-DOF arm takes exactly one collision chain.
-    assert!(RobotSystem::new(&robot, TaskMask::POSE, vec![chain_on(&robot, "iiwa_link_4", Vector3::z())]).is_ok());
+    assert!(
+        RobotSystem::new(
+            &robot,
+            TaskMask::POSE,
+            vec![chain_on(&robot, "iiwa_link_4", Vector3::z())]
+        )
+        .is_ok()
+    );
     assert!(RobotSystem::new(&robot, TaskMask::POSE, vec![]).is_err());
 }
 
 #[test]
 fn a_joint_given_two_roles_is_an_error() {
-    let e = Partition::new(3, &[(EdgeId(0), Role::Primary), (EdgeId(1), Role::Active), (EdgeId(0), Role::Passive)]);
+    let e = Partition::new(
+        3,
+        &[
+            (EdgeId(0), Role::Primary),
+            (EdgeId(1), Role::Active),
+            (EdgeId(0), Role::Passive),
+        ],
+    );
     assert_eq!(
         e.unwrap_err(),
         PartitionError::TwoRoles {
@@ -177,18 +207,36 @@ fn a_joint_given_two_roles_is_an_error() {
 #[test]
 fn mismatched_lengths_and_non_finite_input_are_errors() {
     let robot = iiwa();
-    let mut sys =
-        RobotSystem::new(&robot, TaskMask::POSE, vec![chain_on(&robot, "iiwa_link_4", Vector3::z())]).unwrap();
+    let mut sys = RobotSystem::new(
+        &robot,
+        TaskMask::POSE,
+        vec![chain_on(&robot, "iiwa_link_4", Vector3::z())],
+    )
+    .unwrap();
     // Before the first update every screw is zero: the analysis says the system is not square.
-    assert!(matches!(sys.analyze(), Err(SystemError::Solver(SolverError::NotSquare { .. }))));
-    sys.update(&robot, &robot.forward(&[0.3, 0.7, -0.4, -1.2, 0.5, 0.8, -0.3]).unwrap());
+    assert!(matches!(
+        sys.analyze(),
+        Err(SystemError::Solver(SolverError::NotSquare { .. }))
+    ));
+    sys.update(
+        &robot,
+        &robot.forward(&[0.3, 0.7, -0.4, -1.2, 0.5, 0.8, -0.3]).unwrap(),
+    );
     assert!(matches!(
         sys.primary_rates(&[0.0; 5], &[0.0]),
-        Err(SolverError::LengthMismatch { what: "task rates", expected: 6, got: 5 })
+        Err(SolverError::LengthMismatch {
+            what: "task rates",
+            expected: 6,
+            got: 5
+        })
     ));
     assert!(matches!(
         sys.primary_rates(&[0.0; 6], &[]),
-        Err(SolverError::LengthMismatch { what: "z_c rates", expected: 1, got: 0 })
+        Err(SolverError::LengthMismatch {
+            what: "z_c rates",
+            expected: 1,
+            got: 0
+        })
     ));
     assert!(matches!(
         sys.primary_rates(&[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0], &[0.0]),
@@ -201,7 +249,10 @@ fn mismatched_lengths_and_non_finite_input_are_errors() {
     ));
     let mut bad = DVector::zeros(7);
     bad[2] = f64::INFINITY;
-    assert!(matches!(a.solve(&bad, &Policy::default()), Err(SolverError::NonFinite(_))));
+    assert!(matches!(
+        a.solve(&bad, &Policy::default()),
+        Err(SolverError::NonFinite(_))
+    ));
     // A non-square matrix handed straight to the solver.
     let rect = nalgebra::DMatrix::<f64>::zeros(6, 7);
     assert_eq!(

@@ -46,7 +46,10 @@ fn general_det_equals_closed_form_over_1000_random_cases() {
         let closed = p6r::det_closed_form(&dims, &q, tx, ty);
         let rel = (det - closed).abs() / closed.abs().max(1e-300);
         worst = worst.max(rel);
-        assert!(rel < 1e-9, "det {det:e} vs closed form {closed:e} (rel {rel:e}) at q={q:?} dims={dims:?}");
+        assert!(
+            rel < 1e-9,
+            "det {det:e} vs closed form {closed:e} (rel {rel:e}) at q={q:?} dims={dims:?}"
+        );
     }
     eprintln!("worst relative difference over 1000 cases: {worst:e}");
 }
@@ -59,11 +62,31 @@ fn family_postures() -> Vec<(Family, [f64; 7], f64, f64)> {
     let c34 = -(d.a2 + d.a3 * t3.cos()) / d.a4;
     let t4 = c34.acos() - t3;
     vec![
-        (Family::ElbowAligned, [0.2, 0.4, 0.0, 0.7, 0.3, 0.9, -0.2], 0.3, -0.4),
-        (Family::WristAligned, [0.1, -0.3, 0.8, -0.5, 0.6, 0.0, 0.4], 0.3, -0.4),
-        (Family::WristCentreOnAxis2, [-0.3, 0.5, t3, t4, 0.2, 1.1, 0.3], 0.3, -0.4),
+        (
+            Family::ElbowAligned,
+            [0.2, 0.4, 0.0, 0.7, 0.3, 0.9, -0.2],
+            0.3,
+            -0.4,
+        ),
+        (
+            Family::WristAligned,
+            [0.1, -0.3, 0.8, -0.5, 0.6, 0.0, 0.4],
+            0.3,
+            -0.4,
+        ),
+        (
+            Family::WristCentreOnAxis2,
+            [-0.3, 0.5, t3, t4, 0.2, 1.1, 0.3],
+            0.3,
+            -0.4,
+        ),
         // u = ẑ (θx = θy = 0) and θ2 = 0: y4 = (−s34, c34, 0) ⟂ u.
-        (Family::CollisionDirectionUnreachable, [0.0, 0.0, 0.9, 0.4, 0.2, 1.0, 0.1], 0.0, 0.0),
+        (
+            Family::CollisionDirectionUnreachable,
+            [0.0, 0.0, 0.9, 0.4, 0.2, 1.0, 0.1],
+            0.0,
+            0.0,
+        ),
     ]
 }
 
@@ -78,18 +101,32 @@ fn each_singular_family_has_zero_det_and_the_solver_reacts() {
         let a = sys.analyze().unwrap();
         let det = a.kn_sa.determinant();
         assert!(det.abs() < 1e-12, "{family:?}: det {det:e}");
-        let qdot_p = sys.primary_from_twist(&[0.05, -0.02, 0.03, 0.1, 0.0, -0.1], &[0.02]).unwrap();
+        let qdot_p = sys
+            .primary_from_twist(&[0.05, -0.02, 0.03, 0.1, 0.0, -0.1], &[0.02])
+            .unwrap();
         let stop = a.solve(&qdot_p, &Policy::Stop { threshold: 1e-6 }).unwrap();
         assert_eq!(stop.status, Status::Singular, "{family:?}");
         assert!(stop.rates.iter().all(|x| *x == 0.0));
         assert!(stop.monitor.sigma_min < 1e-12 && stop.monitor.condition.is_finite());
-        let damp = a.solve(&qdot_p, &Policy::Damp { threshold: 1e-3, max_damping: 0.05 }).unwrap();
+        let damp = a
+            .solve(
+                &qdot_p,
+                &Policy::Damp {
+                    threshold: 1e-3,
+                    max_damping: 0.05,
+                },
+            )
+            .unwrap();
         match damp.status {
             Status::Damped { damping } => assert!(damping > 0.04 && damping <= 0.05, "{damping}"),
             s => panic!("{family:?}: expected damping, got {s:?}"),
         }
         assert!(damp.rates.iter().all(|x| x.is_finite()));
-        assert!(damp.rates.norm() < 100.0, "damped rates stay bounded: {}", damp.rates.norm());
+        assert!(
+            damp.rates.norm() < 100.0,
+            "damped rates stay bounded: {}",
+            damp.rates.norm()
+        );
     }
 }
 

@@ -43,29 +43,43 @@ fn run_line(integrator: Integrator, dt: f64) -> (f64, f64, f64, f64) {
     let mut sigma_min = f64::MAX;
     for i in 0..steps {
         let t = i as f64 * dt;
-        integrate::step(integrator, t, dt, &mut q, |t, q, out| -> Result<(), SystemError> {
-            robot.update(q, &mut k).unwrap();
-            let rates = task_rates(&line.sample(t), &robot.tip_pose(&k), 10.0);
-            let (_, sol) = sys.solve_at(&robot, &k, &rates, &[0.0], &policy)?;
-            assert_eq!(sol.status, Status::Regular);
-            sigma_min = sigma_min.min(sol.monitor.sigma_min);
-            out.copy_from_slice(sol.rates.as_slice());
-            Ok(())
-        })
+        integrate::step(
+            integrator,
+            t,
+            dt,
+            &mut q,
+            |t, q, out| -> Result<(), SystemError> {
+                robot.update(q, &mut k).unwrap();
+                let rates = task_rates(&line.sample(t), &robot.tip_pose(&k), 10.0);
+                let (_, sol) = sys.solve_at(&robot, &k, &rates, &[0.0], &policy)?;
+                assert_eq!(sol.status, Status::Regular);
+                sigma_min = sigma_min.min(sol.monitor.sigma_min);
+                out.copy_from_slice(sol.rates.as_slice());
+                Ok(())
+            },
+        )
         .unwrap();
         robot.update(&q, &mut k).unwrap();
         let e = screw::pose_error(&robot.tip_pose(&k), &line.sample(t + dt).pose);
         worst_during = worst_during.max(screw::linear(&e).norm());
     }
     let e = screw::pose_error(&robot.tip_pose(&k), &end);
-    (screw::linear(&e).norm(), screw::angular(&e).norm(), worst_during, sigma_min)
+    (
+        screw::linear(&e).norm(),
+        screw::angular(&e).norm(),
+        worst_during,
+        sigma_min,
+    )
 }
 
 #[test]
 fn rk4_line_ends_on_target() {
     let (pos, rot, during, smin) = run_line(Integrator::Rk4, 0.01);
     eprintln!("RK4 dt=10ms: final {pos:e} m, {rot:e} rad; worst during {during:e} m; min σ {smin:e}");
-    assert!(smin > 0.01, "the line must stay clear of singular postures: σ_min {smin:e}");
+    assert!(
+        smin > 0.01,
+        "the line must stay clear of singular postures: σ_min {smin:e}"
+    );
     assert!(pos < 1e-6 && rot < 1e-6, "final error {pos:e} m, {rot:e} rad");
     assert!(during < 1e-6, "tracking error during the line {during:e} m");
 }
