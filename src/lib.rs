@@ -16,6 +16,7 @@
 #![warn(missing_docs)]
 
 pub mod annihilator;
+pub mod geometry;
 pub mod graph;
 pub mod integrate;
 pub mod mechanism;

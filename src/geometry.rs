@@ -1,0 +1,484 @@
+//! Geometry with parry3d-f64: link colliders from URDF `<collision>` elements, obstacles,
+//! and signed link–obstacle distances with witness points, the quantity that drives `z_c`.
+//!
+//! This is the only module that sees parry's glam types; the conversions live in
+//! [`to_parry`] and [`from_parry`]. Distances are signed (negative in penetration); the
+//! normal points from the obstacle to the link.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{UnitQuaternion, Vector3};
+use parry3d_f64::math::{Pose as PPose, Vector as PVec};
+use parry3d_f64::query;
+use parry3d_f64::shape::SharedShape;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::robot::{Geometry, Kinematics, LinkId, Robot};
+use crate::screw::Pose;
+
+/// Geometry failures, each naming the element.
+#[derive(Debug, Error)]
+pub enum GeometryError {
+    /// A collision mesh could not be found.
+    #[error("link `{link}`: collision mesh `{uri}` was not found")]
+    MissingMesh {
+        /// Link (or obstacle) name.
+        link: String,
+        /// The URI.
+        uri: String,
+    },
+    /// A mesh file could not be read or parsed.
+    #[error("mesh `{path}`: {reason}")]
+    BadMesh {
+        /// File.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A size that is not positive and finite.
+    #[error("obstacle `{obstacle}`: {what} must be positive and finite, got {value}")]
+    BadSize {
+        /// Obstacle name.
+        obstacle: String,
+        /// Which size.
+        what: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// parry has no distance query for this pair of shapes.
+    #[error("no distance query between link `{link}` and obstacle `{obstacle}` (unsupported shape pair)")]
+    Unsupported {
+        /// Link name.
+        link: String,
+        /// Obstacle name.
+        obstacle: String,
+    },
+}
+
+/// Converts a pose to parry's.
+pub fn to_parry(p: &Pose) -> PPose {
+    let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
+    let t = p.translation.vector;
+    PPose::from_parts(
+        PVec::new(t.x, t.y, t.z),
+        parry3d_f64::math::Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+    )
+}
+
+/// Converts a parry vector to nalgebra.
+pub fn from_parry(v: PVec) -> Vector3<f64> {
+    Vector3::new(v.x, v.y, v.z)
+}
+
+/// How triangle meshes become collision shapes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeshMode {
+    /// The convex hull (robust signed distances; the default).
+    #[default]
+    ConvexHull,
+    /// The triangle mesh itself (exact surface, distances to the surface).
+    TriMesh,
+}
+
+/// Loads an STL or OBJ file as vertices and triangles, scaled.
+pub fn load_mesh(path: &Path, scale: &Vector3<f64>) -> Result<(Vec<PVec>, Vec<[u32; 3]>), GeometryError> {
+    let bad = |reason: String| GeometryError::BadMesh {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    let (raw, idx): (Vec<[f64; 3]>, Vec<[u32; 3]>) = match ext.as_str() {
+        "stl" => {
+            let mut f = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
+            let m = stl_io::read_stl(&mut f).map_err(|e| bad(e.to_string()))?;
+            (
+                m.vertices
+                    .iter()
+                    .map(|v| [v[0] as f64, v[1] as f64, v[2] as f64])
+                    .collect(),
+                m.faces
+                    .iter()
+                    .map(|t| [t.vertices[0] as u32, t.vertices[1] as u32, t.vertices[2] as u32])
+                    .collect(),
+            )
+        }
+        "obj" => {
+            let opts = tobj::LoadOptions {
+                triangulate: true,
+                single_index: true,
+                ..Default::default()
+            };
+            let (models, _) = tobj::load_obj(path, &opts).map_err(|e| bad(e.to_string()))?;
+            let mut verts = Vec::new();
+            let mut idx = Vec::new();
+            for m in models {
+                let base = verts.len() as u32;
+                verts.extend(
+                    m.mesh
+                        .positions
+                        .chunks_exact(3)
+                        .map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]),
+                );
+                idx.extend(
+                    m.mesh
+                        .indices
+                        .chunks_exact(3)
+                        .map(|c| [base + c[0], base + c[1], base + c[2]]),
+                );
+            }
+            (verts, idx)
+        }
+        other => {
+            return Err(bad(format!(
+                "unsupported mesh format `{other}` (STL and OBJ are supported)"
+            )));
+        }
+    };
+    if raw.is_empty() || idx.is_empty() {
+        return Err(bad("the mesh has no triangles".into()));
+    }
+    let verts = raw
+        .iter()
+        .map(|v| PVec::new(v[0] * scale.x, v[1] * scale.y, v[2] * scale.z))
+        .collect();
+    Ok((verts, idx))
+}
+
+fn mesh_shape(path: &Path, scale: &Vector3<f64>, mode: MeshMode) -> Result<SharedShape, GeometryError> {
+    let (verts, idx) = load_mesh(path, scale)?;
+    let bad = |reason: &str| GeometryError::BadMesh {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
+    };
+    match mode {
+        MeshMode::ConvexHull => SharedShape::convex_hull(&verts).ok_or_else(|| bad("degenerate convex hull")),
+        MeshMode::TriMesh => SharedShape::trimesh(verts, idx).map_err(|e| bad(&e.to_string())),
+    }
+}
+
+/// The parry shape of a URDF geometry, and the extra local pose it needs (parry's cylinders
+/// lie along y, URDF's along z).
+fn urdf_shape(link: &str, g: &Geometry, mode: MeshMode) -> Result<(SharedShape, Pose), GeometryError> {
+    let z_to_y = Pose::from_parts(
+        nalgebra::Translation3::identity(),
+        nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+    );
+    Ok(match g {
+        Geometry::Box { size } => (
+            SharedShape::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
+            Pose::identity(),
+        ),
+        Geometry::Cylinder { radius, length } => (SharedShape::cylinder(length / 2.0, *radius), z_to_y),
+        Geometry::Capsule { radius, length } => {
+            (SharedShape::capsule_z(length / 2.0, *radius), Pose::identity())
+        }
+        Geometry::Sphere { radius } => (SharedShape::ball(*radius), Pose::identity()),
+        Geometry::Mesh { uri, path, scale } => {
+            let path = path.as_ref().ok_or_else(|| GeometryError::MissingMesh {
+                link: link.to_string(),
+                uri: uri.clone(),
+            })?;
+            (mesh_shape(path, scale, mode)?, Pose::identity())
+        }
+    })
+}
+
+/// One collision shape of a link.
+#[derive(Clone)]
+pub struct Collider {
+    /// The link carrying it.
+    pub link: LinkId,
+    /// Pose of the shape in the link frame.
+    pub local: Pose,
+    shape: SharedShape,
+}
+
+impl std::fmt::Debug for Collider {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Collider")
+            .field("link", &self.link)
+            .field("local", &self.local)
+            .field("shape", &self.shape.shape_type())
+            .finish()
+    }
+}
+
+/// The colliders of a robot, grouped by link.
+#[derive(Clone, Debug)]
+pub struct RobotGeometry {
+    /// All colliders.
+    pub colliders: Vec<Collider>,
+}
+
+impl RobotGeometry {
+    /// Builds parry shapes for every `<collision>` element of every link. A collision mesh
+    /// that was not found is an error here, where the geometry is needed.
+    pub fn new(robot: &Robot, mode: MeshMode) -> Result<Self, GeometryError> {
+        let mut colliders = Vec::new();
+        for (i, l) in robot.links.iter().enumerate() {
+            for c in &l.collisions {
+                let (shape, fix) = urdf_shape(&l.name, &c.geometry, mode)?;
+                colliders.push(Collider {
+                    link: LinkId(i),
+                    local: c.origin * fix,
+                    shape,
+                });
+            }
+        }
+        Ok(RobotGeometry { colliders })
+    }
+
+    /// Links that have at least one collider, in link order.
+    pub fn links(&self) -> Vec<LinkId> {
+        let mut v: Vec<LinkId> = self.colliders.iter().map(|c| c.link).collect();
+        v.dedup();
+        v
+    }
+}
+
+/// Shape of an obstacle, in its own frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObstacleShape {
+    /// The half-space `z ≤ 0` of the obstacle frame: a plane with normal +z toward free space.
+    Plane,
+    /// A box with full side lengths.
+    Box {
+        /// Side lengths.
+        size: [f64; 3],
+    },
+    /// A sphere.
+    Sphere {
+        /// Radius.
+        radius: f64,
+    },
+    /// A cylinder along the obstacle's z axis.
+    Cylinder {
+        /// Radius.
+        radius: f64,
+        /// Length along z.
+        length: f64,
+    },
+    /// A capsule along z (cylinder part `length`).
+    Capsule {
+        /// Radius.
+        radius: f64,
+        /// Length of the cylindrical part.
+        length: f64,
+    },
+    /// A mesh file (STL or OBJ), relative to the scene file.
+    Mesh {
+        /// File path.
+        path: PathBuf,
+        /// Scale per axis.
+        #[serde(default = "unit_scale")]
+        scale: [f64; 3],
+        /// Convex hull (default) or the triangle mesh.
+        #[serde(default)]
+        mode: MeshMode,
+    },
+}
+
+fn unit_scale() -> [f64; 3] {
+    [1.0; 3]
+}
+
+/// An obstacle: a named parry shape at a pose (updated as it moves).
+#[derive(Clone)]
+pub struct Obstacle {
+    /// Name.
+    pub name: String,
+    /// Its shape description.
+    pub kind: ObstacleShape,
+    /// Current pose in the base frame.
+    pub pose: Pose,
+    shape: SharedShape,
+}
+
+impl std::fmt::Debug for Obstacle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Obstacle")
+            .field("name", &self.name)
+            .field("kind", &self.kind)
+            .field("pose", &self.pose)
+            .finish()
+    }
+}
+
+impl Obstacle {
+    /// Builds the obstacle; mesh paths are taken as given (resolve them before).
+    pub fn new(name: impl Into<String>, kind: ObstacleShape, pose: Pose) -> Result<Self, GeometryError> {
+        let name = name.into();
+        let positive = |what: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(value)
+            } else {
+                Err(GeometryError::BadSize {
+                    obstacle: name.clone(),
+                    what,
+                    value,
+                })
+            }
+        };
+        let shape = match &kind {
+            ObstacleShape::Plane => SharedShape::halfspace(PVec::Z),
+            ObstacleShape::Box { size } => SharedShape::cuboid(
+                positive("box size x", size[0])? / 2.0,
+                positive("box size y", size[1])? / 2.0,
+                positive("box size z", size[2])? / 2.0,
+            ),
+            ObstacleShape::Sphere { radius } => SharedShape::ball(positive("radius", *radius)?),
+            // parry's cylinder lies along y; `shape_pose` turns it onto the obstacle's z.
+            ObstacleShape::Cylinder { radius, length } => {
+                SharedShape::cylinder(positive("length", *length)? / 2.0, positive("radius", *radius)?)
+            }
+            ObstacleShape::Capsule { radius, length } => {
+                SharedShape::capsule_z(positive("length", *length)? / 2.0, positive("radius", *radius)?)
+            }
+            ObstacleShape::Mesh { path, scale, mode } => {
+                for (i, s) in scale.iter().enumerate() {
+                    positive(["scale x", "scale y", "scale z"][i], *s)?;
+                }
+                mesh_shape(path, &Vector3::from(*scale), *mode)?
+            }
+        };
+        Ok(Obstacle {
+            name,
+            kind,
+            pose,
+            shape,
+        })
+    }
+
+    /// The pose parry sees (cylinders turned from z to parry's y).
+    fn shape_pose(&self) -> Pose {
+        match self.kind {
+            ObstacleShape::Cylinder { .. } => {
+                self.pose
+                    * Pose::from_parts(
+                        nalgebra::Translation3::identity(),
+                        nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                    )
+            }
+            _ => self.pose,
+        }
+    }
+
+    /// Whether this obstacle is an infinite half-space.
+    pub fn is_plane(&self) -> bool {
+        matches!(self.kind, ObstacleShape::Plane)
+    }
+}
+
+/// The nearest points of one link and one obstacle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Proximity {
+    /// The link.
+    pub link: LinkId,
+    /// Index of the obstacle.
+    pub obstacle: usize,
+    /// Signed distance (negative in penetration).
+    pub distance: f64,
+    /// Witness point on the link (base frame).
+    pub point_on_link: Vector3<f64>,
+    /// Witness point on the obstacle (base frame).
+    pub point_on_obstacle: Vector3<f64>,
+    /// Unit normal from the obstacle to the link.
+    pub normal: Vector3<f64>,
+}
+
+/// Signed distance between one collider at `link_pose` (the link's pose) and `obstacle`,
+/// or `None` when they are farther apart than `cutoff`.
+pub fn collider_distance(
+    collider: &Collider,
+    link_pose: &Pose,
+    obstacle: &Obstacle,
+    cutoff: f64,
+) -> Result<Option<(f64, Vector3<f64>, Vector3<f64>, Vector3<f64>)>, query::Unsupported> {
+    let p_link = to_parry(&(link_pose * collider.local));
+    let p_obs = to_parry(&obstacle.shape_pose());
+    // Broadphase: bounding boxes farther apart than the cutoff cost no narrow phase.
+    if !obstacle.is_plane() {
+        let a = collider.shape.compute_aabb(&p_link);
+        let b = obstacle.shape.compute_aabb(&p_obs);
+        let gap = (b.mins - a.maxs).max(a.mins - b.maxs).max(PVec::ZERO);
+        if gap.length() > cutoff {
+            return Ok(None);
+        }
+    }
+    let c = query::contact(
+        &p_obs,
+        obstacle.shape.as_ref(),
+        &p_link,
+        collider.shape.as_ref(),
+        cutoff,
+    )?;
+    Ok(c.map(|c| {
+        (
+            c.dist,
+            from_parry(c.point2),
+            from_parry(c.point1),
+            from_parry(c.normal1),
+        )
+    }))
+}
+
+/// The nearest (link, obstacle) proximities within `cutoff`, one per pair (the closest of
+/// the link's colliders), appended to `out` (cleared first).
+pub fn proximities(
+    robot: &Robot,
+    k: &Kinematics,
+    geometry: &RobotGeometry,
+    obstacles: &[Obstacle],
+    cutoff: f64,
+    out: &mut Vec<Proximity>,
+) -> Result<(), GeometryError> {
+    out.clear();
+    for (oi, obstacle) in obstacles.iter().enumerate() {
+        for c in &geometry.colliders {
+            let pose = robot.link_pose(k, c.link);
+            let hit =
+                collider_distance(c, &pose, obstacle, cutoff).map_err(|_| GeometryError::Unsupported {
+                    link: robot.link(c.link).name.clone(),
+                    obstacle: obstacle.name.clone(),
+                })?;
+            let Some((distance, point_on_link, point_on_obstacle, normal)) = hit else {
+                continue;
+            };
+            let p = Proximity {
+                link: c.link,
+                obstacle: oi,
+                distance,
+                point_on_link,
+                point_on_obstacle,
+                normal,
+            };
+            match out.iter_mut().find(|q| q.link == c.link && q.obstacle == oi) {
+                Some(q) if q.distance > distance => *q = p,
+                Some(_) => {}
+                None => out.push(p),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Signed distance between two obstacle-style shapes at poses (for tests and tools).
+pub fn shape_distance(a: &Obstacle, b: &Obstacle) -> Option<f64> {
+    query::contact(
+        &to_parry(&a.shape_pose()),
+        a.shape.as_ref(),
+        &to_parry(&b.shape_pose()),
+        b.shape.as_ref(),
+        f64::MAX / 4.0,
+    )
+    .ok()
+    .flatten()
+    .map(|c| c.dist)
+}

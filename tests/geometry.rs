@@ -1,0 +1,201 @@
+//! Distances from parry against closed forms, and robot colliders against a plane.
+
+mod common;
+
+use assur::geometry::{self, MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+use assur::screw::Pose;
+use assur::urdf::{self, LoadOptions};
+use common::{Rng, crate_path};
+use nalgebra::{Rotation3, Translation3, Unit, Vector3};
+
+fn pose(t: Vector3<f64>, r: Vector3<f64>) -> Pose {
+    Pose::from_parts(Translation3::from(t), Rotation3::from_scaled_axis(r))
+}
+
+fn random_pose(rng: &mut Rng, spread: f64) -> Pose {
+    let v = |rng: &mut Rng, s: f64| Vector3::new(rng.uniform(-s, s), rng.uniform(-s, s), rng.uniform(-s, s));
+    pose(v(rng, spread), v(rng, 3.0))
+}
+
+#[test]
+fn sphere_plane_distance_is_the_closed_form() {
+    let mut rng = Rng::new(1);
+    for _ in 0..500 {
+        let plane_pose = random_pose(&mut rng, 1.0);
+        let plane = Obstacle::new("plane", ObstacleShape::Plane, plane_pose).unwrap();
+        let r = rng.uniform(0.01, 0.5);
+        let c = Vector3::new(
+            rng.uniform(-2.0, 2.0),
+            rng.uniform(-2.0, 2.0),
+            rng.uniform(-2.0, 2.0),
+        );
+        let sphere = Obstacle::new(
+            "s",
+            ObstacleShape::Sphere { radius: r },
+            pose(c, Vector3::zeros()),
+        )
+        .unwrap();
+        let n = plane_pose.rotation * Vector3::z();
+        let expected = n.dot(&(c - plane_pose.translation.vector)) - r;
+        let d = geometry::shape_distance(&plane, &sphere).unwrap();
+        assert!((d - expected).abs() < 1e-9, "{d} vs {expected}");
+    }
+}
+
+#[test]
+fn box_plane_distance_is_the_closed_form() {
+    let mut rng = Rng::new(2);
+    for _ in 0..500 {
+        let plane_pose = random_pose(&mut rng, 1.0);
+        let plane = Obstacle::new("plane", ObstacleShape::Plane, plane_pose).unwrap();
+        let size = [
+            rng.uniform(0.05, 0.6),
+            rng.uniform(0.05, 0.6),
+            rng.uniform(0.05, 0.6),
+        ];
+        let bp = random_pose(&mut rng, 2.0);
+        let boxed = Obstacle::new("b", ObstacleShape::Box { size }, bp).unwrap();
+        // Lowest corner along the normal: centre height minus the support of the half-extents.
+        let n = plane_pose.rotation * Vector3::z();
+        let nl = bp.rotation.inverse() * n;
+        let support = 0.5 * (size[0] * nl.x.abs() + size[1] * nl.y.abs() + size[2] * nl.z.abs());
+        let expected = n.dot(&(bp.translation.vector - plane_pose.translation.vector)) - support;
+        let d = geometry::shape_distance(&plane, &boxed).unwrap();
+        assert!((d - expected).abs() < 1e-9, "{d} vs {expected}");
+    }
+}
+
+#[test]
+fn capsule_sphere_distance_is_the_closed_form() {
+    let mut rng = Rng::new(3);
+    for _ in 0..500 {
+        let cp = random_pose(&mut rng, 1.0);
+        let (rc, len) = (rng.uniform(0.02, 0.3), rng.uniform(0.1, 1.0));
+        let capsule = Obstacle::new(
+            "c",
+            ObstacleShape::Capsule {
+                radius: rc,
+                length: len,
+            },
+            cp,
+        )
+        .unwrap();
+        let rs = rng.uniform(0.02, 0.3);
+        let centre = Vector3::new(
+            rng.uniform(-2.0, 2.0),
+            rng.uniform(-2.0, 2.0),
+            rng.uniform(-2.0, 2.0),
+        );
+        let sphere = Obstacle::new(
+            "s",
+            ObstacleShape::Sphere { radius: rs },
+            pose(centre, Vector3::zeros()),
+        )
+        .unwrap();
+        // Distance from the centre to the capsule's segment, minus both radii.
+        let axis = cp.rotation * Vector3::z();
+        let a = cp.translation.vector - axis * (len / 2.0);
+        let t = (centre - a).dot(&axis).clamp(0.0, len);
+        let expected = (centre - (a + axis * t)).norm() - rc - rs;
+        if expected < -0.5 * rc.min(rs) {
+            continue; // deep penetration: EPA depth, not this formula
+        }
+        let d = geometry::shape_distance(&capsule, &sphere).unwrap();
+        assert!((d - expected).abs() < 1e-9, "{d} vs {expected}");
+    }
+}
+
+#[test]
+fn cylinder_obstacles_lie_along_their_z_axis() {
+    let cyl = Obstacle::new(
+        "c",
+        ObstacleShape::Cylinder {
+            radius: 0.1,
+            length: 1.0,
+        },
+        Pose::identity(),
+    )
+    .unwrap();
+    let above = Obstacle::new(
+        "s",
+        ObstacleShape::Sphere { radius: 0.1 },
+        pose(Vector3::new(0.0, 0.0, 0.8), Vector3::zeros()),
+    )
+    .unwrap();
+    assert!((geometry::shape_distance(&cyl, &above).unwrap() - 0.2).abs() < 1e-9);
+    let side = Obstacle::new(
+        "s",
+        ObstacleShape::Sphere { radius: 0.1 },
+        pose(Vector3::new(0.5, 0.0, 0.0), Vector3::zeros()),
+    )
+    .unwrap();
+    assert!((geometry::shape_distance(&cyl, &side).unwrap() - 0.3).abs() < 1e-9);
+}
+
+#[test]
+fn p6r_link_distances_to_a_plane_have_witnesses_and_normals() {
+    let robot = urdf::load(crate_path("urdf/p6r.urdf"), &LoadOptions::default()).unwrap();
+    let geom = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
+    // Every link but the massless tool has colliders.
+    assert_eq!(geom.links().len(), robot.links.len() - 1);
+    let n = Unit::new_normalize(Vector3::new(0.2, -0.3, 1.0));
+    let plane_pose = Pose::from_parts(
+        Translation3::new(0.0, 0.0, -1.5),
+        Rotation3::rotation_between(&Vector3::z(), &n).unwrap(),
+    );
+    let plane = Obstacle::new("floor", ObstacleShape::Plane, plane_pose).unwrap();
+    let k = robot.forward(&[0.0, 0.3, 0.8, -0.6, 0.1, 0.9, 0.0]).unwrap();
+    let mut out = Vec::new();
+    geometry::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 10.0, &mut out).unwrap();
+    assert_eq!(out.len(), geom.links().len());
+    for p in &out {
+        assert!((p.normal - n.into_inner()).norm() < 1e-9);
+        // The witness on the plane is on the plane; the gap along n is the distance.
+        assert!(
+            n.dot(&(p.point_on_obstacle - plane_pose.translation.vector))
+                .abs()
+                < 1e-9
+        );
+        assert!((n.dot(&(p.point_on_link - p.point_on_obstacle)) - p.distance).abs() < 1e-9);
+    }
+    assert!(out.iter().all(|p| p.distance > 0.5), "{out:?}");
+    // A cutoff below every distance leaves nothing.
+    geometry::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 1e-3, &mut out).unwrap();
+    assert!(out.is_empty());
+}
+
+#[test]
+fn stl_meshes_load_as_hulls_and_trimeshes() {
+    let path = crate_path("tests/fixtures/demo_pkg/meshes/tetra.stl");
+    for mode in [MeshMode::ConvexHull, MeshMode::TriMesh] {
+        let m = Obstacle::new(
+            "tetra",
+            ObstacleShape::Mesh {
+                path: path.clone(),
+                scale: [1.0; 3],
+                mode,
+            },
+            Pose::identity(),
+        )
+        .unwrap();
+        let s = Obstacle::new(
+            "s",
+            ObstacleShape::Sphere { radius: 0.05 },
+            pose(Vector3::new(0.0, 0.0, -0.3), Vector3::zeros()),
+        )
+        .unwrap();
+        // The tetrahedron's face z = 0 is closest: distance 0.3 − 0.05.
+        let d = geometry::shape_distance(&m, &s).unwrap();
+        assert!((d - 0.25).abs() < 1e-9, "{mode:?}: {d}");
+    }
+    let missing = Obstacle::new(
+        "x",
+        ObstacleShape::Mesh {
+            path: "nope.stl".into(),
+            scale: [1.0; 3],
+            mode: MeshMode::ConvexHull,
+        },
+        Pose::identity(),
+    );
+    assert!(matches!(missing, Err(geometry::GeometryError::BadMesh { .. })));
+}
