@@ -11,7 +11,9 @@ use serde::Serialize;
 
 use assur::p6r;
 use assur::robot::Robot;
+use assur::scene::{self, Method, Scene};
 use assur::screw::Pose;
+use assur::sim::{self, Summary};
 use assur::solver;
 use assur::system::RobotSystem;
 use assur::urdf::{self, LoadOptions};
@@ -73,6 +75,27 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run a scene: the arm along its task, avoiding obstacles; prints the run summary.
+    Run {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Write the summary as one JSON object to this file (`-` for stdout).
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// No summary table and no progress on stderr.
+        #[arg(long)]
+        quiet: bool,
+        /// Override the scene's `[solver] method`.
+        #[arg(long, value_enum)]
+        method: Option<MethodArg>,
+    },
+    /// Run every scene (files, or folders of *.toml) and print a table of expectations; exit
+    /// code 1 if any expectation fails, 2 if a scene cannot be loaded.
+    Check {
+        /// Scene files or folders.
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+    },
     /// The seed's system at a posture: task chain at the tip, plane collision chain at a
     /// link; prints det(K N_sa), the singularity monitor, K's reciprocal screws, K N_sa, K N_p.
     Analyze {
@@ -92,6 +115,23 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    Annihilator,
+    Pseudoinverse,
+    GradientProjection,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Self {
+        match m {
+            MethodArg::Annihilator => Method::Annihilator,
+            MethodArg::Pseudoinverse => Method::Pseudoinverse,
+            MethodArg::GradientProjection => Method::GradientProjection,
+        }
+    }
 }
 
 /// Parses a comma-separated list of finite numbers, naming the bad entry.
@@ -319,16 +359,204 @@ fn analyze(chain: &ChainArgs, q: &str, plane: &str, attach: Option<&str>, json: 
     Ok(())
 }
 
-fn run(cli: Cli) -> Result<()> {
+/// Prints progress on stderr for long runs when it is a terminal.
+struct Progress {
+    total: usize,
+    last: usize,
+}
+
+impl sim::Observer for Progress {
+    fn step(
+        &mut self,
+        _scene: &Scene,
+        _k: &assur::robot::Kinematics,
+        _o: &[assur::geometry::Obstacle],
+        r: &sim::StepRecord,
+    ) {
+        let pct = 100 * r.step / self.total.max(1);
+        if pct != self.last {
+            self.last = pct;
+            let bar: String = (0..40)
+                .map(|i| if i * 100 < pct * 40 { '#' } else { '.' })
+                .collect();
+            eprint!("\r[{bar}] {pct:3}%  t = {:.2} s", r.t);
+        }
+    }
+}
+
+fn print_summary(s: &Summary) {
+    println!("scene `{}` ({:?}): {}", s.scene, s.method, s.status.as_str());
+    match (&s.min_clearance, &s.min_clearance_at) {
+        (Some(c), Some(at)) => println!(
+            "  min clearance       {c:.6} m  ({} ↔ {} at t = {:.3} s)",
+            at.link, at.obstacle, at.t
+        ),
+        _ => println!("  min clearance       no pair within the report distance"),
+    }
+    println!(
+        "  tracking error      max {:.3e} m, {:.3e} rad; final {:.3e} m, {:.3e} rad",
+        s.max_position_error, s.max_orientation_error, s.final_position_error, s.final_orientation_error
+    );
+    println!("  min |det|, min σ    {:.4e}, {:.4e}", s.min_abs_det, s.min_sigma);
+    println!(
+        "  time in status      regular {:.3} s, damped {:.3} s, singular {:.3} s",
+        s.time_in_status.regular, s.time_in_status.damped, s.time_in_status.singular
+    );
+    println!(
+        "  steps               {} ({} with avoidance), {} limit events, {} velocity-limited, {:.3} s wall",
+        s.steps, s.steps_with_avoidance, s.limit_events, s.velocity_limited_steps, s.wall_time
+    );
+    for e in &s.expect {
+        println!(
+            "  expect {:<22} {:<5} expected {}, got {}",
+            e.key,
+            if e.pass { "pass" } else { "FAIL" },
+            e.expected,
+            e.actual
+        );
+    }
+}
+
+fn run_scene(
+    path: &std::path::Path,
+    json: Option<&std::path::Path>,
+    quiet: bool,
+    method: Option<MethodArg>,
+) -> Result<()> {
+    let mut scene = scene::load(path)?;
+    if let Some(m) = method {
+        scene.solver.method = m.into();
+    }
+    let steps = (scene.duration / scene.dt).round() as usize;
+    let show = !quiet && steps >= 2000 && std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut progress = Progress {
+        total: steps,
+        last: usize::MAX,
+    };
+    let summary = if show {
+        let s = sim::run(&scene, Some(&mut progress));
+        eprintln!();
+        s
+    } else {
+        sim::run(&scene, None)
+    }?;
+    if !quiet {
+        print_summary(&summary);
+    }
+    if let Some(j) = json {
+        let text = serde_json::to_string(&summary)?;
+        if j == std::path::Path::new("-") {
+            println!("{text}");
+        } else {
+            std::fs::write(j, text + "\n").with_context(|| format!("cannot write {}", j.display()))?;
+        }
+    }
+    Ok(())
+}
+
+fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                .with_context(|| format!("cannot read folder {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+                .collect();
+            v.sort();
+            out.extend(v);
+        } else if p.is_file() {
+            out.push(p.clone());
+        } else {
+            bail!("{}: no such file or folder", p.display());
+        }
+    }
+    Ok(out)
+}
+
+/// Exit code of `check`: 0 all pass, 1 an expectation failed, 2 a scene could not run.
+fn check(paths: &[PathBuf]) -> Result<i32> {
+    let files = collect_scenes(paths)?;
+    let keys = [
+        "min_clearance",
+        "max_position_error",
+        "max_orientation_error",
+        "no_singularity",
+        "completes",
+        "status",
+    ];
+    println!(
+        "{:<28} {:<20} {:<22} {:<20} {:<22} {:<15} {:<10} {:<20}",
+        "scene", "status", keys[0], keys[1], keys[2], keys[3], keys[4], keys[5]
+    );
+    let mut code = 0;
+    for f in &files {
+        let name = f
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let result = scene::load(f)
+            .map_err(anyhow::Error::from)
+            .and_then(|s| Ok(sim::run(&s, None)?));
+        match result {
+            Err(e) => {
+                println!("{name:<28} error: {e}");
+                code = 2;
+            }
+            Ok(s) => {
+                let cell = |k: &str| {
+                    s.expect
+                        .iter()
+                        .find(|e| e.key == k)
+                        .map(|e| format!("{} {}", if e.pass { "ok" } else { "FAIL" }, e.actual))
+                        .unwrap_or_else(|| "-".into())
+                };
+                println!(
+                    "{:<28} {:<20} {:<22} {:<20} {:<22} {:<15} {:<10} {:<20}",
+                    name,
+                    s.status.as_str(),
+                    cell(keys[0]),
+                    cell(keys[1]),
+                    cell(keys[2]),
+                    cell(keys[3]),
+                    cell(keys[4]),
+                    cell(keys[5])
+                );
+                if !s.passed() && code == 0 {
+                    code = 1;
+                }
+            }
+        }
+    }
+    println!(
+        "{} scenes, {}",
+        files.len(),
+        match code {
+            0 => "all expectations hold",
+            1 => "some expectations FAIL",
+            _ => "some scenes could not run",
+        }
+    );
+    Ok(code)
+}
+
+fn run(cli: Cli) -> Result<i32> {
     match cli.command {
-        Command::Fk { chain, q, json } => fk(&chain, &q, json),
+        Command::Fk { chain, q, json } => fk(&chain, &q, json).map(|_| 0),
         Command::Analyze {
             chain,
             q,
             plane_angles,
             attach,
             json,
-        } => analyze(&chain, &q, &plane_angles, attach.as_deref(), json),
+        } => analyze(&chain, &q, &plane_angles, attach.as_deref(), json).map(|_| 0),
+        Command::Run {
+            scene,
+            json,
+            quiet,
+            method,
+        } => run_scene(&scene, json.as_deref(), quiet, method).map(|_| 0),
+        Command::Check { paths } => check(&paths),
     }
 }
 
@@ -336,7 +564,7 @@ fn run(cli: Cli) -> Result<()> {
 pub fn main() -> i32 {
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => 0,
+        Ok(code) => code,
         Err(e) => {
             let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
             eprintln!("error: {}", chain.join(": "));

@@ -16,6 +16,7 @@
 #![warn(missing_docs)]
 
 pub mod annihilator;
+pub mod avoidance;
 pub mod geometry;
 pub mod graph;
 pub mod integrate;
@@ -23,7 +24,9 @@ pub mod mechanism;
 pub mod p6r;
 pub mod partition;
 pub mod robot;
+pub mod scene;
 pub mod screw;
+pub mod sim;
 pub mod solver;
 pub mod system;
 pub mod task;

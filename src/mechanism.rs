@@ -134,6 +134,17 @@ impl Mechanism {
 impl Analysis {
     /// Eq. 18: `q̇_sa = −(K N_sa)⁻¹ K N_p q̇_p`, with the monitor and the policy.
     pub fn solve(&self, qdot_p: &DVector<f64>, policy: &Policy) -> Result<Solution, SolverError> {
+        self.check_primary(qdot_p)?;
+        solver::solve(&self.kn_sa, &(-(&self.kn_p * qdot_p)), policy)
+    }
+
+    /// Eq. 17 for a wide K N_sa (redundancy left): the minimum-norm `q̇_sa`.
+    pub fn solve_min_norm(&self, qdot_p: &DVector<f64>, policy: &Policy) -> Result<Solution, SolverError> {
+        self.check_primary(qdot_p)?;
+        solver::solve_min_norm(&self.kn_sa, &(-(&self.kn_p * qdot_p)), policy)
+    }
+
+    fn check_primary(&self, qdot_p: &DVector<f64>) -> Result<(), SolverError> {
         if qdot_p.len() != self.kn_p.ncols() {
             return Err(SolverError::LengthMismatch {
                 what: "q̇_p",
@@ -144,6 +155,6 @@ impl Analysis {
         if qdot_p.iter().any(|x| !x.is_finite()) {
             return Err(SolverError::NonFinite("q̇_p"));
         }
-        solver::solve(&self.kn_sa, &(-(&self.kn_p * qdot_p)), policy)
+        Ok(())
     }
 }

@@ -122,10 +122,16 @@ fn check_finite_matrix(what: &'static str, m: &DMatrix<f64>) -> Result<(), Solve
     }
 }
 
-/// The monitor of a square matrix: determinant by LU, singular values by SVD.
+/// The monitor of a square matrix (determinant by LU, singular values by SVD). For a wide
+/// matrix (fewer rows than columns, redundancy left) `det` is the product of the singular
+/// values, `√det(A Aᵀ)`.
 pub fn monitor(a: &DMatrix<f64>) -> Monitor {
-    let det = a.clone().lu().determinant();
     let sv = a.singular_values();
+    let det = if a.is_square() {
+        a.clone().lu().determinant()
+    } else {
+        sv.iter().product()
+    };
     let sigma_min = sv.min();
     let sigma_max = sv.max();
     let condition = if sigma_min > 0.0 {
@@ -196,6 +202,84 @@ pub fn solve(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Result<Solu
             status: Status::Singular,
         })
     }
+}
+
+/// The minimum-norm solution of a wide system `A x = b` (fewer constraint rows than
+/// joints: the redundancy left over is resolved by the smallest joint rates), with the same
+/// monitor and policy as [`solve`]: `x = Aᵀ (A Aᵀ + λ² I)⁻¹ b`.
+pub fn solve_min_norm(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Result<Solution, SolverError> {
+    if a.nrows() > a.ncols() {
+        return Err(SolverError::NotSquare {
+            constraint_rows: a.nrows(),
+            active_joints: a.ncols(),
+        });
+    }
+    if a.is_square() {
+        return solve(a, b, policy);
+    }
+    if b.len() != a.nrows() {
+        return Err(SolverError::LengthMismatch {
+            what: "right-hand side",
+            expected: a.nrows(),
+            got: b.len(),
+        });
+    }
+    check_finite_matrix("constraint matrix", a)?;
+    if b.iter().any(|x| !x.is_finite()) {
+        return Err(SolverError::NonFinite("right-hand side"));
+    }
+    let zero = DVector::zeros(a.ncols());
+    if a.nrows() == 0 {
+        let m = Monitor {
+            det: 1.0,
+            sigma_min: f64::MAX,
+            sigma_max: 0.0,
+            condition: 1.0,
+        };
+        return Ok(Solution {
+            rates: zero,
+            monitor: m,
+            status: Status::Regular,
+        });
+    }
+    let m = monitor(a);
+    let (threshold, lambda_max, stop) = match *policy {
+        Policy::Damp {
+            threshold,
+            max_damping,
+        } => (threshold, max_damping, false),
+        Policy::Stop { threshold } => (threshold, 0.0, true),
+    };
+    let (lambda, status) = if m.sigma_min >= threshold {
+        (0.0, Status::Regular)
+    } else if stop {
+        return Ok(Solution {
+            rates: zero,
+            monitor: m,
+            status: Status::Singular,
+        });
+    } else {
+        let ratio = m.sigma_min / threshold;
+        let l = lambda_max * (1.0 - ratio * ratio).max(0.0).sqrt();
+        (l, Status::Damped { damping: l })
+    };
+    let aat = a * a.transpose() + DMatrix::identity(a.nrows(), a.nrows()) * (lambda * lambda);
+    let rates = aat
+        .cholesky()
+        .map(|ch| a.transpose() * ch.solve(b))
+        .filter(|x| x.iter().all(|v| v.is_finite()));
+    Ok(match rates {
+        Some(rates) => Solution {
+            rates,
+            monitor: m,
+            status,
+        },
+        None => Solution {
+            rates: zero,
+            monitor: m,
+            status: Status::Singular,
+        },
+    })
 }
 
 /// The plain Davies solve `q̇_s = −N_s⁻¹ N_p q̇_p` (seed Eq. 12). `N_s` may have more rows

@@ -62,6 +62,7 @@ pub struct RobotSystem {
     task_edges: [EdgeId; 6],
     collision_edges: Vec<[EdgeId; 6]>,
     dof: usize,
+    redundant: bool,
 }
 
 impl RobotSystem {
@@ -69,9 +70,29 @@ impl RobotSystem {
     /// chains. The number of constraint rows (commanded task joints plus one per collision
     /// chain) must equal the robot's joints, else [`SolverError::NotSquare`].
     pub fn new(robot: &Robot, task: TaskMask, collisions: Vec<CollisionChain>) -> Result<Self, SystemError> {
+        Self::build(robot, task, collisions, false)
+    }
+
+    /// Like [`RobotSystem::new`], but fewer constraint rows than joints are allowed: the
+    /// redundancy left over is resolved by the minimum-norm solution
+    /// ([`crate::solver::solve_min_norm`]). More rows than joints are still an error.
+    pub fn redundant(
+        robot: &Robot,
+        task: TaskMask,
+        collisions: Vec<CollisionChain>,
+    ) -> Result<Self, SystemError> {
+        Self::build(robot, task, collisions, true)
+    }
+
+    fn build(
+        robot: &Robot,
+        task: TaskMask,
+        collisions: Vec<CollisionChain>,
+        redundant: bool,
+    ) -> Result<Self, SystemError> {
         let dof = robot.dof();
         let rows = task.count() + collisions.len();
-        if rows != dof {
+        if rows > dof || (rows < dof && !redundant) {
             return Err(SolverError::NotSquare {
                 constraint_rows: rows,
                 active_joints: dof,
@@ -145,6 +166,7 @@ impl RobotSystem {
             task_edges,
             collision_edges,
             dof,
+            redundant,
         })
     }
 
@@ -177,7 +199,8 @@ impl RobotSystem {
     /// The analysis (N, K, K N_sa, K N_p) at the current screws.
     pub fn analyze(&self) -> Result<Analysis, SystemError> {
         let a = self.mechanism.analyze();
-        if a.kn_sa.nrows() != a.kn_sa.ncols() {
+        let (rows, cols) = a.kn_sa.shape();
+        if rows > cols || (rows < cols && !self.redundant) {
             return Err(SolverError::NotSquare {
                 constraint_rows: a.kn_sa.nrows(),
                 active_joints: a.kn_sa.ncols(),
@@ -239,7 +262,11 @@ impl RobotSystem {
     /// Solves for the robot's joint rates (Eq. 18).
     pub fn solve(&self, qdot_p: &DVector<f64>, policy: &Policy) -> Result<(Analysis, Solution), SystemError> {
         let a = self.analyze()?;
-        let s = a.solve(qdot_p, policy)?;
+        let s = if a.kn_sa.is_square() {
+            a.solve(qdot_p, policy)?
+        } else {
+            a.solve_min_norm(qdot_p, policy)?
+        };
         Ok((a, s))
     }
 }

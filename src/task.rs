@@ -10,11 +10,14 @@ use nalgebra::{Rotation3, Translation3, Vector3};
 use crate::screw::{self, Pose};
 
 /// Smooth time scaling `s(τ)` on `[0, 1]` with its derivative.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum TimeScaling {
     /// Quintic `10τ³ − 15τ⁴ + 6τ⁵`: zero velocity and acceleration at both ends.
     #[default]
     Quintic,
+    /// Trapezoidal velocity: constant acceleration for the first and last quarter of the time.
+    Trapezoid,
     /// Constant velocity.
     Linear,
 }
@@ -28,6 +31,20 @@ impl TimeScaling {
                 t * t * t * (10.0 - 15.0 * t + 6.0 * t * t),
                 30.0 * t * t * (1.0 - t) * (1.0 - t),
             ),
+            TimeScaling::Trapezoid => {
+                // Blend fraction b = 1/4: peak speed 1 / (1 − b).
+                let b = 0.25;
+                let v = 1.0 / (1.0 - b);
+                let a = v / b;
+                if t < b {
+                    (0.5 * a * t * t, a * t)
+                } else if t <= 1.0 - b {
+                    (0.5 * a * b * b + v * (t - b), v)
+                } else {
+                    let r = 1.0 - t;
+                    (1.0 - 0.5 * a * r * r, a * r)
+                }
+            }
             TimeScaling::Linear => (t, if (0.0..=1.0).contains(&tau) { 1.0 } else { 0.0 }),
         }
     }
@@ -76,6 +93,95 @@ impl Line {
         Sample {
             pose,
             rates: [v.x, v.y, v.z, omega.x, omega.y, omega.z],
+        }
+    }
+}
+
+/// A circle of the end-effector point about an axis, orientation held: the start point
+/// lies on the circle, `centre` is its centre, the point turns `turns` times about `axis`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Circle {
+    /// Start pose (on the circle).
+    pub start: Pose,
+    /// Centre of the circle (base frame).
+    pub centre: Vector3<f64>,
+    /// Unit axis of the rotation.
+    pub axis: nalgebra::Unit<Vector3<f64>>,
+    /// Number of turns (signed).
+    pub turns: f64,
+    /// Duration (s).
+    pub duration: f64,
+    /// Time scaling.
+    pub scaling: TimeScaling,
+}
+
+impl Circle {
+    /// The desired pose and feed-forward rates at `t`.
+    pub fn sample(&self, t: f64) -> Sample {
+        let (s, ds) = self.scaling.eval(t / self.duration);
+        let sdot = if t > self.duration || t < 0.0 {
+            0.0
+        } else {
+            ds / self.duration
+        };
+        let sweep = 2.0 * std::f64::consts::PI * self.turns;
+        let r0 = self.start.translation.vector - self.centre;
+        let rot = Rotation3::from_axis_angle(&self.axis, sweep * s);
+        let r = rot * r0;
+        let v = self.axis.cross(&r) * (sweep * sdot);
+        Sample {
+            pose: Pose::from_parts(Translation3::from(self.centre + r), self.start.rotation),
+            rates: [v.x, v.y, v.z, 0.0, 0.0, 0.0],
+        }
+    }
+}
+
+/// A task trajectory.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Trajectory {
+    /// Hold a pose.
+    Hold(Pose),
+    /// A straight line.
+    Line(Line),
+    /// A circle.
+    Circle(Circle),
+    /// Straight lines through waypoints, one after the other.
+    Waypoints(Vec<Line>),
+}
+
+impl Trajectory {
+    /// The desired pose and feed-forward rates at `t`.
+    pub fn sample(&self, t: f64) -> Sample {
+        match self {
+            Trajectory::Hold(p) => Sample {
+                pose: *p,
+                rates: [0.0; 6],
+            },
+            Trajectory::Line(l) => l.sample(t),
+            Trajectory::Circle(c) => c.sample(t),
+            Trajectory::Waypoints(lines) => {
+                let mut t0 = 0.0;
+                for (i, l) in lines.iter().enumerate() {
+                    if t < t0 + l.duration || i + 1 == lines.len() {
+                        return l.sample(t - t0);
+                    }
+                    t0 += l.duration;
+                }
+                Sample {
+                    pose: Pose::identity(),
+                    rates: [0.0; 6],
+                }
+            }
+        }
+    }
+
+    /// Time at which the trajectory reaches its final pose.
+    pub fn duration(&self) -> f64 {
+        match self {
+            Trajectory::Hold(_) => 0.0,
+            Trajectory::Line(l) => l.duration,
+            Trajectory::Circle(c) => c.duration,
+            Trajectory::Waypoints(ls) => ls.iter().map(|l| l.duration).sum(),
         }
     }
 }

@@ -1,0 +1,144 @@
+//! Collision avoidance through `z_c` (DESIGN §4): which (link, obstacle) pairs get a
+//! collision chain, where it attaches, and the law that commands its `ż_c`.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Proximity;
+use crate::robot::{LinkId, Robot};
+
+/// The law that commands `ż_c` of an active pair.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Law {
+    /// `ż_c = max(ḋ_free, −ξ (d − d_s)/(d_i − d_s))`: the free motion unless it approaches
+    /// faster than allowed; pushes away below the safety distance.
+    #[default]
+    Damper,
+    /// `ż_c = 0`: the seed's pure kinematic constraint (the distance is frozen).
+    Hold,
+    /// `ż_c = k (d_ref − d)`.
+    Track,
+}
+
+/// Where a collision chain attaches on its link.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Attachment {
+    /// At the witness point of the nearest pair (default).
+    Witness,
+    /// At a fixed point of one link (the seed's elbow); only that link's pairs get chains.
+    Fixed {
+        /// The link.
+        link: LinkId,
+        /// The point in the link's frame.
+        point: Vector3<f64>,
+    },
+}
+
+/// Parameters of the avoidance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Avoidance {
+    /// The `ż_c` law.
+    pub law: Law,
+    /// Safety distance `d_s` (m).
+    pub safety_distance: f64,
+    /// Influence distance `d_i` (m), `> d_s`: pairs farther away are inactive.
+    pub influence_distance: f64,
+    /// Approach speed `ξ` allowed at `d_i` (m/s).
+    pub approach_speed: f64,
+    /// Gain `k` of the `track` law (1/s).
+    pub track_gain: f64,
+    /// Reference distance `d_ref` of the `track` law (m).
+    pub track_distance: f64,
+    /// Attachment of the chains.
+    pub attach: Attachment,
+    /// Largest number of chains (default: the redundancy).
+    pub max_chains: Option<usize>,
+    /// Largest number of chains on pairs with the same obstacle (default 1: the nearest
+    /// link; adjacent links near one obstacle give nearly equal rows and a badly
+    /// conditioned K N_sa).
+    pub chains_per_obstacle: usize,
+}
+
+impl Default for Avoidance {
+    fn default() -> Self {
+        Avoidance {
+            law: Law::Damper,
+            safety_distance: 0.05,
+            influence_distance: 0.15,
+            approach_speed: 0.1,
+            track_gain: 5.0,
+            track_distance: 0.1,
+            attach: Attachment::Witness,
+            max_chains: None,
+            chains_per_obstacle: 1,
+        }
+    }
+}
+
+impl Avoidance {
+    /// The indices into `proximities` of the pairs that get a collision chain: within the
+    /// influence distance, on a link some joint moves, nearest first, at most
+    /// `chains_per_obstacle` per obstacle and `min(redundancy, max_chains)` in all; with a
+    /// fixed attachment only that link's pairs.
+    pub fn select(&self, robot: &Robot, proximities: &[Proximity], redundancy: usize, out: &mut Vec<usize>) {
+        out.clear();
+        out.extend((0..proximities.len()).filter(|&i| {
+            let p = &proximities[i];
+            let on_link = match self.attach {
+                Attachment::Witness => true,
+                Attachment::Fixed { link, .. } => p.link == link,
+            };
+            on_link && p.distance < self.influence_distance && robot.link(p.link).body > 0
+        }));
+        out.sort_by(|&a, &b| proximities[a].distance.total_cmp(&proximities[b].distance));
+        let mut per_obstacle: Vec<(usize, usize)> = Vec::new();
+        out.retain(|&i| {
+            let o = proximities[i].obstacle;
+            match per_obstacle.iter_mut().find(|(k, _)| *k == o) {
+                Some((_, n)) if *n >= self.chains_per_obstacle => false,
+                Some((_, n)) => {
+                    *n += 1;
+                    true
+                }
+                None => {
+                    per_obstacle.push((o, 1));
+                    true
+                }
+            }
+        });
+        out.truncate(redundancy.min(self.max_chains.unwrap_or(usize::MAX)));
+    }
+
+    /// The commanded distance rate `ż_c` for a pair at distance `d` whose free motion
+    /// (the solution without this pair) changes the distance at `d_dot_free`.
+    pub fn z_rate(&self, d: f64, d_dot_free: f64) -> f64 {
+        match self.law {
+            Law::Damper => {
+                let limit = -self.approach_speed * (d - self.safety_distance)
+                    / (self.influence_distance - self.safety_distance);
+                d_dot_free.max(limit)
+            }
+            Law::Hold => 0.0,
+            Law::Track => self.track_gain * (self.track_distance - d),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn damper_passes_free_motion_and_caps_approach() {
+        let a = Avoidance::default();
+        // Moving away: untouched.
+        assert_eq!(a.z_rate(0.1, 0.3), 0.3);
+        // Approaching fast at the influence distance: capped at −ξ.
+        assert!((a.z_rate(0.15, -1.0) + 0.1).abs() < 1e-15);
+        // At the safety distance the approach speed allowed is zero.
+        assert_eq!(a.z_rate(0.05, -1.0), 0.0);
+        // Below it the law pushes away.
+        assert!(a.z_rate(0.03, -1.0) > 0.0);
+    }
+}

@@ -1,0 +1,830 @@
+//! Scene files: TOML through serde, unknown keys rejected, every number checked, every
+//! name resolved. A [`Scene`] is everything a run needs: the robot with its colliders, the
+//! initial posture, scripted obstacles, the task trajectory, the avoidance, the solver, the
+//! time step and the expectations.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Rotation3, Translation3, Unit, Vector3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::avoidance::{Attachment, Avoidance, Law};
+use crate::geometry::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+use crate::integrate::Integrator;
+use crate::robot::Robot;
+use crate::screw::{self, Pose};
+use crate::solver::Policy;
+use crate::task::{Circle, Line, TimeScaling, Trajectory};
+use crate::urdf::{self, LoadOptions};
+use crate::virtual_chain::{TaskMask, plane_frame};
+
+/// A scene that cannot be used, naming the file, the key and the reason.
+#[derive(Debug, Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("{}: cannot read: {source}", file.display())]
+    Io {
+        /// Scene file.
+        file: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// TOML syntax, an unknown key, a missing key or a wrong type.
+    #[error("{}:{line}: {message}", file.display())]
+    Parse {
+        /// Scene file.
+        file: PathBuf,
+        /// Line of the offending text (1-based, 0 if unknown).
+        line: usize,
+        /// What serde/toml said (it names unknown and missing keys).
+        message: String,
+    },
+    /// A value that parses but cannot be used.
+    #[error("{}: {key}: {reason}", file.display())]
+    Invalid {
+        /// Scene file.
+        file: PathBuf,
+        /// Dotted key, e.g. `sim.dt`.
+        key: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Which redundancy resolution runs the scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// The seed's method: collision chains through the annihilator (Eq. 18).
+    #[default]
+    Annihilator,
+    /// Minimum-norm task solution, no avoidance.
+    Pseudoinverse,
+    /// Minimum norm plus the null-space projection of the clearance gradient.
+    GradientProjection,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum PolicyName {
+    #[default]
+    Damp,
+    Stop,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScene {
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    description: Option<String>,
+    robot: RawRobot,
+    #[serde(default)]
+    obstacles: Vec<RawObstacle>,
+    task: RawTask,
+    #[serde(default)]
+    avoidance: RawAvoidance,
+    #[serde(default)]
+    solver: RawSolver,
+    sim: RawSim,
+    #[serde(default)]
+    expect: Expect,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    urdf: PathBuf,
+    base: Option<String>,
+    tip: Option<String>,
+    #[serde(default)]
+    initial: BTreeMap<String, f64>,
+    #[serde(default)]
+    package_paths: Vec<PathBuf>,
+    #[serde(default)]
+    mesh_mode: MeshMode,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawObstacle {
+    name: String,
+    shape: ObstacleShape,
+    position: Option<[f64; 3]>,
+    rpy: Option<[f64; 3]>,
+    plane_angles: Option<[f64; 2]>,
+    #[serde(default)]
+    motion: Vec<RawKey>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawKey {
+    t: f64,
+    position: Option<[f64; 3]>,
+    rpy: Option<[f64; 3]>,
+    plane_angles: Option<[f64; 2]>,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+enum TaskKind {
+    Hold,
+    Line,
+    Circle,
+    Waypoints,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+enum MaskName {
+    #[default]
+    Pose,
+    Position,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTarget {
+    by: Option<[f64; 3]>,
+    to: Option<[f64; 3]>,
+    rotate: Option<[f64; 3]>,
+    duration: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTask {
+    #[serde(rename = "type")]
+    kind: TaskKind,
+    by: Option<[f64; 3]>,
+    to: Option<[f64; 3]>,
+    rotate: Option<[f64; 3]>,
+    duration: Option<f64>,
+    #[serde(default)]
+    scaling: TimeScaling,
+    centre: Option<[f64; 3]>,
+    axis: Option<[f64; 3]>,
+    turns: Option<f64>,
+    #[serde(default)]
+    waypoints: Vec<RawTarget>,
+    #[serde(default)]
+    mask: MaskName,
+    #[serde(default = "default_gain")]
+    gain: f64,
+}
+
+fn default_gain() -> f64 {
+    10.0
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawAttach {
+    Named(String),
+    Fixed { link: String, point: [f64; 3] },
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAvoidance {
+    #[serde(default)]
+    law: Law,
+    #[serde(default = "d_safety")]
+    safety_distance: f64,
+    #[serde(default = "d_influence")]
+    influence_distance: f64,
+    #[serde(default = "d_speed")]
+    approach_speed: f64,
+    #[serde(default = "d_track_gain")]
+    track_gain: f64,
+    #[serde(default = "d_track_distance")]
+    track_distance: f64,
+    attach: Option<RawAttach>,
+    max_chains: Option<usize>,
+    #[serde(default = "d_per_obstacle")]
+    chains_per_obstacle: usize,
+    #[serde(default = "d_report")]
+    report_distance: f64,
+}
+
+fn d_safety() -> f64 {
+    Avoidance::default().safety_distance
+}
+fn d_influence() -> f64 {
+    Avoidance::default().influence_distance
+}
+fn d_speed() -> f64 {
+    Avoidance::default().approach_speed
+}
+fn d_track_gain() -> f64 {
+    Avoidance::default().track_gain
+}
+fn d_track_distance() -> f64 {
+    Avoidance::default().track_distance
+}
+fn d_per_obstacle() -> usize {
+    1
+}
+fn d_report() -> f64 {
+    1.0
+}
+
+impl Default for RawAvoidance {
+    fn default() -> Self {
+        let a = Avoidance::default();
+        RawAvoidance {
+            law: a.law,
+            safety_distance: a.safety_distance,
+            influence_distance: a.influence_distance,
+            approach_speed: a.approach_speed,
+            track_gain: a.track_gain,
+            track_distance: a.track_distance,
+            attach: None,
+            max_chains: None,
+            chains_per_obstacle: d_per_obstacle(),
+            report_distance: d_report(),
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSolver {
+    #[serde(default)]
+    method: Method,
+    #[serde(default)]
+    policy: PolicyName,
+    #[serde(default = "d_sigma")]
+    sigma_threshold: f64,
+    #[serde(default = "d_damping")]
+    max_damping: f64,
+    #[serde(default)]
+    integrator: Integrator,
+    #[serde(default = "d_gp_gain")]
+    gradient_gain: f64,
+}
+
+fn d_sigma() -> f64 {
+    1e-2
+}
+fn d_damping() -> f64 {
+    0.05
+}
+fn d_gp_gain() -> f64 {
+    1.0
+}
+
+impl Default for RawSolver {
+    fn default() -> Self {
+        RawSolver {
+            method: Method::default(),
+            policy: PolicyName::default(),
+            sigma_threshold: d_sigma(),
+            max_damping: d_damping(),
+            integrator: Integrator::default(),
+            gradient_gain: d_gp_gain(),
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSim {
+    dt: f64,
+    duration: f64,
+    #[serde(default = "d_pos_tol")]
+    position_tolerance: f64,
+    #[serde(default = "d_rot_tol")]
+    orientation_tolerance: f64,
+}
+
+fn d_pos_tol() -> f64 {
+    1e-3
+}
+fn d_rot_tol() -> f64 {
+    1e-2
+}
+
+/// What a scene expects of its run; absent keys are not checked.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expect {
+    /// Smallest clearance over the run (m) must be at least this.
+    pub min_clearance: Option<f64>,
+    /// Largest end-effector position error (m) must be at most this.
+    pub max_position_error: Option<f64>,
+    /// Largest orientation error (rad) must be at most this.
+    pub max_orientation_error: Option<f64>,
+    /// `true`: no step damped or stopped near a singularity.
+    pub no_singularity: Option<bool>,
+    /// `true`: the run must end with status `completed`; `false`: it must not.
+    pub completes: Option<bool>,
+    /// The exact final status (`completed`, `singular_stop`, `target_unreachable`).
+    pub status: Option<String>,
+}
+
+/// An obstacle with its scripted motion.
+#[derive(Clone, Debug)]
+pub struct ScriptedObstacle {
+    /// The obstacle at its first pose.
+    pub obstacle: Obstacle,
+    /// Keyframes `(t, pose)`, strictly increasing in time; empty for a fixed obstacle.
+    pub keys: Vec<(f64, Pose)>,
+}
+
+impl ScriptedObstacle {
+    /// Pose at time `t`: linear in position, slerp in rotation between keyframes, held
+    /// before the first and after the last.
+    pub fn pose_at(&self, t: f64) -> Pose {
+        let Some(first) = self.keys.first() else {
+            return self.obstacle.pose;
+        };
+        if t <= first.0 {
+            return first.1;
+        }
+        for w in self.keys.windows(2) {
+            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
+            if t <= t1 {
+                let s = (t - t0) / (t1 - t0);
+                let a = screw::to_isometry(&p0);
+                let b = screw::to_isometry(&p1);
+                return screw::from_isometry(&a.lerp_slerp(&b, s));
+            }
+        }
+        self.keys.last().map(|k| k.1).unwrap_or(self.obstacle.pose)
+    }
+
+    /// Linear velocity of the obstacle point `p` (base frame) at time `t` (the keyframe
+    /// segment's constant rates; zero when fixed).
+    pub fn point_velocity(&self, t: f64, p: &Vector3<f64>) -> Vector3<f64> {
+        for w in self.keys.windows(2) {
+            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
+            if t >= t0 && t < t1 {
+                let dt = t1 - t0;
+                let w_rel = screw::log_rotation(&(p1.rotation * p0.rotation.inverse())) / dt;
+                let now = self.pose_at(t);
+                let v = (p1.translation.vector - p0.translation.vector) / dt;
+                return v + w_rel.cross(&(p - now.translation.vector));
+            }
+        }
+        Vector3::zeros()
+    }
+}
+
+/// Solver settings of a scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverSettings {
+    /// Redundancy resolution.
+    pub method: Method,
+    /// Policy near singularities.
+    pub policy: Policy,
+    /// Integration scheme.
+    pub integrator: Integrator,
+    /// Gain of the clearance gradient for `gradient_projection`.
+    pub gradient_gain: f64,
+}
+
+/// A validated scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Name (default: the file stem).
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The scene file.
+    pub path: PathBuf,
+    /// The robot.
+    pub robot: Robot,
+    /// Its colliders.
+    pub geometry: RobotGeometry,
+    /// Initial posture, chain order.
+    pub q0: Vec<f64>,
+    /// Obstacles.
+    pub obstacles: Vec<ScriptedObstacle>,
+    /// The end-effector trajectory.
+    pub trajectory: Trajectory,
+    /// Commanded task components.
+    pub mask: TaskMask,
+    /// Pose feedback gain (1/s).
+    pub gain: f64,
+    /// Avoidance parameters.
+    pub avoidance: Avoidance,
+    /// Pairs farther than this are not measured (m).
+    pub report_distance: f64,
+    /// Solver settings.
+    pub solver: SolverSettings,
+    /// Time step (s).
+    pub dt: f64,
+    /// Duration (s).
+    pub duration: f64,
+    /// Final position error (m) below which the run counts as completed.
+    pub position_tolerance: f64,
+    /// Final orientation error (rad) below which the run counts as completed.
+    pub orientation_tolerance: f64,
+    /// Expectations.
+    pub expect: Expect,
+}
+
+/// Every float in the document must be finite; names the first one that is not.
+fn check_finite(v: &toml::Value, key: &str) -> Result<(), (String, String)> {
+    match v {
+        toml::Value::Float(f) if !f.is_finite() => {
+            Err((key.to_string(), format!("{f} is not a finite number")))
+        }
+        toml::Value::Table(t) => t.iter().try_for_each(|(k, v)| {
+            let path = if key.is_empty() {
+                k.clone()
+            } else {
+                format!("{key}.{k}")
+            };
+            check_finite(v, &path)
+        }),
+        toml::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .try_for_each(|(i, v)| check_finite(v, &format!("{key}[{i}]"))),
+        _ => Ok(()),
+    }
+}
+
+struct Ctx<'a> {
+    file: &'a Path,
+}
+
+impl Ctx<'_> {
+    fn err(&self, key: impl Into<String>, reason: impl Into<String>) -> SceneError {
+        SceneError::Invalid {
+            file: self.file.to_path_buf(),
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<f64, SceneError> {
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, format!("must be positive, got {v}")))
+        }
+    }
+}
+
+fn pose_of(position: Option<[f64; 3]>, rpy: Option<[f64; 3]>, plane_angles: Option<[f64; 2]>) -> Pose {
+    let t = Translation3::from(Vector3::from(position.unwrap_or([0.0; 3])));
+    let r = match (plane_angles, rpy) {
+        (Some([tx, ty]), _) => plane_frame(tx, ty),
+        (None, Some(rpy)) => Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+        (None, None) => Rotation3::identity(),
+    };
+    Pose::from_parts(t, r)
+}
+
+/// Loads and validates the scene at `path`.
+pub fn load(path: impl AsRef<Path>) -> Result<Scene, SceneError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    parse(&text, path)
+}
+
+/// Parses scene text as if read from `path` (relative paths resolve against its folder).
+pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
+    let ctx = Ctx { file: path };
+    let parse_err = |e: toml::de::Error| {
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].lines().count().max(1))
+            .unwrap_or(0);
+        SceneError::Parse {
+            file: path.to_path_buf(),
+            line,
+            message: e.message().to_string(),
+        }
+    };
+    let value: toml::Value = toml::from_str(text).map_err(parse_err)?;
+    check_finite(&value, "").map_err(|(k, r)| ctx.err(k, r))?;
+    let raw: RawScene = toml::from_str(text).map_err(parse_err)?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+
+    // [robot]
+    let urdf_path = dir.join(&raw.robot.urdf);
+    let options = LoadOptions {
+        base: raw.robot.base.clone(),
+        tip: raw.robot.tip.clone(),
+        package_paths: raw.robot.package_paths.iter().map(|p| dir.join(p)).collect(),
+    };
+    let robot = urdf::load(&urdf_path, &options).map_err(|e| {
+        let key = match &e {
+            urdf::UrdfError::UnknownBase { .. } => "robot.base",
+            urdf::UrdfError::UnknownTip { .. } | urdf::UrdfError::AmbiguousTip { .. } => "robot.tip",
+            _ => "robot.urdf",
+        };
+        ctx.err(key, e.to_string())
+    })?;
+    let geometry =
+        RobotGeometry::new(&robot, raw.robot.mesh_mode).map_err(|e| ctx.err("robot.urdf", e.to_string()))?;
+    let mut q0 = vec![0.0; robot.dof()];
+    for (name, v) in &raw.robot.initial {
+        let key = format!("robot.initial.{name}");
+        let id = robot.joint_id(name).map_err(|_| {
+            let names: Vec<&str> = robot.joints.iter().map(|j| j.name.as_str()).collect();
+            ctx.err(
+                &key,
+                format!(
+                    "no moving joint `{name}` in the chain (joints: {})",
+                    names.join(", ")
+                ),
+            )
+        })?;
+        let lim = robot.joint(id).limits;
+        if !lim.contains(*v) {
+            return Err(ctx.err(
+                key,
+                format!("{v} is outside the joint limits [{}, {}]", lim.lower, lim.upper),
+            ));
+        }
+        q0[id.0] = *v;
+    }
+
+    // [[obstacles]]
+    let mut obstacles = Vec::new();
+    for (i, o) in raw.obstacles.iter().enumerate() {
+        let key = |k: &str| format!("obstacles[{i}].{k}");
+        if obstacles
+            .iter()
+            .any(|s: &ScriptedObstacle| s.obstacle.name == o.name)
+        {
+            return Err(ctx.err(key("name"), format!("obstacle `{}` is defined twice", o.name)));
+        }
+        if o.plane_angles.is_some() && o.rpy.is_some() {
+            return Err(ctx.err(key("plane_angles"), "give either plane_angles or rpy, not both"));
+        }
+        if o.plane_angles.is_some() && o.shape != ObstacleShape::Plane {
+            return Err(ctx.err(key("plane_angles"), "plane_angles only apply to planes"));
+        }
+        let mut shape = o.shape.clone();
+        if let ObstacleShape::Mesh { path, .. } = &mut shape {
+            *path = dir.join(&*path);
+        }
+        let pose = pose_of(o.position, o.rpy, o.plane_angles);
+        let obstacle =
+            Obstacle::new(o.name.clone(), shape, pose).map_err(|e| ctx.err(key("shape"), e.to_string()))?;
+        let mut keys = Vec::new();
+        for (j, k) in o.motion.iter().enumerate() {
+            let kk = format!("obstacles[{i}].motion[{j}].t");
+            if let Some(&(prev, _)) = keys.last()
+                && k.t <= prev
+            {
+                return Err(ctx.err(kk, format!("keyframe times must increase ({} after {prev})", k.t)));
+            }
+            if k.t < 0.0 {
+                return Err(ctx.err(kk, format!("keyframe time {} is negative", k.t)));
+            }
+            let kp = pose_of(
+                k.position.or(o.position),
+                k.rpy.or(if k.plane_angles.is_none() { o.rpy } else { None }),
+                k.plane_angles
+                    .or(if k.rpy.is_none() { o.plane_angles } else { None }),
+            );
+            keys.push((k.t, kp));
+        }
+        obstacles.push(ScriptedObstacle { obstacle, keys });
+    }
+
+    // [task]
+    let k0 = robot
+        .forward(&q0)
+        .map_err(|e| ctx.err("robot.initial", e.to_string()))?;
+    let start = robot.tip_pose(&k0);
+    let t = &raw.task;
+    let target =
+        |key: &str, by: Option<[f64; 3]>, to: Option<[f64; 3]>, rotate: Option<[f64; 3]>, from: &Pose| {
+            let p = match (by, to) {
+                (Some(b), None) => from.translation.vector + Vector3::from(b),
+                (None, Some(a)) => Vector3::from(a),
+                (None, None) if rotate.is_some() => from.translation.vector,
+                _ => {
+                    return Err(ctx.err(
+                        format!("{key}.by"),
+                        "give exactly one of `by` (relative) or `to` (absolute)",
+                    ));
+                }
+            };
+            let r = Rotation3::from_scaled_axis(Vector3::from(rotate.unwrap_or([0.0; 3]))) * from.rotation;
+            Ok(Pose::from_parts(Translation3::from(p), r))
+        };
+    let trajectory = match t.kind {
+        TaskKind::Hold => Trajectory::Hold(start),
+        TaskKind::Line => {
+            let duration = ctx.positive("task.duration", t.duration.unwrap_or(0.0))?;
+            Trajectory::Line(Line {
+                start,
+                end: target("task", t.by, t.to, t.rotate, &start)?,
+                duration,
+                scaling: t.scaling,
+            })
+        }
+        TaskKind::Circle => {
+            let duration = ctx.positive("task.duration", t.duration.unwrap_or(0.0))?;
+            let centre = t
+                .centre
+                .ok_or_else(|| ctx.err("task.centre", "a circle needs its centre"))?;
+            let axis = Vector3::from(t.axis.unwrap_or([0.0, 0.0, 1.0]));
+            let axis =
+                Unit::try_new(axis, 1e-9).ok_or_else(|| ctx.err("task.axis", "the axis has zero length"))?;
+            if (Vector3::from(centre) - start.translation.vector)
+                .cross(&axis)
+                .norm()
+                < 1e-9
+            {
+                return Err(ctx.err(
+                    "task.centre",
+                    "the start point lies on the axis: the circle has zero radius",
+                ));
+            }
+            Trajectory::Circle(Circle {
+                start,
+                centre: Vector3::from(centre),
+                axis,
+                turns: t.turns.unwrap_or(1.0),
+                duration,
+                scaling: t.scaling,
+            })
+        }
+        TaskKind::Waypoints => {
+            if t.waypoints.is_empty() {
+                return Err(ctx.err("task.waypoints", "at least one waypoint is needed"));
+            }
+            let mut lines = Vec::new();
+            let mut from = start;
+            for (i, w) in t.waypoints.iter().enumerate() {
+                let key = format!("task.waypoints[{i}]");
+                let duration = ctx.positive(&format!("{key}.duration"), w.duration.unwrap_or(0.0))?;
+                let end = target(&key, w.by, w.to, w.rotate, &from)?;
+                lines.push(Line {
+                    start: from,
+                    end,
+                    duration,
+                    scaling: t.scaling,
+                });
+                from = end;
+            }
+            Trajectory::Waypoints(lines)
+        }
+    };
+    let gain = if t.gain >= 0.0 {
+        t.gain
+    } else {
+        return Err(ctx.err("task.gain", format!("must not be negative, got {}", t.gain)));
+    };
+    let mask = match t.mask {
+        MaskName::Pose => TaskMask::POSE,
+        MaskName::Position => TaskMask::POSITION,
+    };
+    if mask.count() > robot.dof() {
+        return Err(ctx.err(
+            "task.mask",
+            format!(
+                "the task needs {} joints but the robot has {}",
+                mask.count(),
+                robot.dof()
+            ),
+        ));
+    }
+
+    // [avoidance]
+    let a = &raw.avoidance;
+    if a.safety_distance < 0.0 {
+        return Err(ctx.err(
+            "avoidance.safety_distance",
+            format!("must not be negative, got {}", a.safety_distance),
+        ));
+    }
+    if a.influence_distance <= a.safety_distance {
+        return Err(ctx.err(
+            "avoidance.influence_distance",
+            format!(
+                "must be greater than safety_distance ({} ≤ {})",
+                a.influence_distance, a.safety_distance
+            ),
+        ));
+    }
+    ctx.positive("avoidance.approach_speed", a.approach_speed)?;
+    ctx.positive("avoidance.report_distance", a.report_distance)?;
+    if a.report_distance < a.influence_distance {
+        return Err(ctx.err("avoidance.report_distance", "must be at least influence_distance"));
+    }
+    let attach = match &a.attach {
+        None => Attachment::Witness,
+        Some(RawAttach::Named(n)) if n == "witness" => Attachment::Witness,
+        Some(RawAttach::Named(n)) => {
+            return Err(ctx.err(
+                "avoidance.attach",
+                format!("`{n}` is not `witness` or {{ link, point }}"),
+            ));
+        }
+        Some(RawAttach::Fixed { link, point }) => {
+            let id = robot
+                .link_id(link)
+                .map_err(|e| ctx.err("avoidance.attach.link", e.to_string()))?;
+            if robot.link(id).body == 0 {
+                return Err(ctx.err("avoidance.attach.link", format!("no joint moves link `{link}`")));
+            }
+            Attachment::Fixed {
+                link: id,
+                point: Vector3::from(*point),
+            }
+        }
+    };
+    let avoidance = Avoidance {
+        law: a.law,
+        safety_distance: a.safety_distance,
+        influence_distance: a.influence_distance,
+        approach_speed: a.approach_speed,
+        track_gain: a.track_gain,
+        track_distance: a.track_distance,
+        attach,
+        max_chains: a.max_chains,
+        chains_per_obstacle: a.chains_per_obstacle,
+    };
+    if a.chains_per_obstacle == 0 {
+        return Err(ctx.err("avoidance.chains_per_obstacle", "must be at least 1"));
+    }
+
+    // [solver]
+    let s = &raw.solver;
+    ctx.positive("solver.sigma_threshold", s.sigma_threshold)?;
+    if s.max_damping < 0.0 {
+        return Err(ctx.err(
+            "solver.max_damping",
+            format!("must not be negative, got {}", s.max_damping),
+        ));
+    }
+    let policy = match s.policy {
+        PolicyName::Damp => Policy::Damp {
+            threshold: s.sigma_threshold,
+            max_damping: s.max_damping,
+        },
+        PolicyName::Stop => Policy::Stop {
+            threshold: s.sigma_threshold,
+        },
+    };
+
+    // [sim]
+    let dt = ctx.positive("sim.dt", raw.sim.dt)?;
+    let duration = ctx.positive("sim.duration", raw.sim.duration)?;
+    if dt > duration {
+        return Err(ctx.err(
+            "sim.dt",
+            format!("the step {dt} s is longer than the duration {duration} s"),
+        ));
+    }
+    ctx.positive("sim.position_tolerance", raw.sim.position_tolerance)?;
+    ctx.positive("sim.orientation_tolerance", raw.sim.orientation_tolerance)?;
+
+    // [expect]
+    if let Some(st) = &raw.expect.status
+        && !["completed", "singular_stop", "target_unreachable"].contains(&st.as_str())
+    {
+        return Err(ctx.err(
+            "expect.status",
+            format!("`{st}` is not one of completed, singular_stop, target_unreachable"),
+        ));
+    }
+
+    Ok(Scene {
+        name: raw.name.clone().unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        }),
+        description: raw.description.clone().unwrap_or_default(),
+        path: path.to_path_buf(),
+        robot,
+        geometry,
+        q0,
+        obstacles,
+        trajectory,
+        mask,
+        gain,
+        avoidance,
+        report_distance: a.report_distance,
+        solver: SolverSettings {
+            method: s.method,
+            policy,
+            integrator: s.integrator,
+            gradient_gain: s.gradient_gain,
+        },
+        dt,
+        duration,
+        position_tolerance: raw.sim.position_tolerance,
+        orientation_tolerance: raw.sim.orientation_tolerance,
+        expect: raw.expect,
+    })
+}

@@ -1,0 +1,290 @@
+//! The scene suite: every scene in `scenes/` meets its `[expect]`, the seed's contrast
+//! between the pseudo-inverse and the annihilator, the damper guarantee, and bad scenes.
+
+mod common;
+
+use std::process::Command;
+
+use assur::avoidance::Law;
+use assur::scene::{self, Method, SceneError};
+use assur::sim::{self, RunStatus};
+use common::crate_path;
+
+fn suite() -> Vec<std::path::PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir(crate_path("scenes"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn every_suite_scene_meets_its_expectations() {
+    let files = suite();
+    assert!(files.len() >= 8, "the suite has {} scenes", files.len());
+    let mut failures = Vec::new();
+    for f in &files {
+        let s = scene::load(f).unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            s.expect != Default::default(),
+            "{}: every suite scene states expectations",
+            f.display()
+        );
+        let summary = sim::run(&s, None).unwrap();
+        for e in summary.expect.iter().filter(|e| !e.pass) {
+            failures.push(format!(
+                "{}: {} expected {}, got {}",
+                s.name, e.key, e.expected, e.actual
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn p6r_plane_pseudoinverse_crosses_the_plane_and_the_annihilator_does_not() {
+    let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    assert_eq!(s.solver.method, Method::Annihilator);
+    let ann = sim::run(&s, None).unwrap();
+    s.solver.method = Method::Pseudoinverse;
+    let pinv = sim::run(&s, None).unwrap();
+    let crossing = pinv.min_clearance.unwrap();
+    assert!(
+        crossing < 0.0,
+        "pseudoinverse: the elbow must cross the plane, clearance {crossing}"
+    );
+    let kept = ann.min_clearance.unwrap();
+    assert!(
+        kept >= s.avoidance.safety_distance,
+        "annihilator clearance {kept}"
+    );
+    assert!(
+        ann.max_position_error <= 1e-4,
+        "tracking {:e}",
+        ann.max_position_error
+    );
+    assert_eq!(ann.status, RunStatus::Completed);
+    // The same task is tracked by both: the difference is what the redundancy does.
+    assert!(pinv.max_position_error <= 1e-4);
+    assert!(ann.steps_with_avoidance > 0 && pinv.steps_with_avoidance == 0);
+}
+
+#[test]
+fn damper_keeps_every_suite_scene_above_the_safety_distance() {
+    let mut checked = 0;
+    for f in suite() {
+        let s = scene::load(&f).unwrap();
+        if s.avoidance.law != Law::Damper || s.solver.method != Method::Annihilator || s.obstacles.is_empty()
+        {
+            continue;
+        }
+        let summary = sim::run(&s, None).unwrap();
+        let c = summary.min_clearance.unwrap_or(f64::INFINITY);
+        assert!(
+            c >= s.avoidance.safety_distance,
+            "{}: clearance {c} < {}",
+            s.name,
+            s.avoidance.safety_distance
+        );
+        checked += 1;
+    }
+    assert!(checked >= 5, "only {checked} damper scenes");
+}
+
+#[test]
+fn iiwa_position_only_task_carries_two_chains_at_once() {
+    let s = scene::load(crate_path("scenes/iiwa_position_two_chains.toml")).unwrap();
+    let summary = sim::run(&s, None).unwrap();
+    assert_eq!(summary.max_active_chains, 2);
+}
+
+const GOOD: &str = r#"
+[robot]
+urdf = "URDF_DIR/urdf/p6r.urdf"
+initial = { j2 = 0.3, j3 = 1.2, j4 = -1.6, j6 = 0.9 }
+
+[[obstacles]]
+name = "plane"
+shape = { type = "plane" }
+plane_angles = [1.5707963267948966, 0.15]
+position = [0.746, 0.60, 0.231]
+
+[task]
+type = "line"
+by = [-0.15, 0.14, -0.05]
+duration = 1.0
+
+[avoidance]
+safety_distance = 0.05
+influence_distance = 0.15
+
+[sim]
+dt = 0.01
+duration = 1.0
+"#;
+
+/// Writes `text` as a scene in a temporary folder, with the crate's URDF path filled in.
+fn write_scene(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("assur-scenes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text.replace("URDF_DIR", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    p
+}
+
+fn bad(name: &str, from: &str, to: &str) -> (std::path::PathBuf, SceneError) {
+    let text = GOOD.replacen(from, to, 1);
+    assert_ne!(text, GOOD, "{name}: the edit must apply");
+    let p = write_scene(name, &text);
+    let e = scene::load(&p).unwrap_err();
+    (p, e)
+}
+
+fn cli_error(path: &std::path::Path) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
+        .arg("run")
+        .arg(path)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    err
+}
+
+#[test]
+fn the_good_scene_loads_and_runs() {
+    let p = write_scene("good", GOOD);
+    let s = scene::load(&p).unwrap();
+    assert_eq!(s.q0[2], 1.2);
+    assert!(sim::run(&s, None).is_ok());
+}
+
+#[test]
+fn bad_scenes_name_the_file_the_key_and_the_reason() {
+    let cases: Vec<(&str, &str, &str, Vec<&str>)> = vec![
+        (
+            "unknown_key",
+            "[sim]\ndt",
+            "[sim]\nspeed = 2\ndt",
+            vec!["unknown field `speed`"],
+        ),
+        (
+            "missing_urdf",
+            "urdf/p6r.urdf",
+            "urdf/nope.urdf",
+            vec!["robot.urdf", "cannot read URDF"],
+        ),
+        (
+            "unknown_joint",
+            "j2 = 0.3",
+            "elbow = 0.3",
+            vec!["robot.initial.elbow", "no moving joint `elbow`"],
+        ),
+        (
+            "negative_dt",
+            "dt = 0.01",
+            "dt = -0.01",
+            vec!["sim.dt", "must be positive"],
+        ),
+        (
+            "influence_le_safety",
+            "influence_distance = 0.15",
+            "influence_distance = 0.05",
+            vec!["avoidance.influence_distance", "greater than safety_distance"],
+        ),
+        (
+            "nan",
+            "by = [-0.15, 0.14, -0.05]",
+            "by = [-0.15, nan, -0.05]",
+            vec!["task.by[1]", "not a finite number"],
+        ),
+        (
+            "unknown_link",
+            "influence_distance = 0.15",
+            "influence_distance = 0.15\nattach = { link = \"elbow\", point = [0, 0, 0] }",
+            vec!["avoidance.attach.link", "no link named `elbow`"],
+        ),
+        (
+            "inf",
+            "duration = 1.0\n",
+            "duration = inf\n",
+            vec!["not a finite number"],
+        ),
+    ];
+    for (name, from, to, needles) in cases {
+        let (path, e) = bad(name, from, to);
+        let msg = e.to_string();
+        assert!(
+            msg.contains(&path.display().to_string()),
+            "{name}: {msg} lacks the file"
+        );
+        for n in &needles {
+            assert!(msg.contains(n), "{name}: `{msg}` lacks `{n}`");
+        }
+        let cli = cli_error(&path);
+        for n in &needles {
+            assert!(cli.contains(n), "{name} (CLI): `{cli}` lacks `{n}`");
+        }
+    }
+}
+
+#[test]
+fn check_prints_a_table_and_fails_on_a_failed_expectation() {
+    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
+        .arg("check")
+        .arg(crate_path("scenes"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(out.status.code(), Some(0), "{text}");
+    assert!(text.contains("p6r_plane") && text.contains("all expectations hold"));
+    // The same scene with an impossible expectation fails with exit code 1.
+    let strict = GOOD.to_string() + "\n[expect]\nmin_clearance = 0.5\n";
+    let p = write_scene("strict", &strict);
+    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
+        .arg("check")
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8(out.stdout).unwrap().contains("FAIL"));
+}
+
+#[test]
+fn run_json_holds_the_summary_fields() {
+    let p = write_scene("json", GOOD);
+    let j = p.with_extension("json");
+    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
+        .args([
+            "run",
+            p.to_str().unwrap(),
+            "--quiet",
+            "--json",
+            j.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stdout.is_empty(), "--quiet prints nothing");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    for k in [
+        "min_clearance",
+        "max_position_error",
+        "max_orientation_error",
+        "min_abs_det",
+        "status",
+        "steps",
+        "expect",
+    ] {
+        assert!(v.get(k).is_some(), "missing {k}");
+    }
+    assert_eq!(v["steps"], 100);
+}
