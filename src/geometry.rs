@@ -393,6 +393,19 @@ pub struct Proximity {
     pub normal: Vector3<f64>,
 }
 
+/// The nearest points of one collider and one obstacle (base frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Signed distance (negative in penetration).
+    pub distance: f64,
+    /// Witness point on the link.
+    pub on_link: Vector3<f64>,
+    /// Witness point on the obstacle.
+    pub on_obstacle: Vector3<f64>,
+    /// Unit normal from the obstacle to the link.
+    pub normal: Vector3<f64>,
+}
+
 /// Signed distance between one collider at `link_pose` (the link's pose) and `obstacle`,
 /// or `None` when they are farther apart than `cutoff`.
 pub fn collider_distance(
@@ -400,7 +413,7 @@ pub fn collider_distance(
     link_pose: &Pose,
     obstacle: &Obstacle,
     cutoff: f64,
-) -> Result<Option<(f64, Vector3<f64>, Vector3<f64>, Vector3<f64>)>, query::Unsupported> {
+) -> Result<Option<Hit>, query::Unsupported> {
     let p_link = to_parry(&(link_pose * collider.local));
     let p_obs = to_parry(&obstacle.shape_pose());
     // Broadphase: bounding boxes farther apart than the cutoff cost no narrow phase.
@@ -419,13 +432,11 @@ pub fn collider_distance(
         collider.shape.as_ref(),
         cutoff,
     )?;
-    Ok(c.map(|c| {
-        (
-            c.dist,
-            from_parry(c.point2),
-            from_parry(c.point1),
-            from_parry(c.normal1),
-        )
+    Ok(c.map(|c| Hit {
+        distance: c.dist,
+        on_link: from_parry(c.point2),
+        on_obstacle: from_parry(c.point1),
+        normal: from_parry(c.normal1),
     }))
 }
 
@@ -448,19 +459,19 @@ pub fn proximities(
                     link: robot.link(c.link).name.clone(),
                     obstacle: obstacle.name.clone(),
                 })?;
-            let Some((distance, point_on_link, point_on_obstacle, normal)) = hit else {
+            let Some(h) = hit else {
                 continue;
             };
             let p = Proximity {
                 link: c.link,
                 obstacle: oi,
-                distance,
-                point_on_link,
-                point_on_obstacle,
-                normal,
+                distance: h.distance,
+                point_on_link: h.on_link,
+                point_on_obstacle: h.on_obstacle,
+                normal: h.normal,
             };
             match out.iter_mut().find(|q| q.link == c.link && q.obstacle == oi) {
-                Some(q) if q.distance > distance => *q = p,
+                Some(q) if q.distance > h.distance => *q = p,
                 Some(_) => {}
                 None => out.push(p),
             }

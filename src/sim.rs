@@ -724,7 +724,7 @@ pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
     if let Some(b) = e.no_singularity {
         let seen =
             s.time_in_status.damped + s.time_in_status.singular > 0.0 || s.status == RunStatus::SingularStop;
-        push("no_singularity", b.to_string(), (!seen).to_string(), b == !seen);
+        push("no_singularity", b.to_string(), (!seen).to_string(), b != seen);
     }
     if let Some(b) = e.completes {
         let done = s.status == RunStatus::Completed;
