@@ -88,6 +88,8 @@ enum Command {
         /// Override the scene's `[solver] method`.
         #[arg(long, value_enum)]
         method: Option<MethodArg>,
+        #[command(flatten)]
+        log: LogArgs,
     },
     /// Run every scene (files, or folders of *.toml) and print a table of expectations; exit
     /// code 1 if any expectation fails, 2 if a scene cannot be loaded.
@@ -115,6 +117,29 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Where the Rerun recording of a run goes.
+#[derive(clap::Args, Default)]
+struct LogArgs {
+    /// Save the recording to this .rrd file.
+    #[arg(long)]
+    rrd: Option<PathBuf>,
+    /// Open the stock Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long)]
+    spawn: bool,
+    /// Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long)]
+    connect: Option<String>,
+    /// Log every N-th step only (steps with events and the last step are always logged).
+    #[arg(long, default_value_t = 1)]
+    log_every: usize,
+}
+
+impl LogArgs {
+    fn wanted(&self) -> bool {
+        self.rrd.is_some() || self.spawn || self.connect.is_some()
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -417,15 +442,68 @@ fn print_summary(s: &Summary) {
     }
 }
 
+/// Fans one step out to the progress bar and the logger.
+struct Observers<'a>(Vec<&'a mut dyn sim::Observer>);
+
+impl sim::Observer for Observers<'_> {
+    fn start(&mut self, scene: &Scene) {
+        self.0.iter_mut().for_each(|o| o.start(scene));
+    }
+    fn step(
+        &mut self,
+        scene: &Scene,
+        k: &assur::robot::Kinematics,
+        o: &[assur::geometry::Obstacle],
+        r: &sim::StepRecord,
+    ) {
+        self.0.iter_mut().for_each(|x| x.step(scene, k, o, r));
+    }
+}
+
+#[cfg(feature = "rerun")]
+fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::log::RerunLogger>> {
+    if !args.wanted() {
+        return Ok(None);
+    }
+    let app = format!("assur/{}", scene.name);
+    let builder = || rerun::RecordingStreamBuilder::new(rerun::ApplicationId::new_or_unknown(app.clone()));
+    let rec = if args.spawn {
+        builder().spawn().map_err(|e| {
+            anyhow::anyhow!(
+                "cannot spawn the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` so that `rerun` is on PATH"
+            )
+        })?
+    } else if let Some(url) = &args.connect {
+        builder()
+            .connect_grpc_opts(url.clone())
+            .with_context(|| format!("cannot connect to the Rerun viewer at {url}"))?
+    } else {
+        let path = args.rrd.as_ref().map(PathBuf::as_path).unwrap_or(std::path::Path::new("run.rrd"));
+        return Ok(Some(assur::log::RerunLogger::new(
+            builder().save(path).with_context(|| format!("cannot write {}", path.display()))?,
+            args.log_every,
+        )));
+    };
+    if let Some(path) = &args.rrd {
+        // Viewer and file at once: the file is a second sink of the same stream.
+        rec.save(path).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(Some(assur::log::RerunLogger::new(rec, args.log_every)))
+}
+
 fn run_scene(
     path: &std::path::Path,
     json: Option<&std::path::Path>,
     quiet: bool,
     method: Option<MethodArg>,
+    log: &LogArgs,
 ) -> Result<()> {
     let mut scene = scene::load(path)?;
     if let Some(m) = method {
         scene.solver.method = m.into();
+    }
+    if log.log_every == 0 {
+        bail!("--log-every must be at least 1");
     }
     let steps = (scene.duration / scene.dt).round() as usize;
     let show = !quiet && steps >= 2000 && std::io::IsTerminal::is_terminal(&std::io::stderr());
@@ -433,13 +511,32 @@ fn run_scene(
         total: steps,
         last: usize::MAX,
     };
-    let summary = if show {
-        let s = sim::run(&scene, Some(&mut progress));
+    #[cfg(feature = "rerun")]
+    let mut logger = open_logger(log, &scene)?;
+    #[cfg(not(feature = "rerun"))]
+    if log.wanted() {
+        bail!("this assur was built without the `rerun` feature: --rrd, --spawn and --connect are unavailable");
+    }
+    let mut observers = Observers(Vec::new());
+    if show {
+        observers.0.push(&mut progress);
+    }
+    #[cfg(feature = "rerun")]
+    if let Some(l) = logger.as_mut() {
+        observers.0.push(l);
+    }
+    let summary = sim::run(&scene, Some(&mut observers))?;
+    drop(observers);
+    if show {
         eprintln!();
-        s
-    } else {
-        sim::run(&scene, None)
-    }?;
+    }
+    #[cfg(feature = "rerun")]
+    if let Some(l) = logger {
+        let n = l.finish()?;
+        if !quiet {
+            eprintln!("logged {n} steps to Rerun");
+        }
+    }
     if !quiet {
         print_summary(&summary);
     }
@@ -555,7 +652,8 @@ fn run(cli: Cli) -> Result<i32> {
             json,
             quiet,
             method,
-        } => run_scene(&scene, json.as_deref(), quiet, method).map(|_| 0),
+            log,
+        } => run_scene(&scene, json.as_deref(), quiet, method, &log).map(|_| 0),
         Command::Check { paths } => check(&paths),
     }
 }

@@ -82,8 +82,11 @@ pub enum MeshMode {
     TriMesh,
 }
 
+/// A triangle mesh: vertices (scaled, in the file's frame) and triangles.
+pub type TriangleMesh = (Vec<[f64; 3]>, Vec<[u32; 3]>);
+
 /// Loads an STL or OBJ file as vertices and triangles, scaled.
-pub fn load_mesh(path: &Path, scale: &Vector3<f64>) -> Result<(Vec<PVec>, Vec<[u32; 3]>), GeometryError> {
+pub fn load_mesh(path: &Path, scale: &Vector3<f64>) -> Result<TriangleMesh, GeometryError> {
     let bad = |reason: String| GeometryError::BadMesh {
         path: path.to_path_buf(),
         reason,
@@ -143,15 +146,19 @@ pub fn load_mesh(path: &Path, scale: &Vector3<f64>) -> Result<(Vec<PVec>, Vec<[u
     if raw.is_empty() || idx.is_empty() {
         return Err(bad("the mesh has no triangles".into()));
     }
+    if let Some(bad_index) = idx.iter().flatten().find(|&&i| i as usize >= raw.len()) {
+        return Err(bad(format!("triangle index {bad_index} is out of range")));
+    }
     let verts = raw
         .iter()
-        .map(|v| PVec::new(v[0] * scale.x, v[1] * scale.y, v[2] * scale.z))
+        .map(|v| [v[0] * scale.x, v[1] * scale.y, v[2] * scale.z])
         .collect();
     Ok((verts, idx))
 }
 
 fn mesh_shape(path: &Path, scale: &Vector3<f64>, mode: MeshMode) -> Result<SharedShape, GeometryError> {
-    let (verts, idx) = load_mesh(path, scale)?;
+    let (raw, idx) = load_mesh(path, scale)?;
+    let verts: Vec<PVec> = raw.iter().map(|v| PVec::new(v[0], v[1], v[2])).collect();
     let bad = |reason: &str| GeometryError::BadMesh {
         path: path.to_path_buf(),
         reason: reason.to_string(),

@@ -20,6 +20,8 @@ pub mod avoidance;
 pub mod geometry;
 pub mod graph;
 pub mod integrate;
+#[cfg(feature = "rerun")]
+pub mod log;
 pub mod mechanism;
 pub mod p6r;
 pub mod partition;

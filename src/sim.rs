@@ -111,17 +111,6 @@ pub enum Event {
     Stopped,
 }
 
-/// Clearance of one pair at one step.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Clearance {
-    /// The link.
-    pub link: LinkId,
-    /// Obstacle index.
-    pub obstacle: usize,
-    /// Signed distance (m).
-    pub distance: f64,
-}
-
 /// An active collision chain at one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ActivePair {
@@ -144,8 +133,8 @@ pub struct StepRecord {
     pub q: Vec<f64>,
     /// Joint rates used for the step (first stage).
     pub qdot: Vec<f64>,
-    /// Clearances of the measured pairs (within the report distance).
-    pub clearances: Vec<Clearance>,
+    /// The measured pairs (within the report distance) with their witness points.
+    pub clearances: Vec<Proximity>,
     /// Active collision chains.
     pub active: Vec<ActivePair>,
     /// Singularity monitor of the solved system.
@@ -563,14 +552,7 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
                 z_rate: first.z_rates.get(ci).copied().unwrap_or(0.0),
             })
             .collect();
-        let clearances: Vec<Clearance> = proximities
-            .iter()
-            .map(|p| Clearance {
-                link: p.link,
-                obstacle: p.obstacle,
-                distance: p.distance,
-            })
-            .collect();
+        let clearances = proximities.clone();
         for c in clearances.iter().filter(|c| robot.link(c.link).body > 0) {
             let by = summary
                 .min_clearance_by_obstacle

@@ -1,0 +1,391 @@
+//! The visual log of a run in Rerun (feature `rerun`): a [`sim::Observer`] that writes every
+//! (or every N-th) step to a [`rerun::RecordingStream`].
+//!
+//! Layout, on the timelines `step` (sequence) and `sim_time` (duration), right-handed z-up:
+//!
+//! | entity | what |
+//! |---|---|
+//! | `world/robot/<link>` | the link's pose, one `Transform3D` per logged step |
+//! | `world/robot/<link>/collision/<i>` | static collision shape (and its origin in the link) |
+//! | `world/robot/<link>/visual/<i>` | static visual mesh, where the URDF has one |
+//! | `world/robot/<tip>` | also the tip's frame axes |
+//! | `world/obstacles/<name>` | pose (per step when scripted), static `shape`, plane `normal` arrow |
+//! | `world/avoidance/witness` | witness segment of every pair within the influence distance, green (safe) → red (violated) |
+//! | `world/avoidance/attachment`, `world/avoidance/z_c` | attachment points and z_c directions of the active chains |
+//! | `world/task/path`, `world/task/target` | the target path (static) and the target pose axes |
+//! | `metrics/clearance/<link>/<obstacle>` | signed distance of every (moving link, obstacle) pair |
+//! | `metrics/z_c_rate`, `metrics/active_chains` | ż_c of the nearest active chain (0 when none), chain count |
+//! | `metrics/det`, `metrics/sigma_min` | det(K N_sa) and σ_min of the solved system |
+//! | `metrics/error/position`, `metrics/error/orientation` | tracking errors |
+//! | `joints/q/<joint>`, `joints/qdot/<joint>` | joint positions and rates |
+//! | `events` | `TextLog`: pair activated/released, limit reached, singularity entered/left, stop |
+
+use rerun::RecordingStream;
+use thiserror::Error;
+
+use crate::geometry::{self, Obstacle, ObstacleShape, Proximity};
+use crate::robot::{Geometry, Kinematics, LinkId, Shape};
+use crate::scene::Scene;
+use crate::screw::Pose;
+use crate::sim::{Event, Observer, StepRecord};
+
+/// Logging failures.
+#[derive(Debug, Error)]
+pub enum LogError {
+    /// The recording stream refused data or could not be opened.
+    #[error("rerun: {0}")]
+    Stream(String),
+}
+
+impl From<rerun::RecordingStreamError> for LogError {
+    fn from(e: rerun::RecordingStreamError) -> Self {
+        LogError::Stream(e.to_string())
+    }
+}
+
+/// An entity-path-safe version of a URDF or scene name.
+pub fn entity_name(name: &str) -> String {
+    name.chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '-' { c } else { '_' })
+        .collect()
+}
+
+fn transform(p: &Pose) -> rerun::Transform3D {
+    let q = nalgebra::UnitQuaternion::from_rotation_matrix(&p.rotation);
+    let t = p.translation.vector;
+    rerun::Transform3D::from_translation_rotation(
+        [t.x as f32, t.y as f32, t.z as f32],
+        rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+    )
+}
+
+fn v3(v: &nalgebra::Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+const PALETTE: [[u8; 4]; 6] = [
+    [230, 140, 30, 255],
+    [70, 130, 200, 255],
+    [120, 180, 90, 255],
+    [200, 90, 120, 255],
+    [150, 120, 200, 255],
+    [110, 110, 120, 255],
+];
+
+/// Red below the safety distance, then from orange (at the safety distance) to green (at the
+/// influence distance and beyond).
+fn clearance_color(d: f64, safety: f64, influence: f64) -> rerun::Color {
+    if d < safety {
+        return rerun::Color::from_rgb(255, 0, 0);
+    }
+    let s = ((d - safety) / (influence - safety)).clamp(0.0, 1.0);
+    rerun::Color::from_rgb((255.0 * (1.0 - s)) as u8, (80.0 + 175.0 * s) as u8, 40)
+}
+
+/// Writes a run to a recording stream.
+pub struct RerunLogger {
+    rec: RecordingStream,
+    every: usize,
+    last_step: usize,
+    links: Vec<String>,
+    joints: Vec<String>,
+    obstacles: Vec<String>,
+    all_pairs: Vec<Proximity>,
+    error: Option<LogError>,
+    logged_steps: usize,
+}
+
+impl RerunLogger {
+    /// Logs into `rec`, every `every`-th step (at least 1), plus steps with events and the
+    /// last one.
+    pub fn new(rec: RecordingStream, every: usize) -> Self {
+        RerunLogger {
+            rec,
+            every: every.max(1),
+            last_step: usize::MAX,
+            links: Vec::new(),
+            joints: Vec::new(),
+            obstacles: Vec::new(),
+            all_pairs: Vec::new(),
+            error: None,
+            logged_steps: 0,
+        }
+    }
+
+    /// How many steps were logged.
+    pub fn logged_steps(&self) -> usize {
+        self.logged_steps
+    }
+
+    /// Flushes the stream and reports the first logging error, if any.
+    pub fn finish(self) -> Result<usize, LogError> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        self.rec.flush_blocking().map_err(|e| LogError::Stream(e.to_string()))?;
+        Ok(self.logged_steps)
+    }
+
+    fn keep(&mut self, r: Result<(), LogError>) {
+        if let Err(e) = r
+            && self.error.is_none()
+        {
+            self.error = Some(e);
+        }
+    }
+
+    fn log_shape(&self, path: &str, shape: &Shape, color: [u8; 4]) -> Result<(), LogError> {
+        self.rec.log_static(path.to_string(), &transform(&shape.origin))?;
+        let c = rerun::Color::from_unmultiplied_rgba(color[0], color[1], color[2], color[3]);
+        match &shape.geometry {
+            Geometry::Box { size } => self.rec.log_static(
+                path.to_string(),
+                &rerun::Boxes3D::from_half_sizes([[size.x as f32 / 2.0, size.y as f32 / 2.0, size.z as f32 / 2.0]])
+                    .with_colors([c])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
+            Geometry::Cylinder { radius, length } => self.rec.log_static(
+                path.to_string(),
+                &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32]).with_colors([c]),
+            )?,
+            Geometry::Capsule { radius, length } => self.rec.log_static(
+                path.to_string(),
+                &rerun::Capsules3D::from_lengths_and_radii([*length as f32], [*radius as f32])
+                    .with_translations([[0.0, 0.0, -(*length as f32) / 2.0]])
+                    .with_colors([c]),
+            )?,
+            Geometry::Sphere { radius } => self.rec.log_static(
+                path.to_string(),
+                &rerun::Ellipsoids3D::from_radii([*radius as f32])
+                    .with_colors([c])
+                    .with_fill_mode(rerun::FillMode::Solid),
+            )?,
+            Geometry::Mesh { path: file, scale, .. } => {
+                if let Some(file) = file
+                    && let Ok((v, t)) = geometry::load_mesh(file, scale)
+                {
+                    self.log_mesh(path, &v, &t, color)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn log_mesh(&self, path: &str, v: &[[f64; 3]], t: &[[u32; 3]], color: [u8; 4]) -> Result<(), LogError> {
+        let pos: Vec<[f32; 3]> = v.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+        self.rec.log_static(
+            path.to_string(),
+            &rerun::Mesh3D::new(pos)
+                .with_triangle_indices(t.iter().map(|x| rerun::TriangleIndices::from(*x)))
+                .with_albedo_factor(rerun::Rgba32::from_unmultiplied_rgba(color[0], color[1], color[2], color[3])),
+        )?;
+        Ok(())
+    }
+
+    fn log_static_scene(&mut self, scene: &Scene) -> Result<(), LogError> {
+        let robot = &scene.robot;
+        self.rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        self.links = robot.links.iter().map(|l| format!("world/robot/{}", entity_name(&l.name))).collect();
+        self.joints = robot.joints.iter().map(|j| entity_name(&j.name)).collect();
+        self.obstacles = scene.obstacles.iter().map(|o| entity_name(&o.obstacle.name)).collect();
+        for (i, l) in robot.links.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            for (ci, c) in l.collisions.iter().enumerate() {
+                self.log_shape(&format!("{}/collision/{ci}", self.links[i]), c, color)?;
+            }
+            for (vi, v) in l.visuals.iter().enumerate() {
+                if matches!(v.geometry, Geometry::Mesh { .. }) {
+                    self.log_shape(&format!("{}/visual/{vi}", self.links[i]), v, color)?;
+                }
+            }
+        }
+        self.rec
+            .log_static(self.links[robot.tip.0].clone(), &rerun::TransformAxes3D::new(0.1))?;
+        for (oi, o) in scene.obstacles.iter().enumerate() {
+            let base = format!("world/obstacles/{}", self.obstacles[oi]);
+            if o.keys.is_empty() {
+                self.rec.log_static(base.clone(), &transform(&o.obstacle.pose))?;
+            }
+            let shape_path = format!("{base}/shape");
+            let grey = rerun::Color::from_unmultiplied_rgba(150, 150, 160, 140);
+            match &o.obstacle.kind {
+                ObstacleShape::Plane => {
+                    self.rec.log_static(
+                        shape_path,
+                        &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, -0.005]], [[1.0, 1.0, 0.005]])
+                            .with_colors([grey])
+                            .with_fill_mode(rerun::FillMode::Solid),
+                    )?;
+                    self.rec.log_static(
+                        format!("{base}/normal"),
+                        &rerun::Arrows3D::from_vectors([[0.0, 0.0, 0.2]])
+                            .with_colors([rerun::Color::from_rgb(80, 160, 255)]),
+                    )?;
+                }
+                ObstacleShape::Box { size } => self.rec.log_static(
+                    shape_path,
+                    &rerun::Boxes3D::from_half_sizes([[size[0] as f32 / 2.0, size[1] as f32 / 2.0, size[2] as f32 / 2.0]])
+                        .with_colors([grey])
+                        .with_fill_mode(rerun::FillMode::Solid),
+                )?,
+                ObstacleShape::Sphere { radius } => self.rec.log_static(
+                    shape_path,
+                    &rerun::Ellipsoids3D::from_radii([*radius as f32])
+                        .with_colors([grey])
+                        .with_fill_mode(rerun::FillMode::Solid),
+                )?,
+                ObstacleShape::Cylinder { radius, length } => self.rec.log_static(
+                    shape_path,
+                    &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32]).with_colors([grey]),
+                )?,
+                ObstacleShape::Capsule { radius, length } => self.rec.log_static(
+                    shape_path,
+                    &rerun::Capsules3D::from_lengths_and_radii([*length as f32], [*radius as f32])
+                        .with_translations([[0.0, 0.0, -(*length as f32) / 2.0]])
+                        .with_colors([grey]),
+                )?,
+                ObstacleShape::Mesh { path, scale, .. } => {
+                    if let Ok((v, t)) = geometry::load_mesh(path, &nalgebra::Vector3::from(*scale)) {
+                        self.log_mesh(&shape_path, &v, &t, [150, 150, 160, 140])?;
+                    }
+                }
+            }
+        }
+        // The target path, sampled.
+        let duration = scene.trajectory.duration().max(scene.dt);
+        let n = 200;
+        let path: Vec<[f32; 3]> = (0..=n)
+            .map(|i| v3(&scene.trajectory.sample(duration * i as f64 / n as f64).pose.translation.vector))
+            .collect();
+        self.rec.log_static(
+            "world/task/path",
+            &rerun::LineStrips3D::new([path]).with_colors([rerun::Color::from_rgb(255, 220, 60)]),
+        )?;
+        self.rec.log_static("world/task/target", &rerun::TransformAxes3D::new(0.08))?;
+        Ok(())
+    }
+
+    fn log_step(
+        &mut self,
+        scene: &Scene,
+        k: &Kinematics,
+        obstacles: &[Obstacle],
+        r: &StepRecord,
+    ) -> Result<(), LogError> {
+        let rec = &self.rec;
+        let robot = &scene.robot;
+        rec.set_time_sequence("step", r.step as i64);
+        rec.set_duration_secs("sim_time", r.t);
+        for (i, path) in self.links.iter().enumerate() {
+            rec.log(path.clone(), &transform(&robot.link_pose(k, LinkId(i))))?;
+        }
+        for (oi, o) in scene.obstacles.iter().enumerate() {
+            if !o.keys.is_empty() {
+                rec.log(format!("world/obstacles/{}", self.obstacles[oi]), &transform(&obstacles[oi].pose))?;
+            }
+        }
+        rec.log("world/task/target", &transform(&r.target))?;
+
+        // Witness segments of every pair within the influence distance.
+        let a = &scene.avoidance;
+        let near: Vec<&Proximity> = r.clearances.iter().filter(|p| p.distance < a.influence_distance).collect();
+        rec.log(
+            "world/avoidance/witness",
+            &rerun::LineStrips3D::new(near.iter().map(|p| [v3(&p.point_on_obstacle), v3(&p.point_on_link)]))
+                .with_colors(near.iter().map(|p| clearance_color(p.distance, a.safety_distance, a.influence_distance)))
+                .with_radii([rerun::Radius::new_ui_points(2.0)]),
+        )?;
+        rec.log(
+            "world/avoidance/attachment",
+            &rerun::Points3D::new(r.active.iter().map(|c| v3(&c.attachment)))
+                .with_radii([0.015])
+                .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
+        )?;
+        rec.log(
+            "world/avoidance/z_c",
+            &rerun::Arrows3D::from_vectors(r.active.iter().map(|c| v3(&(c.proximity.normal * 0.15))))
+                .with_origins(r.active.iter().map(|c| v3(&c.attachment)))
+                .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
+        )?;
+
+        // Clearance of every (moving link, obstacle) pair, measured here for the plot so that
+        // every pair has one value per logged step (the run itself only measures near pairs).
+        geometry::proximities(robot, k, &scene.geometry, obstacles, 1e6, &mut self.all_pairs)
+            .map_err(|e| LogError::Stream(e.to_string()))?;
+        for p in self.all_pairs.iter().filter(|p| robot.link(p.link).body > 0) {
+            rec.log(
+                format!(
+                    "metrics/clearance/{}/{}",
+                    entity_name(&robot.link(p.link).name),
+                    self.obstacles[p.obstacle]
+                ),
+                &rerun::Scalars::single(p.distance),
+            )?;
+        }
+        let z = r.active.first().map(|c| c.z_rate).unwrap_or(0.0);
+        rec.log("metrics/z_c_rate", &rerun::Scalars::single(z))?;
+        rec.log("metrics/active_chains", &rerun::Scalars::single(r.active.len() as f64))?;
+        rec.log("metrics/det", &rerun::Scalars::single(r.monitor.det))?;
+        rec.log("metrics/sigma_min", &rerun::Scalars::single(r.monitor.sigma_min))?;
+        rec.log("metrics/error/position", &rerun::Scalars::single(r.position_error))?;
+        rec.log("metrics/error/orientation", &rerun::Scalars::single(r.orientation_error))?;
+        for (i, j) in self.joints.iter().enumerate() {
+            rec.log(format!("joints/q/{j}"), &rerun::Scalars::single(r.q[i]))?;
+            rec.log(format!("joints/qdot/{j}"), &rerun::Scalars::single(r.qdot[i]))?;
+        }
+        Ok(())
+    }
+
+    fn log_events(&self, r: &StepRecord) -> Result<(), LogError> {
+        for e in &r.events {
+            let (level, text) = describe(e);
+            self.rec
+                .log("events", &rerun::TextLog::new(text).with_level(level))?;
+        }
+        Ok(())
+    }
+}
+
+/// The level and text of an event's log line.
+pub fn describe(e: &Event) -> (rerun::TextLogLevel, String) {
+    use rerun::TextLogLevel as L;
+    match e {
+        Event::PairActivated { link, obstacle, distance } => {
+            (L::INFO.into(), format!("pair activated: {link} ↔ {obstacle} at {distance:.4} m"))
+        }
+        Event::PairReleased { link, obstacle } => (L::INFO.into(), format!("pair released: {link} ↔ {obstacle}")),
+        Event::LimitReached { joint, value } => (L::WARN.into(), format!("limit reached: {joint} held at {value:.4}")),
+        Event::VelocityLimited { joint, scale } => {
+            (L::DEBUG.into(), format!("velocity limit: {joint} binds, rates scaled by {scale:.3}"))
+        }
+        Event::SingularityEntered { status, sigma_min, families } => (
+            L::WARN.into(),
+            format!("singular family entered ({status}): σ_min = {sigma_min:.3e}, families {families:?}"),
+        ),
+        Event::SingularityLeft => (L::INFO.into(), "singularity left: solver regular again".to_string()),
+        Event::Stopped => (L::ERROR.into(), "stop: singular posture, run halted".to_string()),
+    }
+}
+
+impl Observer for RerunLogger {
+    fn start(&mut self, scene: &Scene) {
+        self.last_step = (scene.duration / scene.dt).round() as usize;
+        let r = self.log_static_scene(scene);
+        self.keep(r);
+    }
+
+    fn step(&mut self, scene: &Scene, k: &Kinematics, obstacles: &[Obstacle], record: &StepRecord) {
+        let due = record.step % self.every == 0
+            || !record.events.is_empty()
+            || record.step >= self.last_step
+            || record.events.iter().any(|e| matches!(e, Event::Stopped));
+        if !due {
+            return;
+        }
+        self.logged_steps += 1;
+        let r = self.log_step(scene, k, obstacles, record);
+        self.keep(r);
+        let r = self.log_events(record);
+        self.keep(r);
+    }
+}
