@@ -478,15 +478,22 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::log::Rerun
             .connect_grpc_opts(url.clone())
             .with_context(|| format!("cannot connect to the Rerun viewer at {url}"))?
     } else {
-        let path = args.rrd.as_ref().map(PathBuf::as_path).unwrap_or(std::path::Path::new("run.rrd"));
+        let path = args
+            .rrd
+            .as_ref()
+            .map(PathBuf::as_path)
+            .unwrap_or(std::path::Path::new("run.rrd"));
         return Ok(Some(assur::log::RerunLogger::new(
-            builder().save(path).with_context(|| format!("cannot write {}", path.display()))?,
+            builder()
+                .save(path)
+                .with_context(|| format!("cannot write {}", path.display()))?,
             args.log_every,
         )));
     };
     if let Some(path) = &args.rrd {
         // Viewer and file at once: the file is a second sink of the same stream.
-        rec.save(path).with_context(|| format!("cannot write {}", path.display()))?;
+        rec.save(path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(Some(assur::log::RerunLogger::new(rec, args.log_every)))
 }
@@ -515,7 +522,9 @@ fn run_scene(
     let mut logger = open_logger(log, &scene)?;
     #[cfg(not(feature = "rerun"))]
     if log.wanted() {
-        bail!("this assur was built without the `rerun` feature: --rrd, --spawn and --connect are unavailable");
+        bail!(
+            "this assur was built without the `rerun` feature: --rrd, --spawn and --connect are unavailable"
+        );
     }
     let mut observers = Observers(Vec::new());
     if show {

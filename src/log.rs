@@ -46,7 +46,13 @@ impl From<rerun::RecordingStreamError> for LogError {
 /// An entity-path-safe version of a URDF or scene name.
 pub fn entity_name(name: &str) -> String {
     name.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '-' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect()
 }
 
@@ -122,7 +128,9 @@ impl RerunLogger {
         if let Some(e) = self.error {
             return Err(e);
         }
-        self.rec.flush_blocking().map_err(|e| LogError::Stream(e.to_string()))?;
+        self.rec
+            .flush_blocking()
+            .map_err(|e| LogError::Stream(e.to_string()))?;
         Ok(self.logged_steps)
     }
 
@@ -140,13 +148,18 @@ impl RerunLogger {
         match &shape.geometry {
             Geometry::Box { size } => self.rec.log_static(
                 path.to_string(),
-                &rerun::Boxes3D::from_half_sizes([[size.x as f32 / 2.0, size.y as f32 / 2.0, size.z as f32 / 2.0]])
-                    .with_colors([c])
-                    .with_fill_mode(rerun::FillMode::Solid),
+                &rerun::Boxes3D::from_half_sizes([[
+                    size.x as f32 / 2.0,
+                    size.y as f32 / 2.0,
+                    size.z as f32 / 2.0,
+                ]])
+                .with_colors([c])
+                .with_fill_mode(rerun::FillMode::Solid),
             )?,
             Geometry::Cylinder { radius, length } => self.rec.log_static(
                 path.to_string(),
-                &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32]).with_colors([c]),
+                &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32])
+                    .with_colors([c]),
             )?,
             Geometry::Capsule { radius, length } => self.rec.log_static(
                 path.to_string(),
@@ -160,7 +173,9 @@ impl RerunLogger {
                     .with_colors([c])
                     .with_fill_mode(rerun::FillMode::Solid),
             )?,
-            Geometry::Mesh { path: file, scale, .. } => {
+            Geometry::Mesh {
+                path: file, scale, ..
+            } => {
                 if let Some(file) = file
                     && let Ok((v, t)) = geometry::load_mesh(file, scale)
                 {
@@ -172,22 +187,37 @@ impl RerunLogger {
     }
 
     fn log_mesh(&self, path: &str, v: &[[f64; 3]], t: &[[u32; 3]], color: [u8; 4]) -> Result<(), LogError> {
-        let pos: Vec<[f32; 3]> = v.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+        let pos: Vec<[f32; 3]> = v
+            .iter()
+            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .collect();
         self.rec.log_static(
             path.to_string(),
             &rerun::Mesh3D::new(pos)
                 .with_triangle_indices(t.iter().map(|x| rerun::TriangleIndices::from(*x)))
-                .with_albedo_factor(rerun::Rgba32::from_unmultiplied_rgba(color[0], color[1], color[2], color[3])),
+                .with_albedo_factor(rerun::Rgba32::from_unmultiplied_rgba(
+                    color[0], color[1], color[2], color[3],
+                )),
         )?;
         Ok(())
     }
 
     fn log_static_scene(&mut self, scene: &Scene) -> Result<(), LogError> {
+        blueprint().send(&self.rec, Default::default())?;
         let robot = &scene.robot;
-        self.rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
-        self.links = robot.links.iter().map(|l| format!("world/robot/{}", entity_name(&l.name))).collect();
+        self.rec
+            .log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+        self.links = robot
+            .links
+            .iter()
+            .map(|l| format!("world/robot/{}", entity_name(&l.name)))
+            .collect();
         self.joints = robot.joints.iter().map(|j| entity_name(&j.name)).collect();
-        self.obstacles = scene.obstacles.iter().map(|o| entity_name(&o.obstacle.name)).collect();
+        self.obstacles = scene
+            .obstacles
+            .iter()
+            .map(|o| entity_name(&o.obstacle.name))
+            .collect();
         for (i, l) in robot.links.iter().enumerate() {
             let color = PALETTE[i % PALETTE.len()];
             for (ci, c) in l.collisions.iter().enumerate() {
@@ -212,9 +242,12 @@ impl RerunLogger {
                 ObstacleShape::Plane => {
                     self.rec.log_static(
                         shape_path,
-                        &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, -0.005]], [[1.0, 1.0, 0.005]])
-                            .with_colors([grey])
-                            .with_fill_mode(rerun::FillMode::Solid),
+                        &rerun::Boxes3D::from_centers_and_half_sizes(
+                            [[0.0, 0.0, -0.005]],
+                            [[1.0, 1.0, 0.005]],
+                        )
+                        .with_colors([grey])
+                        .with_fill_mode(rerun::FillMode::Solid),
                     )?;
                     self.rec.log_static(
                         format!("{base}/normal"),
@@ -224,9 +257,13 @@ impl RerunLogger {
                 }
                 ObstacleShape::Box { size } => self.rec.log_static(
                     shape_path,
-                    &rerun::Boxes3D::from_half_sizes([[size[0] as f32 / 2.0, size[1] as f32 / 2.0, size[2] as f32 / 2.0]])
-                        .with_colors([grey])
-                        .with_fill_mode(rerun::FillMode::Solid),
+                    &rerun::Boxes3D::from_half_sizes([[
+                        size[0] as f32 / 2.0,
+                        size[1] as f32 / 2.0,
+                        size[2] as f32 / 2.0,
+                    ]])
+                    .with_colors([grey])
+                    .with_fill_mode(rerun::FillMode::Solid),
                 )?,
                 ObstacleShape::Sphere { radius } => self.rec.log_static(
                     shape_path,
@@ -236,7 +273,8 @@ impl RerunLogger {
                 )?,
                 ObstacleShape::Cylinder { radius, length } => self.rec.log_static(
                     shape_path,
-                    &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32]).with_colors([grey]),
+                    &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32])
+                        .with_colors([grey]),
                 )?,
                 ObstacleShape::Capsule { radius, length } => self.rec.log_static(
                     shape_path,
@@ -255,13 +293,21 @@ impl RerunLogger {
         let duration = scene.trajectory.duration().max(scene.dt);
         let n = 200;
         let path: Vec<[f32; 3]> = (0..=n)
-            .map(|i| v3(&scene.trajectory.sample(duration * i as f64 / n as f64).pose.translation.vector))
+            .map(|i| {
+                v3(&scene
+                    .trajectory
+                    .sample(duration * i as f64 / n as f64)
+                    .pose
+                    .translation
+                    .vector)
+            })
             .collect();
         self.rec.log_static(
             "world/task/path",
             &rerun::LineStrips3D::new([path]).with_colors([rerun::Color::from_rgb(255, 220, 60)]),
         )?;
-        self.rec.log_static("world/task/target", &rerun::TransformAxes3D::new(0.08))?;
+        self.rec
+            .log_static("world/task/target", &rerun::TransformAxes3D::new(0.08))?;
         Ok(())
     }
 
@@ -281,19 +327,32 @@ impl RerunLogger {
         }
         for (oi, o) in scene.obstacles.iter().enumerate() {
             if !o.keys.is_empty() {
-                rec.log(format!("world/obstacles/{}", self.obstacles[oi]), &transform(&obstacles[oi].pose))?;
+                rec.log(
+                    format!("world/obstacles/{}", self.obstacles[oi]),
+                    &transform(&obstacles[oi].pose),
+                )?;
             }
         }
         rec.log("world/task/target", &transform(&r.target))?;
 
         // Witness segments of every pair within the influence distance.
         let a = &scene.avoidance;
-        let near: Vec<&Proximity> = r.clearances.iter().filter(|p| p.distance < a.influence_distance).collect();
+        let near: Vec<&Proximity> = r
+            .clearances
+            .iter()
+            .filter(|p| p.distance < a.influence_distance)
+            .collect();
         rec.log(
             "world/avoidance/witness",
-            &rerun::LineStrips3D::new(near.iter().map(|p| [v3(&p.point_on_obstacle), v3(&p.point_on_link)]))
-                .with_colors(near.iter().map(|p| clearance_color(p.distance, a.safety_distance, a.influence_distance)))
-                .with_radii([rerun::Radius::new_ui_points(2.0)]),
+            &rerun::LineStrips3D::new(
+                near.iter()
+                    .map(|p| [v3(&p.point_on_obstacle), v3(&p.point_on_link)]),
+            )
+            .with_colors(
+                near.iter()
+                    .map(|p| clearance_color(p.distance, a.safety_distance, a.influence_distance)),
+            )
+            .with_radii([rerun::Radius::new_ui_points(2.0)]),
         )?;
         rec.log(
             "world/avoidance/attachment",
@@ -324,11 +383,20 @@ impl RerunLogger {
         }
         let z = r.active.first().map(|c| c.z_rate).unwrap_or(0.0);
         rec.log("metrics/z_c_rate", &rerun::Scalars::single(z))?;
-        rec.log("metrics/active_chains", &rerun::Scalars::single(r.active.len() as f64))?;
+        rec.log(
+            "metrics/active_chains",
+            &rerun::Scalars::single(r.active.len() as f64),
+        )?;
         rec.log("metrics/det", &rerun::Scalars::single(r.monitor.det))?;
         rec.log("metrics/sigma_min", &rerun::Scalars::single(r.monitor.sigma_min))?;
-        rec.log("metrics/error/position", &rerun::Scalars::single(r.position_error))?;
-        rec.log("metrics/error/orientation", &rerun::Scalars::single(r.orientation_error))?;
+        rec.log(
+            "metrics/error/position",
+            &rerun::Scalars::single(r.position_error),
+        )?;
+        rec.log(
+            "metrics/error/orientation",
+            &rerun::Scalars::single(r.orientation_error),
+        )?;
         for (i, j) in self.joints.iter().enumerate() {
             rec.log(format!("joints/q/{j}"), &rerun::Scalars::single(r.q[i]))?;
             rec.log(format!("joints/qdot/{j}"), &rerun::Scalars::single(r.qdot[i]))?;
@@ -346,23 +414,78 @@ impl RerunLogger {
     }
 }
 
+/// The default layout: the 3D scene with the event log under it on the left; on the right
+/// the clearances, the z_c rate, the singularity monitor, the tracking errors and the joints.
+pub fn blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::components::PanelState;
+    use rerun::blueprint::{
+        Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView, Tabs, TextLogView,
+        TimeSeriesView, Vertical,
+    };
+    let left = Vertical::new([
+        Spatial3DView::new("scene").with_origin("world").into(),
+        TextLogView::new("events").with_origin("events").into(),
+    ])
+    .with_row_shares([4.0, 1.0]);
+    let right = Vertical::new([
+        TimeSeriesView::new("clearance (m)")
+            .with_origin("metrics/clearance")
+            .into(),
+        TimeSeriesView::new("z_c rate (m/s) and active chains")
+            .with_contents(["metrics/z_c_rate", "metrics/active_chains"])
+            .into(),
+        TimeSeriesView::new("singularity monitor: det(K N_sa), σ_min")
+            .with_contents(["metrics/det", "metrics/sigma_min"])
+            .into(),
+        TimeSeriesView::new("tracking error")
+            .with_origin("metrics/error")
+            .into(),
+        Tabs::new([
+            TimeSeriesView::new("q").with_origin("joints/q").into(),
+            TimeSeriesView::new("q̇").with_origin("joints/qdot").into(),
+        ])
+        .into(),
+    ]);
+    Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([3.0, 2.0]))
+        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+}
+
 /// The level and text of an event's log line.
 pub fn describe(e: &Event) -> (rerun::TextLogLevel, String) {
     use rerun::TextLogLevel as L;
     match e {
-        Event::PairActivated { link, obstacle, distance } => {
-            (L::INFO.into(), format!("pair activated: {link} ↔ {obstacle} at {distance:.4} m"))
+        Event::PairActivated {
+            link,
+            obstacle,
+            distance,
+        } => (
+            L::INFO.into(),
+            format!("pair activated: {link} ↔ {obstacle} at {distance:.4} m"),
+        ),
+        Event::PairReleased { link, obstacle } => {
+            (L::INFO.into(), format!("pair released: {link} ↔ {obstacle}"))
         }
-        Event::PairReleased { link, obstacle } => (L::INFO.into(), format!("pair released: {link} ↔ {obstacle}")),
-        Event::LimitReached { joint, value } => (L::WARN.into(), format!("limit reached: {joint} held at {value:.4}")),
-        Event::VelocityLimited { joint, scale } => {
-            (L::DEBUG.into(), format!("velocity limit: {joint} binds, rates scaled by {scale:.3}"))
-        }
-        Event::SingularityEntered { status, sigma_min, families } => (
+        Event::LimitReached { joint, value } => (
+            L::WARN.into(),
+            format!("limit reached: {joint} held at {value:.4}"),
+        ),
+        Event::VelocityLimited { joint, scale } => (
+            L::DEBUG.into(),
+            format!("velocity limit: {joint} binds, rates scaled by {scale:.3}"),
+        ),
+        Event::SingularityEntered {
+            status,
+            sigma_min,
+            families,
+        } => (
             L::WARN.into(),
             format!("singular family entered ({status}): σ_min = {sigma_min:.3e}, families {families:?}"),
         ),
-        Event::SingularityLeft => (L::INFO.into(), "singularity left: solver regular again".to_string()),
+        Event::SingularityLeft => (
+            L::INFO.into(),
+            "singularity left: solver regular again".to_string(),
+        ),
         Event::Stopped => (L::ERROR.into(), "stop: singular posture, run halted".to_string()),
     }
 }

@@ -1,0 +1,204 @@
+//! The Rerun recording of a run, decoded back: one transform per logged step for every link,
+//! every plot with one value per logged step, static shapes once, the events, and a saved
+//! `.rrd` of the seed scene. Logging must not change the run.
+#![cfg(feature = "rerun")]
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use assur::log::RerunLogger;
+use assur::robot::Kinematics;
+use assur::scene::{self, Scene};
+use assur::sim::{self, Observer, StepRecord, Summary};
+use common::crate_path;
+use rerun::log::{Chunk, LogMsg};
+
+/// Per entity: (static rows, temporal rows) for each component name.
+type Table = BTreeMap<String, BTreeMap<String, (usize, usize)>>;
+
+fn tabulate(msgs: impl IntoIterator<Item = LogMsg>) -> Table {
+    let mut t: Table = BTreeMap::new();
+    for m in msgs {
+        // The recording only: the blueprint (layout) store has entities of its own.
+        if let LogMsg::ArrowMsg(store, a) = m
+            && store.kind() == rerun::StoreKind::Recording
+        {
+            let chunk = Chunk::from_arrow_msg(&a).expect("decodes");
+            let path = chunk.entity_path().to_string();
+            let e = t.entry(path.trim_start_matches('/').to_string()).or_default();
+            for d in chunk.component_descriptors() {
+                let rows = chunk.num_rows();
+                let slot = e.entry(d.component.to_string()).or_insert((0, 0));
+                if chunk.is_static() {
+                    slot.0 += rows;
+                } else {
+                    slot.1 += rows;
+                }
+            }
+        }
+    }
+    t
+}
+
+/// Counts the events the run reports, and forwards each step to the logger.
+struct Tee<'a> {
+    logger: &'a mut RerunLogger,
+    events: usize,
+}
+
+impl Observer for Tee<'_> {
+    fn start(&mut self, scene: &Scene) {
+        self.logger.start(scene);
+    }
+    fn step(&mut self, scene: &Scene, k: &Kinematics, o: &[assur::geometry::Obstacle], r: &StepRecord) {
+        self.events += r.events.len();
+        self.logger.step(scene, k, o, r);
+    }
+}
+
+fn without_wall_time(mut s: Summary) -> Summary {
+    s.wall_time = 0.0;
+    s
+}
+
+#[test]
+fn memory_recording_holds_every_entity_once_per_logged_step() {
+    let scene = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let (rec, storage) = rerun::RecordingStreamBuilder::new("assur_test").memory().unwrap();
+    let mut logger = RerunLogger::new(rec, 5);
+    let mut tee = Tee {
+        logger: &mut logger,
+        events: 0,
+    };
+    let logged_summary = sim::run(&scene, Some(&mut tee)).unwrap();
+    let events = tee.events;
+    let steps = logger.logged_steps();
+    logger.finish().unwrap();
+    let t = tabulate(storage.take());
+    if std::env::var_os("ASSUR_DUMP").is_some() {
+        for (e, c) in &t {
+            eprintln!("{e}: {c:?}");
+        }
+    }
+    // 1751 steps logged every 5th, plus the last and the steps with events.
+    assert!(steps >= 1750 / 5 + 1, "{steps}");
+    let translation = |e: &str| t.get(e).and_then(|c| c.get("Transform3D:translation")).copied();
+    for l in &scene.robot.links {
+        let e = format!("world/robot/{}", assur::log::entity_name(&l.name));
+        assert_eq!(translation(&e), Some((0, steps)), "{e}");
+    }
+    let mut plots = vec![
+        "metrics/z_c_rate".to_string(),
+        "metrics/active_chains".into(),
+        "metrics/det".into(),
+        "metrics/sigma_min".into(),
+        "metrics/error/position".into(),
+        "metrics/error/orientation".into(),
+    ];
+    for j in &scene.robot.joints {
+        plots.push(format!("joints/q/{}", j.name));
+        plots.push(format!("joints/qdot/{}", j.name));
+    }
+    for l in scene
+        .robot
+        .links
+        .iter()
+        .filter(|l| l.body > 0 && !l.collisions.is_empty())
+    {
+        plots.push(format!("metrics/clearance/{}/plane", l.name));
+    }
+    for p in &plots {
+        let rows = t.get(p).and_then(|c| c.get("Scalars:scalars")).copied();
+        assert_eq!(rows, Some((0, steps)), "{p}");
+    }
+    // Static shapes once each; the link3 cylinder and the plane.
+    assert_eq!(t["world/robot/link3/collision/0"]["Cylinders3D:lengths"], (1, 0));
+    assert_eq!(t["world/robot/link4/collision/1"]["Cylinders3D:lengths"], (1, 0));
+    assert_eq!(
+        t["world/robot/link5/collision/0"]["Ellipsoids3D:half_sizes"],
+        (1, 0)
+    );
+    assert_eq!(t["world/obstacles/plane/shape"]["Boxes3D:half_sizes"], (1, 0));
+    assert_eq!(t["world/obstacles/plane/normal"]["Arrows3D:vectors"], (1, 0));
+    assert_eq!(t["world"]["ViewCoordinates:xyz"], (1, 0));
+    assert_eq!(t["world/task/path"]["LineStrips3D:strips"], (1, 0));
+    assert_eq!(t["world/robot/tool0"]["TransformAxes3D:axis_length"], (1, 0));
+    assert_eq!(t["world/avoidance/witness"]["LineStrips3D:strips"], (0, steps));
+    assert_eq!(t["world/task/target"]["Transform3D:translation"], (0, steps));
+    // The events the run reported, one text line each.
+    assert!(events > 0, "the seed scene activates its pair");
+    assert_eq!(t["events"]["TextLog:text"], (0, events));
+    // Logging does not change the run.
+    let plain = sim::run(&scene, None).unwrap();
+    assert_eq!(without_wall_time(plain), without_wall_time(logged_summary));
+}
+
+#[test]
+fn saved_rrd_of_the_seed_scene_decodes_with_the_same_entities() {
+    let scene = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let path = std::env::temp_dir().join(format!("assur-{}.rrd", std::process::id()));
+    let rec = rerun::RecordingStreamBuilder::new("assur_test")
+        .save(&path)
+        .unwrap();
+    let mut logger = RerunLogger::new(rec, 1);
+    sim::run(&scene, Some(&mut logger)).unwrap();
+    let steps = logger.logged_steps();
+    logger.finish().unwrap();
+    let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());
+    let msgs: Vec<LogMsg> = rerun::external::re_log_encoding::DecoderApp::decode_eager(file)
+        .unwrap()
+        .map(|m| m.expect("every message decodes"))
+        .collect();
+    let t = tabulate(msgs);
+    assert_eq!(steps, 1751);
+    for l in &scene.robot.links {
+        let e = format!("world/robot/{}", assur::log::entity_name(&l.name));
+        assert_eq!(t[&e]["Transform3D:translation"], (0, steps), "{e}");
+    }
+    // Same entity set as the in-memory recording.
+    let (rec, storage) = rerun::RecordingStreamBuilder::new("assur_test").memory().unwrap();
+    let mut logger = RerunLogger::new(rec, 1);
+    sim::run(&scene, Some(&mut logger)).unwrap();
+    logger.finish().unwrap();
+    let mem = tabulate(storage.take());
+    let a: BTreeSet<_> = t.keys().collect();
+    let b: BTreeSet<_> = mem.keys().collect();
+    assert_eq!(a, b);
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn cli_saves_an_rrd_and_explains_a_missing_viewer() {
+    let path = std::env::temp_dir().join(format!("assur-cli-{}.rrd", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
+        .args([
+            "run",
+            "scenes/p6r_plane.toml",
+            "--quiet",
+            "--log-every",
+            "10",
+            "--rrd",
+        ])
+        .arg(&path)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());
+    let n = rerun::external::re_log_encoding::DecoderApp::decode_eager(file)
+        .unwrap()
+        .count();
+    assert!(n > 10, "{n} messages");
+    std::fs::remove_file(&path).ok();
+    // No `rerun` executable on PATH: a one-line error that says how to get it.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
+        .args(["run", "scenes/p6r_plane.toml", "--quiet", "--spawn"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("PATH", "")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains("pip install rerun-sdk==0.36.3"), "{err}");
+}
