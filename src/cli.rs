@@ -478,11 +478,10 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::log::Rerun
             .connect_grpc_opts(url.clone())
             .with_context(|| format!("cannot connect to the Rerun viewer at {url}"))?
     } else {
-        let path = args
-            .rrd
-            .as_ref()
-            .map(PathBuf::as_path)
-            .unwrap_or(std::path::Path::new("run.rrd"));
+        // Only a file was asked for (`wanted` holds, so `--rrd` is set).
+        let Some(path) = args.rrd.as_deref() else {
+            return Ok(None);
+        };
         return Ok(Some(assur::log::RerunLogger::new(
             builder()
                 .save(path)

@@ -498,10 +498,9 @@ impl Observer for RerunLogger {
     }
 
     fn step(&mut self, scene: &Scene, k: &Kinematics, obstacles: &[Obstacle], record: &StepRecord) {
-        let due = record.step % self.every == 0
+        let due = record.step.is_multiple_of(self.every)
             || !record.events.is_empty()
-            || record.step >= self.last_step
-            || record.events.iter().any(|e| matches!(e, Event::Stopped));
+            || record.step >= self.last_step;
         if !due {
             return;
         }

@@ -82,7 +82,7 @@ fn memory_recording_holds_every_entity_once_per_logged_step() {
         }
     }
     // 1751 steps logged every 5th, plus the last and the steps with events.
-    assert!(steps >= 1750 / 5 + 1, "{steps}");
+    assert!(steps > 1750 / 5, "{steps}");
     let translation = |e: &str| t.get(e).and_then(|c| c.get("Transform3D:translation")).copied();
     for l in &scene.robot.links {
         let e = format!("world/robot/{}", assur::log::entity_name(&l.name));
