@@ -202,3 +202,76 @@ pub fn task_rates(sample: &Sample, current: &Pose, gain: f64) -> [f64; 6] {
         r[5] + gain * ew.z,
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The feed-forward rates are the time derivative of the sampled pose.
+    fn check_feed_forward(sample: impl Fn(f64) -> Sample, duration: f64) {
+        let h = 1e-6;
+        for i in 1..20 {
+            let t = duration * i as f64 / 20.0;
+            let (a, b) = (sample(t - h), sample(t + h));
+            let v = (b.pose.translation.vector - a.pose.translation.vector) / (2.0 * h);
+            let w = screw::log_rotation(&(b.pose.rotation * a.pose.rotation.inverse())) / (2.0 * h);
+            let r = sample(t).rates;
+            let err =
+                (v - Vector3::new(r[0], r[1], r[2])).norm() + (w - Vector3::new(r[3], r[4], r[5])).norm();
+            assert!(err < 1e-6, "t = {t}: {err}");
+        }
+    }
+
+    fn start() -> Pose {
+        Pose::from_parts(
+            Translation3::new(0.5, 0.1, 0.3),
+            Rotation3::from_scaled_axis(Vector3::new(0.2, -0.1, 0.4)),
+        )
+    }
+
+    #[test]
+    fn line_rates_are_the_derivative_of_the_line_for_every_scaling() {
+        for scaling in [TimeScaling::Quintic, TimeScaling::Trapezoid, TimeScaling::Linear] {
+            let line = Line {
+                start: start(),
+                end: Pose::from_parts(
+                    Translation3::new(0.2, 0.4, 0.1),
+                    Rotation3::from_scaled_axis(Vector3::new(-0.3, 0.2, 0.1)),
+                ),
+                duration: 2.0,
+                scaling,
+            };
+            check_feed_forward(|t| line.sample(t), 2.0);
+            let end = line.sample(2.0).pose;
+            assert!(screw::pose_error(&end, &line.end).norm() < 1e-12, "{scaling:?}");
+        }
+    }
+
+    #[test]
+    fn circle_returns_to_its_start_at_constant_radius() {
+        let c = Circle {
+            start: start(),
+            centre: Vector3::new(0.5, 0.0, 0.3),
+            axis: nalgebra::Unit::new_normalize(Vector3::new(0.0, 0.3, 1.0)),
+            turns: 1.0,
+            duration: 3.0,
+            scaling: TimeScaling::Quintic,
+        };
+        check_feed_forward(|t| c.sample(t), 3.0);
+        let r0 = (c.start.translation.vector - c.centre).norm();
+        for i in 0..=30 {
+            let p = c.sample(0.1 * i as f64).pose.translation.vector;
+            assert!(((p - c.centre).norm() - r0).abs() < 1e-12);
+        }
+        assert!((c.sample(3.0).pose.translation.vector - c.start.translation.vector).norm() < 1e-12);
+    }
+
+    #[test]
+    fn scalings_start_at_zero_end_at_one_and_rest_at_both_ends() {
+        for s in [TimeScaling::Quintic, TimeScaling::Trapezoid] {
+            assert_eq!(s.eval(0.0), (0.0, 0.0));
+            let (one, rate) = s.eval(1.0);
+            assert!((one - 1.0).abs() < 1e-15 && rate.abs() < 1e-15, "{s:?}");
+        }
+    }
+}

@@ -199,3 +199,51 @@ fn stl_meshes_load_as_hulls_and_trimeshes() {
     );
     assert!(matches!(missing, Err(geometry::GeometryError::BadMesh { .. })));
 }
+
+#[test]
+fn obj_meshes_load_like_stl() {
+    let path = crate_path("tests/fixtures/demo_pkg/meshes/tetra.obj");
+    let m = Obstacle::new(
+        "tetra",
+        ObstacleShape::Mesh {
+            path,
+            scale: [2.0, 2.0, 2.0],
+            mode: MeshMode::ConvexHull,
+        },
+        Pose::identity(),
+    )
+    .unwrap();
+    // Scaled by 2: the slanted face x + y + z = 0.2; a sphere centred on the diagonal.
+    let c = Vector3::new(0.3, 0.3, 0.3);
+    let s = Obstacle::new(
+        "s",
+        ObstacleShape::Sphere { radius: 0.02 },
+        pose(c, Vector3::zeros()),
+    )
+    .unwrap();
+    let expected = (c.sum() - 0.2) / 3f64.sqrt() - 0.02;
+    let d = geometry::shape_distance(&m, &s).unwrap();
+    // OBJ and STL readers store coordinates as f32: 0.1 carries a 1.5e-9 rounding.
+    assert!((d - expected).abs() < 1e-7, "{d} vs {expected}");
+}
+
+#[test]
+fn a_missing_collision_mesh_is_an_error_where_geometry_is_needed() {
+    let text = r#"<robot name="r"><link name="a"/><link name="b"><collision><geometry><mesh filename="package://nowhere/m.stl"/></geometry></collision></link>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+    // Loading the kinematics works (with a warning) ...
+    let robot = urdf::load_str(text, None, &LoadOptions::default()).unwrap();
+    assert!(
+        robot
+            .warnings
+            .iter()
+            .any(|w| w.contains("package://nowhere/m.stl"))
+    );
+    // ... building the colliders does not.
+    match RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap_err() {
+        geometry::GeometryError::MissingMesh { link, uri } => {
+            assert_eq!((link.as_str(), uri.as_str()), ("b", "package://nowhere/m.stl"));
+        }
+        e => panic!("unexpected {e}"),
+    }
+}

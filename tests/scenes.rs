@@ -288,3 +288,34 @@ fn run_json_holds_the_summary_fields() {
     }
     assert_eq!(v["steps"], 100);
 }
+
+#[test]
+fn joint_limits_hold_and_are_reported() {
+    let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    // Tighten the rail so the self-motion runs into it.
+    let rail = s.robot.joint_id("j1").unwrap();
+    s.robot.joints[rail.0].limits.lower = -0.02;
+    s.robot.joints[rail.0].limits.upper = 0.02;
+    struct Watch(f64, usize);
+    impl sim::Observer for Watch {
+        fn step(
+            &mut self,
+            _: &scene::Scene,
+            _: &assur::robot::Kinematics,
+            _: &[assur::geometry::Obstacle],
+            r: &sim::StepRecord,
+        ) {
+            self.0 = self.0.max(r.q[0].abs());
+            self.1 += r
+                .events
+                .iter()
+                .filter(|e| matches!(e, sim::Event::LimitReached { .. }))
+                .count();
+        }
+    }
+    let mut w = Watch(0.0, 0);
+    let summary = sim::run(&s, Some(&mut w)).unwrap();
+    assert!(summary.limit_events > 0, "the rail limit must bind");
+    assert_eq!(w.1, summary.limit_events);
+    assert!(w.0 <= 0.02 + 1e-15, "rail at {} beyond its limit", w.0);
+}
