@@ -188,49 +188,20 @@ enum RawAttach {
     Fixed { link: String, point: [f64; 3] },
 }
 
+/// `[avoidance]`; absent keys take the values of [`Avoidance::default`].
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 struct RawAvoidance {
-    #[serde(default)]
     law: Law,
-    #[serde(default = "d_safety")]
     safety_distance: f64,
-    #[serde(default = "d_influence")]
     influence_distance: f64,
-    #[serde(default = "d_speed")]
     approach_speed: f64,
-    #[serde(default = "d_track_gain")]
     track_gain: f64,
-    #[serde(default = "d_track_distance")]
     track_distance: f64,
     attach: Option<RawAttach>,
     max_chains: Option<usize>,
-    #[serde(default = "d_per_obstacle")]
     chains_per_obstacle: usize,
-    #[serde(default = "d_report")]
     report_distance: f64,
-}
-
-fn d_safety() -> f64 {
-    Avoidance::default().safety_distance
-}
-fn d_influence() -> f64 {
-    Avoidance::default().influence_distance
-}
-fn d_speed() -> f64 {
-    Avoidance::default().approach_speed
-}
-fn d_track_gain() -> f64 {
-    Avoidance::default().track_gain
-}
-fn d_track_distance() -> f64 {
-    Avoidance::default().track_distance
-}
-fn d_per_obstacle() -> usize {
-    1
-}
-fn d_report() -> f64 {
-    1.0
 }
 
 impl Default for RawAvoidance {
@@ -244,38 +215,23 @@ impl Default for RawAvoidance {
             track_gain: a.track_gain,
             track_distance: a.track_distance,
             attach: None,
-            max_chains: None,
-            chains_per_obstacle: d_per_obstacle(),
-            report_distance: d_report(),
+            max_chains: a.max_chains,
+            chains_per_obstacle: a.chains_per_obstacle,
+            report_distance: 1.0,
         }
     }
 }
 
+/// `[solver]`; absent keys take the values of its `Default`.
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 struct RawSolver {
-    #[serde(default)]
     method: Method,
-    #[serde(default)]
     policy: PolicyName,
-    #[serde(default = "d_sigma")]
     sigma_threshold: f64,
-    #[serde(default = "d_damping")]
     max_damping: f64,
-    #[serde(default)]
     integrator: Integrator,
-    #[serde(default = "d_gp_gain")]
     gradient_gain: f64,
-}
-
-fn d_sigma() -> f64 {
-    1e-2
-}
-fn d_damping() -> f64 {
-    0.05
-}
-fn d_gp_gain() -> f64 {
-    1.0
 }
 
 impl Default for RawSolver {
@@ -283,10 +239,10 @@ impl Default for RawSolver {
         RawSolver {
             method: Method::default(),
             policy: PolicyName::default(),
-            sigma_threshold: d_sigma(),
-            max_damping: d_damping(),
+            sigma_threshold: 1e-2,
+            max_damping: 0.05,
             integrator: Integrator::default(),
-            gradient_gain: d_gp_gain(),
+            gradient_gain: 1.0,
         }
     }
 }

@@ -50,6 +50,20 @@ impl TimeScaling {
     }
 }
 
+impl TimeScaling {
+    /// Progress `s` and its time derivative `ṡ` at time `t` of a motion lasting `duration`
+    /// (at rest before 0 and after `duration`).
+    pub fn progress(&self, t: f64, duration: f64) -> (f64, f64) {
+        let (s, ds) = self.eval(t / duration);
+        let sdot = if t > duration || t < 0.0 {
+            0.0
+        } else {
+            ds / duration
+        };
+        (s, sdot)
+    }
+}
+
 /// A desired pose at time `t` with its feed-forward rates.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
@@ -76,12 +90,7 @@ pub struct Line {
 impl Line {
     /// The desired pose and feed-forward rates at `t`.
     pub fn sample(&self, t: f64) -> Sample {
-        let (s, ds) = self.scaling.eval(t / self.duration);
-        let sdot = if t > self.duration || t < 0.0 {
-            0.0
-        } else {
-            ds / self.duration
-        };
+        let (s, sdot) = self.scaling.progress(t, self.duration);
         let dp = self.end.translation.vector - self.start.translation.vector;
         let w = screw::log_rotation(&(self.end.rotation * self.start.rotation.inverse()));
         let pose = Pose::from_parts(
@@ -118,12 +127,7 @@ pub struct Circle {
 impl Circle {
     /// The desired pose and feed-forward rates at `t`.
     pub fn sample(&self, t: f64) -> Sample {
-        let (s, ds) = self.scaling.eval(t / self.duration);
-        let sdot = if t > self.duration || t < 0.0 {
-            0.0
-        } else {
-            ds / self.duration
-        };
+        let (s, sdot) = self.scaling.progress(t, self.duration);
         let sweep = 2.0 * std::f64::consts::PI * self.turns;
         let r0 = self.start.translation.vector - self.centre;
         let rot = Rotation3::from_axis_angle(&self.axis, sweep * s);

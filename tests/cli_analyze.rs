@@ -1,14 +1,8 @@
 //! The `assur analyze` command.
 
-use std::process::Command;
+mod common;
 
-fn assur(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_assur"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("runs")
-}
+use common::assur;
 
 fn json(args: &[&str]) -> serde_json::Value {
     let out = assur(args);

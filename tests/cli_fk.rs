@@ -2,17 +2,7 @@
 
 mod common;
 
-use std::process::Command;
-
-use common::crate_path;
-
-fn assur(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_assur"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("runs")
-}
+use common::{assur, crate_path};
 
 #[test]
 fn fk_json_is_one_object_in_chain_order() {

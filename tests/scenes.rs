@@ -3,8 +3,6 @@
 
 mod common;
 
-use std::process::Command;
-
 use assur::avoidance::Law;
 use assur::scene::{self, Method, SceneError};
 use assur::sim::{self, RunStatus};
@@ -143,11 +141,7 @@ fn bad(name: &str, from: &str, to: &str) -> (std::path::PathBuf, SceneError) {
 }
 
 fn cli_error(path: &std::path::Path) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
-        .arg("run")
-        .arg(path)
-        .output()
-        .unwrap();
+    let out = common::assur(&["run", path.to_str().unwrap()]);
     assert_eq!(
         out.status.code(),
         Some(2),
@@ -238,22 +232,14 @@ fn bad_scenes_name_the_file_the_key_and_the_reason() {
 
 #[test]
 fn check_prints_a_table_and_fails_on_a_failed_expectation() {
-    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
-        .arg("check")
-        .arg(crate_path("scenes"))
-        .output()
-        .unwrap();
+    let out = common::assur(&["check", "scenes"]);
     let text = String::from_utf8(out.stdout).unwrap();
     assert_eq!(out.status.code(), Some(0), "{text}");
     assert!(text.contains("p6r_plane") && text.contains("all expectations hold"));
     // The same scene with an impossible expectation fails with exit code 1.
     let strict = GOOD.to_string() + "\n[expect]\nmin_clearance = 0.5\n";
     let p = write_scene("strict", &strict);
-    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
-        .arg("check")
-        .arg(&p)
-        .output()
-        .unwrap();
+    let out = common::assur(&["check", p.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8(out.stdout).unwrap().contains("FAIL"));
 }
@@ -262,16 +248,13 @@ fn check_prints_a_table_and_fails_on_a_failed_expectation() {
 fn run_json_holds_the_summary_fields() {
     let p = write_scene("json", GOOD);
     let j = p.with_extension("json");
-    let out = Command::new(env!("CARGO_BIN_EXE_assur"))
-        .args([
-            "run",
-            p.to_str().unwrap(),
-            "--quiet",
-            "--json",
-            j.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let out = common::assur(&[
+        "run",
+        p.to_str().unwrap(),
+        "--quiet",
+        "--json",
+        j.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(out.stdout.is_empty(), "--quiet prints nothing");
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();

@@ -11,6 +11,15 @@ pub fn crate_path(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
+/// Runs the `assur` binary in the crate folder.
+pub fn assur(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("runs")
+}
+
 /// A small deterministic generator (SplitMix64) so tests need no extra crate.
 pub struct Rng(u64);
 
