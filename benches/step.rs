@@ -36,9 +36,13 @@ fn solve_step(c: &mut Criterion) {
     });
     robot.update(&q, &mut k).unwrap();
     sys.update(&robot, &k);
-    c.bench_function("p6r_analyze_only", |b| b.iter(|| black_box(sys.analyze().unwrap().kn_sa[(0, 0)])));
+    c.bench_function("p6r_analyze_only", |b| {
+        b.iter(|| black_box(sys.analyze().unwrap().kn_sa[(0, 0)]))
+    });
     let a = sys.analyze().unwrap();
-    c.bench_function("p6r_monitor_only", |b| b.iter(|| black_box(assur::solver::monitor(&a.kn_sa).det)));
+    c.bench_function("p6r_monitor_only", |b| {
+        b.iter(|| black_box(assur::solver::monitor(&a.kn_sa).det))
+    });
     c.bench_function("p6r_fk_only", |b| {
         b.iter(|| {
             robot.update(black_box(&q), &mut k).unwrap();
