@@ -183,3 +183,31 @@ fn reciprocal_screw_is_the_unit_force_along_the_plane_normal_through_the_elbow()
     assert!((a.kn_sa.row(6) - row).amax() < 1e-12);
     assert_eq!(a.annihilator.k.shape(), (7, 12));
 }
+
+#[test]
+fn annihilator_removes_every_passive_column() {
+    // Eq. 15, K N_sp = 0, checked here in release builds too (mechanism.rs also asserts it in
+    // debug builds), for the full-pose seed system and a position-only task.
+    let mut rng = Rng::new(15);
+    let d = Dims::REFERENCE;
+    let mut worst = 0.0f64;
+    for i in 0..300 {
+        let (tx, ty) = (rng.uniform(-1.2, 1.2), rng.uniform(-1.2, 1.2));
+        let q = random_q(&mut rng);
+        let robot = p6r::robot(&d).unwrap();
+        let chain = p6r::elbow_chain(&robot, tx, ty).unwrap();
+        let (mask, chains) = if i % 2 == 0 {
+            (TaskMask::POSE, vec![chain])
+        } else {
+            let mut other = chain.clone();
+            other.link = robot.link_id("link5").unwrap();
+            (TaskMask::POSITION, vec![chain, other])
+        };
+        let mut sys = RobotSystem::redundant(&robot, mask, chains).unwrap();
+        sys.update(&robot, &robot.forward(&q).unwrap());
+        let a = sys.mechanism.analyze();
+        let kn_sp = &a.annihilator.k * assur::mechanism::columns(&a.n, &sys.mechanism.partition.passive);
+        worst = worst.max(kn_sp.amax());
+    }
+    assert!(worst < 1e-12, "max |K N_sp| = {worst:e}");
+}
