@@ -34,6 +34,30 @@ fn solve_step(c: &mut Criterion) {
             black_box(s.rates[0])
         })
     });
+    let (mut a_buf, mut b_buf) = (nalgebra::DMatrix::zeros(0, 0), nalgebra::DVector::zeros(0));
+    let chain = sys.collisions[0].clone();
+    c.bench_function("p6r_fk_and_extended_solve", |b| {
+        b.iter(|| {
+            robot.update(black_box(&q), &mut k).unwrap();
+            let row = assur::extended::CollisionRow {
+                link: chain.link,
+                point: robot.point_on_link(&k, chain.link, &chain.local_point),
+                normal: chain.frame * nalgebra::Vector3::z(),
+                z_rate: 0.02,
+            };
+            assur::extended::rows_into(
+                &robot,
+                &k,
+                &TaskMask::POSE,
+                black_box(&task),
+                &[row],
+                &mut a_buf,
+                &mut b_buf,
+            );
+            let s = assur::solver::solve(&a_buf, &b_buf, &policy).unwrap();
+            black_box(s.rates[0])
+        })
+    });
     robot.update(&q, &mut k).unwrap();
     sys.update(&robot, &k);
     c.bench_function("p6r_analyze_only", |b| {

@@ -5,7 +5,9 @@
 //! without passive joints keeps all six rows (`K = I`). A one-dimensional set is normalised
 //! as a unit force (unit moment where the force part vanishes) and signed so that its
 //! reciprocal product with the circuit's primary virtual screw is positive; for the 3P3R
-//! collision chain this gives exactly `W = [p × n; n]` (DESIGN §1).
+//! collision chain this gives exactly `W = [p × n; n]` (DESIGN §1). A larger set is re-based
+//! to orthonormal unit forces where its force parts are independent (for a position-only task:
+//! three unit forces through the end-effector point), so that σ_min of K N_sa keeps units.
 
 use std::ops::Range;
 
@@ -69,6 +71,34 @@ fn normalise(w: &Screw) -> Screw {
     }
 }
 
+/// Re-bases a multi-dimensional set of reciprocal screws (rows on `[ω; v]`) so that their
+/// force parts are orthonormal unit forces, the generalisation of the unit-force
+/// normalisation of a single screw: with the force block `F = U Σ Vᵀ` of full row rank, the
+/// rows become `Σ⁻¹ Uᵀ W`. A set whose forces are dependent keeps its orthonormal basis.
+/// Each row is then signed so that its largest entry is positive.
+fn unit_forces(ws: &mut [Screw]) {
+    let k = ws.len();
+    let f = DMatrix::from_fn(k, 3, |r, c| ws[r][3 + c]);
+    let svd = f.svd(true, false);
+    if let Some(u) = svd.u
+        && k <= 3
+        && svd.singular_values.iter().all(|&s| s > RANK_TOL)
+    {
+        let w = DMatrix::from_fn(k, 6, |r, c| ws[r][c]);
+        let t = DMatrix::from_fn(k, k, |r, c| u[(c, r)] / svd.singular_values[r]);
+        let rebased = t * w;
+        for (r, row) in ws.iter_mut().enumerate() {
+            *row = Screw::from_iterator(rebased.row(r).iter().copied());
+        }
+    }
+    for w in ws.iter_mut() {
+        let imax = w.iamax();
+        if w[imax] < 0.0 {
+            *w = -*w;
+        }
+    }
+}
+
 /// Builds K for the network matrix `n` of `graph`'s `circuits` under `partition`.
 pub fn annihilator(
     graph: &Graph,
@@ -109,13 +139,7 @@ pub fn annihilator(
                 }
                 ws = vec![w];
             } else {
-                // An orthonormal basis; make each deterministic by a positive largest entry.
-                for w in &mut ws {
-                    let imax = w.iamax();
-                    if w[imax] < 0.0 {
-                        *w = -*w;
-                    }
-                }
+                unit_forces(&mut ws);
             }
             ws
         };

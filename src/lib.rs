@@ -11,12 +11,14 @@
 //! network matrix), [`partition`] (joint roles), [`virtual_chain`] (3P3R task and collision
 //! chains), [`annihilator`] (reciprocal screws, K), [`mechanism`] (graph + roles → K N_sa,
 //! K N_p), [`solver`] (Eq. 12 and 18, singularity monitor, policies), [`system`] (a robot
-//! closed by virtual chains), [`p6r`] (closed forms of Eq. 31), [`task`] (trajectories, pose
+//! closed by virtual chains), [`extended`] (the same extended Jacobian written out for the
+//! standard chains), [`p6r`] (closed forms of Eq. 31), [`task`] (trajectories, pose
 //! feedback), [`integrate`] (Euler, RK4).
 #![warn(missing_docs)]
 
 pub mod annihilator;
 pub mod avoidance;
+pub mod extended;
 pub mod geometry;
 pub mod graph;
 pub mod integrate;

@@ -9,6 +9,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::extended::{self, CollisionRow};
 use crate::geometry::{self, GeometryError, Obstacle, Proximity};
 use crate::integrate;
 use crate::p6r::{self, Family};
@@ -250,10 +251,15 @@ impl Summary {
     }
 }
 
-/// Pair data frozen for the stages of one integration step.
+/// Pair data frozen for the stages of one integration step, and the buffers of the
+/// written-out extended Jacobian.
 struct Frozen {
     pairs: Vec<FrozenPair>,
+    /// The graph-built system, for task masks [`extended`] does not cover.
     system: Option<RobotSystem>,
+    rows: Vec<CollisionRow>,
+    a: DMatrix<f64>,
+    b: DVector<f64>,
 }
 
 #[derive(Clone, Copy)]
@@ -322,23 +328,43 @@ fn evaluate(
             }
             s
         }
-        Method::Annihilator => match frozen.system.as_mut() {
-            None => free,
-            Some(system) => {
-                for p in &frozen.pairs {
-                    let pt = robot.point_on_link(k, p.link, &p.local);
-                    let n_v_obs = p.normal.dot(&p.obstacle_velocity);
-                    let d = p.d0 + p.normal.dot(&(pt - p.p0)) - n_v_obs * (t - t0);
-                    let jp = robot.point_jacobian(k, p.link, &pt);
-                    let d_dot_free = p.normal.dot(&(jp * &free.rates)) - n_v_obs;
-                    // The chain commands the link point's normal velocity: ż_c plus the
-                    // obstacle's own normal velocity.
-                    z_rates.push(scene.avoidance.z_rate(d, d_dot_free) + n_v_obs);
-                }
-                let (_, s) = system.solve_at(robot, k, &rates, &z_rates, &scene.solver.policy)?;
-                s
+        Method::Annihilator if frozen.pairs.is_empty() => free,
+        Method::Annihilator => {
+            frozen.rows.clear();
+            for p in &frozen.pairs {
+                let pt = robot.point_on_link(k, p.link, &p.local);
+                let n_v_obs = p.normal.dot(&p.obstacle_velocity);
+                let d = p.d0 + p.normal.dot(&(pt - p.p0)) - n_v_obs * (t - t0);
+                let jp = robot.point_jacobian(k, p.link, &pt);
+                let d_dot_free = p.normal.dot(&(jp * &free.rates)) - n_v_obs;
+                // The chain commands the link point's normal velocity: ż_c plus the
+                // obstacle's own normal velocity.
+                let z_rate = scene.avoidance.z_rate(d, d_dot_free) + n_v_obs;
+                z_rates.push(z_rate);
+                frozen.rows.push(CollisionRow {
+                    link: p.link,
+                    point: pt,
+                    normal: p.normal,
+                    z_rate,
+                });
             }
-        },
+            let policy = &scene.solver.policy;
+            match frozen.system.as_mut() {
+                Some(system) => system.solve_at(robot, k, &rates, &z_rates, policy)?.1,
+                None => {
+                    extended::rows_into(
+                        robot,
+                        k,
+                        &scene.mask,
+                        &rates,
+                        &frozen.rows,
+                        &mut frozen.a,
+                        &mut frozen.b,
+                    );
+                    solver::solve_min_norm(&frozen.a, &frozen.b, policy)?
+                }
+            }
+        }
     };
     let mut qdot = solution.rates.clone();
     // Velocity limits: scale the whole rate vector so the task direction is kept.
@@ -460,7 +486,10 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
                 }
             })
             .collect();
-        let system = if scene.solver.method == Method::Annihilator && !pairs.is_empty() {
+        let system = if scene.solver.method == Method::Annihilator
+            && !pairs.is_empty()
+            && !extended::supports(&scene.mask)
+        {
             let chains = pairs
                 .iter()
                 .map(|p| CollisionChain {
@@ -473,7 +502,13 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
         } else {
             None
         };
-        let mut frozen = Frozen { pairs, system };
+        let mut frozen = Frozen {
+            pairs,
+            system,
+            rows: Vec::new(),
+            a: DMatrix::zeros(0, 0),
+            b: DVector::zeros(0),
+        };
         let now_active: Vec<(LinkId, usize)> = selected
             .iter()
             .map(|&i| (proximities[i].link, proximities[i].obstacle))

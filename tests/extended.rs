@@ -1,0 +1,142 @@
+//! The extended Jacobian written out for the standard chains equals the one Davies' method
+//! and the numerical annihilator build from the graph.
+
+mod common;
+
+use assur::extended::{self, CollisionRow};
+use assur::p6r::{self, Dims};
+use assur::solver::{self, Policy};
+use assur::system::RobotSystem;
+use assur::urdf::{self, LoadOptions};
+use assur::virtual_chain::{CollisionChain, TaskMask, frame_from_normal};
+use common::{Rng, crate_path, random_posture};
+use nalgebra::{DMatrix, DVector, Unit, Vector3};
+
+#[test]
+fn pose_task_rows_equal_k_n_sa_of_the_seed_system() {
+    let mut rng = Rng::new(77);
+    let (mut a, mut b) = (DMatrix::zeros(0, 0), DVector::zeros(0));
+    for _ in 0..300 {
+        let dims = Dims {
+            a2: rng.uniform(0.2, 1.5),
+            a3: rng.uniform(0.2, 1.5),
+            a4: rng.uniform(0.05, 1.0),
+            d4: rng.uniform(-0.3, 0.3),
+        };
+        let (tx, ty) = (rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4));
+        let robot = p6r::robot(&dims).unwrap();
+        let chain = p6r::elbow_chain(&robot, tx, ty).unwrap();
+        let mut sys = RobotSystem::new(&robot, TaskMask::POSE, vec![chain.clone()]).unwrap();
+        let q = random_posture(&robot, &mut rng);
+        let k = robot.forward(&q).unwrap();
+        let task: [f64; 6] = std::array::from_fn(|_| rng.uniform(-0.2, 0.2));
+        let z = rng.uniform(-0.1, 0.1);
+        let (general, _) = sys.solve_at(&robot, &k, &task, &[z], &Policy::default()).unwrap();
+        let row = CollisionRow {
+            link: chain.link,
+            point: robot.point_on_link(&k, chain.link, &chain.local_point),
+            normal: chain.frame * Vector3::z(),
+            z_rate: z,
+        };
+        assert!(extended::rows_into(
+            &robot,
+            &k,
+            &TaskMask::POSE,
+            &task,
+            &[row],
+            &mut a,
+            &mut b
+        ));
+        assert!((&a - &general.kn_sa).amax() < 1e-12);
+        let rhs = -(&general.kn_p * sys.primary_from_twist(&task, &[z]).unwrap());
+        assert!((&b - rhs).amax() < 1e-12);
+        let (d1, d2) = (
+            a.determinant(),
+            p6r::det_closed_form(&dims, &std::array::from_fn(|i| q[i]), tx, ty),
+        );
+        assert!((d1 - d2).abs() <= 1e-9 * d2.abs().max(1e-12), "{d1} vs {d2}");
+    }
+}
+
+#[test]
+fn position_task_rows_give_the_general_solution_and_singular_values() {
+    let robot = urdf::load(crate_path("urdf/iiwa14.urdf"), &LoadOptions::default()).unwrap();
+    let mut rng = Rng::new(78);
+    let links = ["iiwa_link_3", "iiwa_link_4", "iiwa_link_5", "iiwa_link_7"];
+    let (mut a, mut b) = (DMatrix::zeros(0, 0), DVector::zeros(0));
+    for _ in 0..100 {
+        let q = random_posture(&robot, &mut rng);
+        let k = robot.forward(&q).unwrap();
+        let chains: Vec<CollisionChain> = links
+            .iter()
+            .map(|l| CollisionChain {
+                link: robot.link_id(l).unwrap(),
+                local_point: Vector3::new(rng.uniform(-0.05, 0.05), 0.06, rng.uniform(0.0, 0.1)),
+                frame: frame_from_normal(&Unit::new_normalize(Vector3::new(
+                    rng.uniform(-1.0, 1.0),
+                    rng.uniform(-1.0, 1.0),
+                    rng.uniform(-1.0, 1.0),
+                ))),
+            })
+            .collect();
+        let mut sys = RobotSystem::new(&robot, TaskMask::POSITION, chains.clone()).unwrap();
+        let task: [f64; 6] = std::array::from_fn(|_| rng.uniform(-0.2, 0.2));
+        let z: Vec<f64> = (0..4).map(|_| rng.uniform(-0.05, 0.05)).collect();
+        let policy = Policy::Stop { threshold: 1e-9 };
+        let (general, sol) = sys.solve_at(&robot, &k, &task, &z, &policy).unwrap();
+        let rows: Vec<CollisionRow> = chains
+            .iter()
+            .zip(&z)
+            .map(|(c, &z_rate)| CollisionRow {
+                link: c.link,
+                point: robot.point_on_link(&k, c.link, &c.local_point),
+                normal: c.frame * Vector3::z(),
+                z_rate,
+            })
+            .collect();
+        assert!(extended::rows_into(
+            &robot,
+            &k,
+            &TaskMask::POSITION,
+            &task,
+            &rows,
+            &mut a,
+            &mut b
+        ));
+        let fast = solver::solve(&a, &b, &policy).unwrap();
+        let scale = sol.rates.amax().max(1.0);
+        assert!(
+            (&fast.rates - &sol.rates).amax() < 1e-9 * scale,
+            "{} vs {}",
+            fast.rates,
+            sol.rates
+        );
+        let (s1, s2) = (a.singular_values(), general.kn_sa.singular_values());
+        let mut s1: Vec<f64> = s1.iter().copied().collect();
+        let mut s2: Vec<f64> = s2.iter().copied().collect();
+        s1.sort_by(f64::total_cmp);
+        s2.sort_by(f64::total_cmp);
+        for (x, y) in s1.iter().zip(&s2) {
+            assert!((x - y).abs() < 1e-10, "{s1:?} vs {s2:?}");
+        }
+        assert!((a.determinant().abs() - general.kn_sa.determinant().abs()).abs() < 1e-10);
+    }
+}
+
+#[test]
+fn other_masks_are_left_to_the_general_solver() {
+    let robot = p6r::robot(&Dims::REFERENCE).unwrap();
+    let k = robot.workspace();
+    let (mut a, mut b) = (DMatrix::zeros(0, 0), DVector::zeros(0));
+    let mask = TaskMask([true, true, true, true, true, false]);
+    assert!(!extended::supports(&mask));
+    assert!(!extended::rows_into(
+        &robot,
+        &k,
+        &mask,
+        &[0.0; 6],
+        &[],
+        &mut a,
+        &mut b
+    ));
+}
