@@ -1,5 +1,7 @@
 //! The visual log of a run in Rerun (feature `rerun`): a [`sim::Observer`] that writes every
-//! (or every N-th) step to a [`rerun::RecordingStream`].
+//! (or every N-th) step to a [`rerun::RecordingStream`]. Link and obstacle poses and all plots
+//! are buffered and sent as columns every 128 logged steps and at [`RerunLogger::finish`];
+//! the avoidance geometry and the events are logged as they happen.
 //!
 //! Layout, on the timelines `step` (sequence) and `sim_time` (duration), right-handed z-up:
 //!
@@ -88,6 +90,93 @@ fn clearance_color(d: f64, safety: f64, influence: f64) -> rerun::Color {
     rerun::Color::from_rgb((255.0 * (1.0 - s)) as u8, (80.0 + 175.0 * s) as u8, 40)
 }
 
+/// One entity's buffered values with their times.
+struct Column<T> {
+    path: String,
+    steps: Vec<i64>,
+    times: Vec<f64>,
+    values: Vec<T>,
+}
+
+impl<T> Column<T> {
+    fn new(path: String) -> Self {
+        Column {
+            path,
+            steps: Vec::new(),
+            times: Vec::new(),
+            values: Vec::new(),
+        }
+    }
+
+    /// The two time columns of what is buffered, emptying them.
+    fn take_index(&mut self) -> [rerun::TimeColumn; 2] {
+        [
+            rerun::TimeColumn::new_sequence("step", self.steps.drain(..)),
+            rerun::TimeColumn::new_duration_secs("sim_time", self.times.drain(..)),
+        ]
+    }
+}
+
+/// Finds or adds the column of `path`, then appends a value.
+fn push<T>(columns: &mut Vec<Column<T>>, path: &str, step: usize, t: f64, value: T) {
+    let i = match columns.iter().position(|c| c.path == path) {
+        Some(i) => i,
+        None => {
+            columns.push(Column::new(path.to_string()));
+            columns.len() - 1
+        }
+    };
+    let c = &mut columns[i];
+    c.steps.push(step as i64);
+    c.times.push(t);
+    c.values.push(value);
+}
+
+/// Per-step values buffered per entity and sent as columns: one chunk per entity per flush
+/// instead of one log call per value (a step has a pose per link and a dozen plots).
+#[derive(Default)]
+struct Series {
+    scalars: Vec<Column<f64>>,
+    poses: Vec<Column<([f32; 3], rerun::Quaternion)>>,
+    pending: usize,
+}
+
+impl Series {
+    /// Steps buffered before the poses and plots are sent.
+    const FLUSH_EVERY: usize = 128;
+
+    fn push(&mut self, path: &str, step: usize, t: f64, value: f64) {
+        push(&mut self.scalars, path, step, t, value);
+    }
+
+    fn push_pose(&mut self, path: &str, step: usize, t: f64, p: &Pose) {
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(&p.rotation);
+        let quat = rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
+        push(&mut self.poses, path, step, t, (v3(&p.translation.vector), quat));
+    }
+
+    fn flush(&mut self, rec: &RecordingStream) -> Result<(), LogError> {
+        let serialization = |e: rerun::SerializationError| LogError::Stream(e.to_string());
+        for c in self.poses.iter_mut().filter(|c| !c.steps.is_empty()) {
+            let (ts, qs): (Vec<[f32; 3]>, Vec<rerun::Quaternion>) = c.values.drain(..).unzip();
+            let columns = rerun::Transform3D::update_fields()
+                .with_many_translation(ts)
+                .with_many_quaternion(qs)
+                .columns_of_unit_batches()
+                .map_err(serialization)?;
+            rec.send_columns(c.path.clone(), c.take_index(), columns)?;
+        }
+        for c in self.scalars.iter_mut().filter(|c| !c.steps.is_empty()) {
+            let columns = rerun::Scalars::new(c.values.drain(..))
+                .columns_of_unit_batches()
+                .map_err(serialization)?;
+            rec.send_columns(c.path.clone(), c.take_index(), columns)?;
+        }
+        self.pending = 0;
+        Ok(())
+    }
+}
+
 /// Writes a run to a recording stream.
 pub struct RerunLogger {
     rec: RecordingStream,
@@ -99,6 +188,7 @@ pub struct RerunLogger {
     all_pairs: Vec<Proximity>,
     error: Option<LogError>,
     logged_steps: usize,
+    series: Series,
 }
 
 impl RerunLogger {
@@ -115,6 +205,7 @@ impl RerunLogger {
             all_pairs: Vec::new(),
             error: None,
             logged_steps: 0,
+            series: Series::default(),
         }
     }
 
@@ -124,10 +215,11 @@ impl RerunLogger {
     }
 
     /// Flushes the stream and reports the first logging error, if any.
-    pub fn finish(self) -> Result<usize, LogError> {
+    pub fn finish(mut self) -> Result<usize, LogError> {
         if let Some(e) = self.error {
             return Err(e);
         }
+        self.series.flush(&self.rec)?;
         self.rec
             .flush_blocking()
             .map_err(|e| LogError::Stream(e.to_string()))?;
@@ -320,20 +412,21 @@ impl RerunLogger {
     ) -> Result<(), LogError> {
         let rec = &self.rec;
         let robot = &scene.robot;
+        // Avoidance geometry and events go out per step; poses and plots are buffered in
+        // `series` and sent as columns.
         rec.set_time_sequence("step", r.step as i64);
         rec.set_duration_secs("sim_time", r.t);
         for (i, path) in self.links.iter().enumerate() {
-            rec.log(path.clone(), &transform(&robot.link_pose(k, LinkId(i))))?;
+            self.series
+                .push_pose(path, r.step, r.t, &robot.link_pose(k, LinkId(i)));
         }
         for (oi, o) in scene.obstacles.iter().enumerate() {
             if !o.keys.is_empty() {
-                rec.log(
-                    format!("world/obstacles/{}", self.obstacles[oi]),
-                    &transform(&obstacles[oi].pose),
-                )?;
+                let path = format!("world/obstacles/{}", self.obstacles[oi]);
+                self.series.push_pose(&path, r.step, r.t, &obstacles[oi].pose);
             }
         }
-        rec.log("world/task/target", &transform(&r.target))?;
+        self.series.push_pose("world/task/target", r.step, r.t, &r.target);
 
         // Witness segments of every pair within the influence distance.
         let a = &scene.avoidance;
@@ -371,35 +464,34 @@ impl RerunLogger {
         // every pair has one value per logged step (the run itself only measures near pairs).
         geometry::proximities(robot, k, &scene.geometry, obstacles, 1e6, &mut self.all_pairs)
             .map_err(|e| LogError::Stream(e.to_string()))?;
+        let (step, t) = (r.step, r.t);
         for p in self.all_pairs.iter().filter(|p| robot.link(p.link).body > 0) {
-            rec.log(
-                format!(
-                    "metrics/clearance/{}/{}",
-                    entity_name(&robot.link(p.link).name),
-                    self.obstacles[p.obstacle]
-                ),
-                &rerun::Scalars::single(p.distance),
-            )?;
+            let path = format!(
+                "metrics/clearance/{}/{}",
+                entity_name(&robot.link(p.link).name),
+                self.obstacles[p.obstacle]
+            );
+            self.series.push(&path, step, t, p.distance);
         }
         let z = r.active.first().map(|c| c.z_rate).unwrap_or(0.0);
-        rec.log("metrics/z_c_rate", &rerun::Scalars::single(z))?;
-        rec.log(
-            "metrics/active_chains",
-            &rerun::Scalars::single(r.active.len() as f64),
-        )?;
-        rec.log("metrics/det", &rerun::Scalars::single(r.monitor.det))?;
-        rec.log("metrics/sigma_min", &rerun::Scalars::single(r.monitor.sigma_min))?;
-        rec.log(
-            "metrics/error/position",
-            &rerun::Scalars::single(r.position_error),
-        )?;
-        rec.log(
-            "metrics/error/orientation",
-            &rerun::Scalars::single(r.orientation_error),
-        )?;
+        let metrics = [
+            ("metrics/z_c_rate", z),
+            ("metrics/active_chains", r.active.len() as f64),
+            ("metrics/det", r.monitor.det),
+            ("metrics/sigma_min", r.monitor.sigma_min),
+            ("metrics/error/position", r.position_error),
+            ("metrics/error/orientation", r.orientation_error),
+        ];
+        for (path, v) in metrics {
+            self.series.push(path, step, t, v);
+        }
         for (i, j) in self.joints.iter().enumerate() {
-            rec.log(format!("joints/q/{j}"), &rerun::Scalars::single(r.q[i]))?;
-            rec.log(format!("joints/qdot/{j}"), &rerun::Scalars::single(r.qdot[i]))?;
+            self.series.push(&format!("joints/q/{j}"), step, t, r.q[i]);
+            self.series.push(&format!("joints/qdot/{j}"), step, t, r.qdot[i]);
+        }
+        self.series.pending += 1;
+        if self.series.pending >= Series::FLUSH_EVERY {
+            self.series.flush(&self.rec)?;
         }
         Ok(())
     }
