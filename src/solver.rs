@@ -147,6 +147,69 @@ pub fn monitor(a: &DMatrix<f64>) -> Monitor {
     }
 }
 
+/// What the policy makes of a σ_min.
+enum Decision {
+    /// Solve exactly.
+    Exact,
+    /// Damped least squares with this λ.
+    Damp(f64),
+    /// No motion.
+    Stop,
+}
+
+fn decide(policy: &Policy, sigma_min: f64) -> Decision {
+    match *policy {
+        Policy::Stop { threshold } if sigma_min < threshold => Decision::Stop,
+        Policy::Damp {
+            threshold,
+            max_damping,
+        } if sigma_min < threshold => {
+            let ratio = sigma_min / threshold;
+            Decision::Damp(max_damping * (1.0 - ratio * ratio).max(0.0).sqrt())
+        }
+        _ => Decision::Exact,
+    }
+}
+
+/// `x = Aᵀ (A Aᵀ + λ² I)⁻¹ b`: the (damped) minimum-norm solution.
+fn damped_min_norm(a: &DMatrix<f64>, b: &DVector<f64>, lambda: f64) -> Option<DVector<f64>> {
+    let aat = a * a.transpose() + DMatrix::identity(a.nrows(), a.nrows()) * (lambda * lambda);
+    aat.cholesky().map(|ch| a.transpose() * ch.solve(b))
+}
+
+/// Checks the right-hand side's length and that nothing is NaN or infinite.
+fn check_inputs(what: &'static str, a: &DMatrix<f64>, b: &DVector<f64>) -> Result<(), SolverError> {
+    if b.len() != a.nrows() {
+        return Err(SolverError::LengthMismatch {
+            what: "right-hand side",
+            expected: a.nrows(),
+            got: b.len(),
+        });
+    }
+    check_finite_matrix(what, a)?;
+    if b.iter().any(|x| !x.is_finite()) {
+        return Err(SolverError::NonFinite("right-hand side"));
+    }
+    Ok(())
+}
+
+/// The solution with its monitor; rates that are not finite (or absent) become zero rates
+/// with [`Status::Singular`], so no NaN leaves the solver.
+fn finish(rates: Option<DVector<f64>>, columns: usize, monitor: Monitor, status: Status) -> Solution {
+    match rates.filter(|x| x.iter().all(|v| v.is_finite())) {
+        Some(rates) => Solution {
+            rates,
+            monitor,
+            status,
+        },
+        None => Solution {
+            rates: DVector::zeros(columns),
+            monitor,
+            status: Status::Singular,
+        },
+    }
+}
+
 /// Solves `A x = b` for the square extended Jacobian `A = K N_sa` and `b = −K N_p q̇_p`
 /// (seed Eq. 17–18) under `policy`.
 pub fn solve(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Result<Solution, SolverError> {
@@ -156,52 +219,19 @@ pub fn solve(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Result<Solu
             active_joints: a.ncols(),
         });
     }
-    if b.len() != a.nrows() {
-        return Err(SolverError::LengthMismatch {
-            what: "right-hand side",
-            expected: a.nrows(),
-            got: b.len(),
-        });
-    }
-    check_finite_matrix("K N_sa", a)?;
-    if b.iter().any(|x| !x.is_finite()) {
-        return Err(SolverError::NonFinite("right-hand side"));
-    }
+    check_inputs("K N_sa", a, b)?;
     let m = monitor(a);
-    let zero = || DVector::zeros(a.ncols());
-    let (rates, status) = match *policy {
-        Policy::Stop { threshold } if m.sigma_min < threshold => (zero(), Status::Singular),
-        Policy::Damp {
-            threshold,
-            max_damping,
-        } if m.sigma_min < threshold => {
-            let ratio = m.sigma_min / threshold;
-            let lambda = max_damping * (1.0 - ratio * ratio).max(0.0).sqrt();
-            // x = Aᵀ (A Aᵀ + λ² I)⁻¹ b
-            let aat = a * a.transpose() + DMatrix::identity(a.nrows(), a.nrows()) * (lambda * lambda);
-            match aat.cholesky() {
-                Some(ch) => (a.transpose() * ch.solve(b), Status::Damped { damping: lambda }),
-                None => (zero(), Status::Singular),
-            }
-        }
-        _ => match a.clone().lu().solve(b) {
-            Some(x) => (x, Status::Regular),
-            None => (zero(), Status::Singular),
-        },
-    };
-    if rates.iter().all(|x| x.is_finite()) {
-        Ok(Solution {
-            rates,
-            monitor: m,
-            status,
-        })
-    } else {
-        Ok(Solution {
-            rates: zero(),
-            monitor: m,
-            status: Status::Singular,
-        })
-    }
+    let n = a.ncols();
+    Ok(match decide(policy, m.sigma_min) {
+        Decision::Exact => finish(a.clone().lu().solve(b), n, m, Status::Regular),
+        Decision::Damp(lambda) => finish(
+            damped_min_norm(a, b, lambda),
+            n,
+            m,
+            Status::Damped { damping: lambda },
+        ),
+        Decision::Stop => finish(None, n, m, Status::Singular),
+    })
 }
 
 /// The minimum-norm solution of a wide system `A x = b` (fewer constraint rows than
@@ -217,18 +247,8 @@ pub fn solve_min_norm(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Re
     if a.is_square() {
         return solve(a, b, policy);
     }
-    if b.len() != a.nrows() {
-        return Err(SolverError::LengthMismatch {
-            what: "right-hand side",
-            expected: a.nrows(),
-            got: b.len(),
-        });
-    }
-    check_finite_matrix("constraint matrix", a)?;
-    if b.iter().any(|x| !x.is_finite()) {
-        return Err(SolverError::NonFinite("right-hand side"));
-    }
-    let zero = DVector::zeros(a.ncols());
+    check_inputs("constraint matrix", a, b)?;
+    let n = a.ncols();
     if a.nrows() == 0 {
         let m = Monitor {
             det: 1.0,
@@ -236,49 +256,18 @@ pub fn solve_min_norm(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Re
             sigma_max: 0.0,
             condition: 1.0,
         };
-        return Ok(Solution {
-            rates: zero,
-            monitor: m,
-            status: Status::Regular,
-        });
+        return Ok(finish(Some(DVector::zeros(n)), n, m, Status::Regular));
     }
     let m = monitor(a);
-    let (threshold, lambda_max, stop) = match *policy {
-        Policy::Damp {
-            threshold,
-            max_damping,
-        } => (threshold, max_damping, false),
-        Policy::Stop { threshold } => (threshold, 0.0, true),
-    };
-    let (lambda, status) = if m.sigma_min >= threshold {
-        (0.0, Status::Regular)
-    } else if stop {
-        return Ok(Solution {
-            rates: zero,
-            monitor: m,
-            status: Status::Singular,
-        });
-    } else {
-        let ratio = m.sigma_min / threshold;
-        let l = lambda_max * (1.0 - ratio * ratio).max(0.0).sqrt();
-        (l, Status::Damped { damping: l })
-    };
-    let aat = a * a.transpose() + DMatrix::identity(a.nrows(), a.nrows()) * (lambda * lambda);
-    let rates = aat
-        .cholesky()
-        .map(|ch| a.transpose() * ch.solve(b))
-        .filter(|x| x.iter().all(|v| v.is_finite()));
-    Ok(match rates {
-        Some(rates) => Solution {
-            rates,
-            monitor: m,
-            status,
-        },
-        None => Solution {
-            rates: zero,
-            monitor: m,
-            status: Status::Singular,
-        },
+    Ok(match decide(policy, m.sigma_min) {
+        Decision::Exact => finish(damped_min_norm(a, b, 0.0), n, m, Status::Regular),
+        Decision::Damp(lambda) => finish(
+            damped_min_norm(a, b, lambda),
+            n,
+            m,
+            Status::Damped { damping: lambda },
+        ),
+        Decision::Stop => finish(None, n, m, Status::Singular),
     })
 }
 
