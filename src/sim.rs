@@ -17,6 +17,7 @@ use crate::robot::{Kinematics, LinkId, Robot};
 use crate::scene::{Method, Scene};
 use crate::screw;
 use crate::solver::{self, Monitor, Policy, Solution, SolverError, Status};
+pub use crate::summary::{ClearanceAt, ExpectResult, RunStatus, StatusTime, Summary, judge};
 use crate::system::{RobotSystem, SystemError};
 use crate::task::task_rates;
 use crate::virtual_chain::{CollisionChain, frame_from_normal};
@@ -37,30 +38,6 @@ pub enum SimError {
     /// A posture the kinematics rejected (non-finite after a step).
     #[error(transparent)]
     Kinematics(#[from] crate::robot::KinematicsError),
-}
-
-/// How a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RunStatus {
-    /// The whole duration ran and the end-effector ended within the tolerances.
-    Completed,
-    /// The `stop` policy halted the run at a singular posture.
-    SingularStop,
-    /// The duration ran but the end-effector did not reach the target (out of reach, held
-    /// by limits or damping).
-    TargetUnreachable,
-}
-
-impl RunStatus {
-    /// The snake-case name used in scenes and JSON.
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            RunStatus::Completed => "completed",
-            RunStatus::SingularStop => "singular_stop",
-            RunStatus::TargetUnreachable => "target_unreachable",
-        }
-    }
 }
 
 /// Something worth a line in the log.
@@ -159,96 +136,6 @@ pub trait Observer {
     /// Called after each step is measured; `k` holds the kinematics at `record.q` and
     /// `obstacles` the obstacles at `record.t`.
     fn step(&mut self, scene: &Scene, k: &Kinematics, obstacles: &[Obstacle], record: &StepRecord);
-}
-
-/// One expectation and how it went.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct ExpectResult {
-    /// The key of `[expect]`.
-    pub key: String,
-    /// What was expected.
-    pub expected: String,
-    /// What was measured.
-    pub actual: String,
-    /// Whether it held.
-    pub pass: bool,
-}
-
-/// Where the smallest clearance happened.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct ClearanceAt {
-    /// Link name.
-    pub link: String,
-    /// Obstacle name.
-    pub obstacle: String,
-    /// Time (s).
-    pub t: f64,
-}
-
-/// Seconds spent in each solver status.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct StatusTime {
-    /// Regular.
-    pub regular: f64,
-    /// Damped.
-    pub damped: f64,
-    /// Singular.
-    pub singular: f64,
-}
-
-/// The run summary.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Summary {
-    /// Scene name.
-    pub scene: String,
-    /// Method used.
-    pub method: Method,
-    /// How the run ended.
-    pub status: RunStatus,
-    /// Smallest clearance of a moving link over the run (m); `None` when no pair came
-    /// within the report distance.
-    pub min_clearance: Option<f64>,
-    /// Where it happened.
-    pub min_clearance_at: Option<ClearanceAt>,
-    /// Smallest clearance of a moving link to each obstacle that came within the report
-    /// distance, by obstacle name.
-    pub min_clearance_by_obstacle: std::collections::BTreeMap<String, f64>,
-    /// Largest end-effector position error (m).
-    pub max_position_error: f64,
-    /// Largest orientation error (rad).
-    pub max_orientation_error: f64,
-    /// Final position error (m).
-    pub final_position_error: f64,
-    /// Final orientation error (rad).
-    pub final_orientation_error: f64,
-    /// Smallest |det| of the solved system (det(K N_sa) when square; the product of the
-    /// singular values when redundancy is left).
-    pub min_abs_det: f64,
-    /// Smallest σ_min.
-    pub min_sigma: f64,
-    /// Time in each solver status.
-    pub time_in_status: StatusTime,
-    /// Steps run.
-    pub steps: usize,
-    /// Steps with at least one active collision chain.
-    pub steps_with_avoidance: usize,
-    /// Most collision chains active at once.
-    pub max_active_chains: usize,
-    /// Position-limit events.
-    pub limit_events: usize,
-    /// Steps whose rates were scaled for a velocity limit.
-    pub velocity_limited_steps: usize,
-    /// Wall-clock time of the loop (s).
-    pub wall_time: f64,
-    /// Each expectation with pass/fail.
-    pub expect: Vec<ExpectResult>,
-}
-
-impl Summary {
-    /// Whether every expectation held.
-    pub fn passed(&self) -> bool {
-        self.expect.iter().all(|e| e.pass)
-    }
 }
 
 /// Pair data frozen for the stages of one integration step, and the buffers of the
@@ -696,64 +583,4 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
     summary.wall_time = started.elapsed().as_secs_f64();
     summary.expect = judge(scene, &summary);
     Ok(summary)
-}
-
-/// Judges the summary against the scene's `[expect]`.
-pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
-    let e = &scene.expect;
-    let mut out = Vec::new();
-    let mut push = |key: &str, expected: String, actual: String, pass: bool| {
-        out.push(ExpectResult {
-            key: key.to_string(),
-            expected,
-            actual,
-            pass,
-        })
-    };
-    if let Some(m) = e.min_clearance {
-        let actual = s
-            .min_clearance
-            .map(|c| format!("{c:.6}"))
-            .unwrap_or_else(|| "none in range".into());
-        push(
-            "min_clearance",
-            format!("≥ {m}"),
-            actual,
-            s.min_clearance.is_none_or(|c| c >= m),
-        );
-    }
-    if let Some(m) = e.max_position_error {
-        push(
-            "max_position_error",
-            format!("≤ {m:e}"),
-            format!("{:.3e}", s.max_position_error),
-            s.max_position_error <= m,
-        );
-    }
-    if let Some(m) = e.max_orientation_error {
-        push(
-            "max_orientation_error",
-            format!("≤ {m:e}"),
-            format!("{:.3e}", s.max_orientation_error),
-            s.max_orientation_error <= m,
-        );
-    }
-    if let Some(b) = e.no_singularity {
-        let seen =
-            s.time_in_status.damped + s.time_in_status.singular > 0.0 || s.status == RunStatus::SingularStop;
-        push("no_singularity", b.to_string(), (!seen).to_string(), b != seen);
-    }
-    if let Some(b) = e.completes {
-        let done = s.status == RunStatus::Completed;
-        push("completes", b.to_string(), done.to_string(), b == done);
-    }
-    if let Some(st) = &e.status {
-        push(
-            "status",
-            st.clone(),
-            s.status.as_str().to_string(),
-            st == s.status.as_str(),
-        );
-    }
-    out
 }
