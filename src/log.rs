@@ -1,4 +1,4 @@
-//! The visual log of a run in Rerun (feature `rerun`): a [`sim::Observer`] that writes every
+//! The visual log of a run in Rerun (feature `rerun`): a [`crate::sim::Observer`] that writes every
 //! (or every N-th) step to a [`rerun::RecordingStream`]. Link and obstacle poses and all plots
 //! are buffered and sent as columns every 128 logged steps and at [`RerunLogger::finish`];
 //! the avoidance geometry and the events are logged as they happen.
