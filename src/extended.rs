@@ -18,6 +18,7 @@
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::robot::{Kinematics, LinkId, Robot};
+use crate::screw::{self, Screw};
 use crate::virtual_chain::TaskMask;
 
 /// One collision row: the chain's attachment on a link and its normal.
@@ -73,8 +74,7 @@ pub fn rows_into(
     let w = Vector3::new(task[3], task[4], task[5]);
     let task_rows = mask.count();
     for j in 0..n {
-        let s = k.screws.column(j);
-        let (sw, sv) = (s.fixed_rows::<3>(0), s.fixed_rows::<3>(3));
+        let s: Screw = k.screws.column(j).into_owned();
         let moves_tip = j < tip_body;
         if task_rows == 6 {
             for r in 0..6 {
@@ -83,7 +83,7 @@ pub fn rows_into(
         } else {
             // Velocity of the tip point per unit rate: v + ω × p.
             let vp = if moves_tip {
-                sv + sw.cross(&p)
+                screw::point_velocity(&s, &p)
             } else {
                 Vector3::zeros()
             };
@@ -94,7 +94,7 @@ pub fn rows_into(
         for (ci, c) in chains.iter().enumerate() {
             let body = robot.link(c.link).body;
             a[(task_rows + ci, j)] = if j < body {
-                c.normal.dot(&(sv + sw.cross(&c.point)))
+                c.normal.dot(&screw::point_velocity(&s, &c.point))
             } else {
                 0.0
             };

@@ -532,18 +532,18 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
                     Ok::<(), SimError>(())
                 },
             )?;
-            for (i, joint) in robot.joints.iter().enumerate() {
-                let c = q_next[i].clamp(joint.limits.lower, joint.limits.upper);
-                let hit = c != q_next[i];
-                if hit && !at_limit[i] {
+            // Position limits: held, and reported when a joint first reaches one.
+            let hits = robot.clamp_to_limits(&mut q_next);
+            for (i, held) in at_limit.iter_mut().enumerate() {
+                let hit = hits.iter().any(|j| j.0 == i);
+                if hit && !*held {
                     summary.limit_events += 1;
                     events.push(Event::LimitReached {
                         joint: robot.joints[i].name.clone(),
-                        value: c,
+                        value: q_next[i],
                     });
                 }
-                at_limit[i] = hit;
-                q_next[i] = c;
+                *held = hit;
             }
         }
 
