@@ -425,8 +425,8 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
         previous_active = now_active;
 
         // The rates at the start of the step (also the record's).
+        // `evaluate` leaves `k` at the posture `q`.
         let first = evaluate(scene, &mut k, &mut frozen, t, t, &q)?;
-        robot.update(&q, &mut k)?;
         let sample = scene.trajectory.sample(t);
         let err = screw::pose_error(&robot.tip_pose(&k), &sample.pose);
         let position_error = screw::linear(&err).norm();

@@ -9,7 +9,7 @@ use assur::solver::{self, Policy};
 use assur::system::RobotSystem;
 use assur::urdf::{self, LoadOptions};
 use assur::virtual_chain::{CollisionChain, TaskMask, frame_from_normal};
-use common::{Rng, crate_path, random_posture};
+use common::{Rng, crate_path, random_dims, random_posture};
 use nalgebra::{DMatrix, DVector, Unit, Vector3};
 
 #[test]
@@ -17,12 +17,7 @@ fn pose_task_rows_equal_k_n_sa_of_the_seed_system() {
     let mut rng = Rng::new(77);
     let (mut a, mut b) = (DMatrix::zeros(0, 0), DVector::zeros(0));
     for _ in 0..300 {
-        let dims = Dims {
-            a2: rng.uniform(0.2, 1.5),
-            a3: rng.uniform(0.2, 1.5),
-            a4: rng.uniform(0.05, 1.0),
-            d4: rng.uniform(-0.3, 0.3),
-        };
+        let dims = random_dims(&mut rng);
         let (tx, ty) = (rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4));
         let robot = p6r::robot(&dims).unwrap();
         let chain = p6r::elbow_chain(&robot, tx, ty).unwrap();

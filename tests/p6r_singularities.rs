@@ -7,7 +7,7 @@ use assur::p6r::{self, Dims, Family};
 use assur::solver::{Policy, Status};
 use assur::system::RobotSystem;
 use assur::virtual_chain::TaskMask;
-use common::Rng;
+use common::{Rng, random_dims};
 
 fn seed_system(dims: &Dims, theta_x: f64, theta_y: f64) -> (assur::robot::Robot, RobotSystem) {
     let robot = p6r::robot(dims).unwrap();
@@ -30,12 +30,7 @@ fn general_det_equals_closed_form_over_1000_random_cases() {
     let mut rng = Rng::new(31);
     let mut worst = 0.0f64;
     for _ in 0..1000 {
-        let dims = Dims {
-            a2: rng.uniform(0.2, 1.5),
-            a3: rng.uniform(0.2, 1.5),
-            a4: rng.uniform(0.05, 1.0),
-            d4: rng.uniform(-0.3, 0.3),
-        };
+        let dims = random_dims(&mut rng);
         let (tx, ty) = (rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4));
         let q = random_q(&mut rng);
         let (robot, mut sys) = seed_system(&dims, tx, ty);

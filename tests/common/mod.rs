@@ -88,6 +88,16 @@ pub fn pose_diff(a: &Pose, b: &Pose) -> f64 {
     (a.to_homogeneous() - b.to_homogeneous()).abs().max()
 }
 
+/// Random P6R dimensions over the ranges the closed-form tests sweep.
+pub fn random_dims(rng: &mut Rng) -> assur::p6r::Dims {
+    assur::p6r::Dims {
+        a2: rng.uniform(0.2, 1.5),
+        a3: rng.uniform(0.2, 1.5),
+        a4: rng.uniform(0.05, 1.0),
+        d4: rng.uniform(-0.3, 0.3),
+    }
+}
+
 /// A random posture inside the joint limits (continuous joints in [−π, π]).
 pub fn random_posture(robot: &assur::robot::Robot, rng: &mut Rng) -> Vec<f64> {
     robot
