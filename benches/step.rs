@@ -34,28 +34,26 @@ fn solve_step(c: &mut Criterion) {
             black_box(s.rates[0])
         })
     });
-    let (mut a_buf, mut b_buf) = (nalgebra::DMatrix::zeros(0, 0), nalgebra::DVector::zeros(0));
     let chain = sys.collisions[0].clone();
+    let mut kernel = assur::kernel::Kernel::new(robot.dof());
     c.bench_function("p6r_fk_and_extended_solve", |b| {
         b.iter(|| {
             robot.update(black_box(&q), &mut k).unwrap();
-            let row = assur::extended::CollisionRow {
-                link: chain.link,
-                point: robot.point_on_link(&k, chain.link, &chain.local_point),
-                normal: chain.frame * nalgebra::Vector3::z(),
-                z_rate: 0.02,
-            };
-            assur::extended::rows_into(
+            kernel.reset(7);
+            assur::extended::task_rows(
                 &robot,
                 &k,
                 &TaskMask::POSE,
+                assur::extended::TaskRows::Screw,
                 black_box(&task),
-                &[row],
-                &mut a_buf,
-                &mut b_buf,
+                &mut kernel,
             );
-            let s = assur::solver::solve(&a_buf, &b_buf, &policy).unwrap();
-            black_box(s.rates[0])
+            let p = robot.point_on_link(&k, chain.link, &chain.local_point);
+            let n = chain.frame * nalgebra::Vector3::z();
+            assur::extended::normal_row(&robot, &k, chain.link, &p, &n, kernel.row_mut(6));
+            kernel.rhs_mut()[6] = 0.02;
+            let s = kernel.solve(&policy).unwrap();
+            black_box((s.monitor.det, kernel.x()[0]))
         })
     });
     robot.update(&q, &mut k).unwrap();

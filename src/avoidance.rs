@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::Proximity;
+use crate::geometry::Pair;
 use crate::robot::{LinkId, Robot};
 
 /// The law that commands `ż_c` of an active pair.
@@ -22,7 +22,8 @@ pub enum Law {
 }
 
 /// Where a collision chain attaches on its link.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Attachment {
     /// At the witness point of the nearest pair (default).
     Witness,
@@ -36,7 +37,8 @@ pub enum Attachment {
 }
 
 /// Parameters of the avoidance.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Avoidance {
     /// The `ż_c` law.
     pub law: Law,
@@ -80,8 +82,15 @@ impl Avoidance {
     /// The indices into `proximities` of the pairs that get a collision chain: within the
     /// influence distance, on a link some joint moves, nearest first, at most
     /// `chains_per_obstacle` per obstacle and `min(redundancy, max_chains)` in all; with a
-    /// fixed attachment only that link's pairs.
-    pub fn select(&self, robot: &Robot, proximities: &[Proximity], redundancy: usize, out: &mut Vec<usize>) {
+    /// fixed attachment only that link's pairs. `per_obstacle` is scratch space.
+    pub fn select(
+        &self,
+        robot: &Robot,
+        proximities: &[Pair],
+        redundancy: usize,
+        per_obstacle: &mut Vec<(usize, usize)>,
+        out: &mut Vec<usize>,
+    ) {
         out.clear();
         out.extend((0..proximities.len()).filter(|&i| {
             let p = &proximities[i];
@@ -91,8 +100,14 @@ impl Avoidance {
             };
             on_link && p.distance < self.influence_distance && robot.link(p.link).body > 0
         }));
-        out.sort_by(|&a, &b| proximities[a].distance.total_cmp(&proximities[b].distance));
-        let mut per_obstacle: Vec<(usize, usize)> = Vec::new();
+        // Unstable sort (no allocation) with the index as tie-break: the order of a stable one.
+        out.sort_unstable_by(|&a, &b| {
+            proximities[a]
+                .distance
+                .total_cmp(&proximities[b].distance)
+                .then(a.cmp(&b))
+        });
+        per_obstacle.clear();
         out.retain(|&i| {
             let o = proximities[i].obstacle;
             match per_obstacle.iter_mut().find(|(k, _)| *k == o) {

@@ -9,9 +9,10 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use serde::Serialize;
 
+use assur::Method;
 use assur::p6r;
 use assur::robot::Robot;
-use assur::scene::{self, Method, Scene};
+use assur::scene::{self, Scene};
 use assur::screw::Pose;
 use assur::sim::{self, Summary};
 use assur::solver;
@@ -87,7 +88,7 @@ enum Command {
         quiet: bool,
         /// Override the scene's `[solver] method`.
         #[arg(long, value_enum)]
-        method: Option<MethodArg>,
+        method: Option<Method>,
         #[command(flatten)]
         log: LogArgs,
     },
@@ -139,23 +140,6 @@ struct LogArgs {
 impl LogArgs {
     fn wanted(&self) -> bool {
         self.rrd.is_some() || self.spawn || self.connect.is_some()
-    }
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum MethodArg {
-    Annihilator,
-    Pseudoinverse,
-    GradientProjection,
-}
-
-impl From<MethodArg> for Method {
-    fn from(m: MethodArg) -> Self {
-        match m {
-            MethodArg::Annihilator => Method::Annihilator,
-            MethodArg::Pseudoinverse => Method::Pseudoinverse,
-            MethodArg::GradientProjection => Method::GradientProjection,
-        }
     }
 }
 
@@ -370,7 +354,7 @@ fn analyze(chain: &ChainArgs, q: &str, plane: &str, attach: Option<&str>, json: 
         );
         let fams = p6r::families(&f, 1e-6);
         if !fams.is_empty() {
-            println!("singular family {fams:?}");
+            println!("singular family {:?}", fams.iter().collect::<Vec<_>>());
         }
     }
     println!(
@@ -384,27 +368,14 @@ fn analyze(chain: &ChainArgs, q: &str, plane: &str, attach: Option<&str>, json: 
     Ok(())
 }
 
-/// Prints progress on stderr for long runs when it is a terminal.
-struct Progress {
-    total: usize,
-    last: usize,
-}
+/// A progress bar on stderr (indicatif) for long runs when it is a terminal.
+struct Progress(indicatif::ProgressBar);
 
 impl sim::Observer for Progress {
-    fn step(
-        &mut self,
-        _scene: &Scene,
-        _k: &assur::robot::Kinematics,
-        _o: &[assur::geometry::Obstacle],
-        r: &sim::StepRecord,
-    ) {
-        let pct = 100 * r.step / self.total.max(1);
-        if pct != self.last {
-            self.last = pct;
-            let bar: String = (0..40)
-                .map(|i| if i * 100 < pct * 40 { '#' } else { '.' })
-                .collect();
-            eprint!("\r[{bar}] {pct:3}%  t = {:.2} s", r.t);
+    fn step(&mut self, _scene: &Scene, v: &sim::StepView<'_>) {
+        if v.step.is_multiple_of(64) {
+            self.0.set_position(v.step as u64);
+            self.0.set_message(format!("{:.2}", v.t));
         }
     }
 }
@@ -449,14 +420,8 @@ impl sim::Observer for Observers<'_> {
     fn start(&mut self, scene: &Scene) {
         self.0.iter_mut().for_each(|o| o.start(scene));
     }
-    fn step(
-        &mut self,
-        scene: &Scene,
-        k: &assur::robot::Kinematics,
-        o: &[assur::geometry::Obstacle],
-        r: &sim::StepRecord,
-    ) {
-        self.0.iter_mut().for_each(|x| x.step(scene, k, o, r));
+    fn step(&mut self, scene: &Scene, v: &sim::StepView<'_>) {
+        self.0.iter_mut().for_each(|x| x.step(scene, v));
     }
 }
 
@@ -501,22 +466,23 @@ fn run_scene(
     path: &std::path::Path,
     json: Option<&std::path::Path>,
     quiet: bool,
-    method: Option<MethodArg>,
+    method: Option<Method>,
     log: &LogArgs,
 ) -> Result<()> {
     let mut scene = scene::load(path)?;
     if let Some(m) = method {
-        scene.solver.method = m.into();
+        scene.params.method = m;
     }
     if log.log_every == 0 {
         bail!("--log-every must be at least 1");
     }
-    let steps = (scene.duration / scene.dt).round() as usize;
+    let steps = sim::step_count(&scene);
     let show = !quiet && steps >= 2000 && std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let mut progress = Progress {
-        total: steps,
-        last: usize::MAX,
-    };
+    let mut progress = Progress(indicatif::ProgressBar::new(steps as u64 + 1));
+    progress.0.set_style(
+        indicatif::ProgressStyle::with_template("[{bar:40}] {percent:>3}%  t = {msg} s")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     #[cfg(feature = "rerun")]
     let mut logger = open_logger(log, &scene)?;
     #[cfg(not(feature = "rerun"))]
@@ -535,9 +501,7 @@ fn run_scene(
     }
     let summary = sim::run(&scene, Some(&mut observers))?;
     drop(observers);
-    if show {
-        eprintln!();
-    }
+    progress.0.finish_and_clear();
     #[cfg(feature = "rerun")]
     if let Some(l) = logger {
         let n = l.finish()?;

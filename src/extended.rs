@@ -1,118 +1,107 @@
 //! The extended Jacobian written out for the standard chains (seed Eq. 28–30; DESIGN §1):
 //! the same K N_sa and right-hand side −K N_p q̇_p that [`crate::mechanism`] builds from the
-//! graph, without forming N or computing null spaces.
+//! graph, without forming N or computing null spaces, written into a [`Kernel`].
 //!
 //! * Full pose task (3P3R, all six joints primary): K = I on the task circuit, so its rows are
 //!   the joint screws at the posture, `J`, and the right-hand side is the task chain's twist
-//!   `[ω; v_p + p × ω]` (Eq. 23 summed at the end-effector point `p`).
+//!   `[ω; v_p + p × ω]` (Eq. 23 summed at the end-effector point `p`) — layout
+//!   [`TaskRows::Screw`].
 //! * Position task (3P, rotations passive): the reciprocal screws of the three passive
 //!   rotations through `p` are the forces through `p`; taken along the base axes, the rows are
 //!   the point Jacobian of `p` and the right-hand side is `v_p`. (The general solver returns
 //!   an orthonormal basis of the same space: same solution and singular values, the
 //!   determinant may differ in sign.)
 //! * Each 3P3R collision chain with `z_c` primary: the single reciprocal screw
-//!   `W = [p × n; n]` gives the row `nᵀ J_p` and the right-hand side `ż_c`.
+//!   `W = [p × n; n]` gives the row `nᵀ J_p` and the right-hand side `ż_c`
+//!   ([`normal_row`]).
 //!
-//! Rows are task first, then one per collision chain, as in Eq. 24.
+//! Rows are task first, then one per collision chain, as in Eq. 24. The task alone (no chain:
+//! the minimum-norm solution) is written as [`TaskRows::PointVelocity`], `[v_p; ω]`, the
+//! rows of the task chain's primary joints in the order of the task rates: the same row
+//! space, hence the same solution; its singular values are those this layout gives.
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::Vector3;
 
+use crate::kernel::Kernel;
 use crate::robot::{Kinematics, LinkId, Robot};
 use crate::screw::{self, Screw};
 use crate::virtual_chain::TaskMask;
 
-/// One collision row: the chain's attachment on a link and its normal.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CollisionRow {
-    /// The link carrying the attachment point.
-    pub link: LinkId,
-    /// The attachment point in the base frame.
-    pub point: Vector3<f64>,
-    /// The unit normal (direction of `z_c`).
-    pub normal: Vector3<f64>,
-    /// The commanded rate `ż_c` of the point along the normal.
-    pub z_rate: f64,
+/// How the task rows are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TaskRows {
+    /// `[v_p; ω]` (point velocity of the tip, then angular velocity): the task alone.
+    PointVelocity,
+    /// K N_sa of the task circuit: the joint screws `[ω; v]` for a pose task (the point
+    /// Jacobian for a position task).
+    Screw,
 }
 
-/// Whether [`rows_into`] handles this task mask.
+/// Whether the written-out rows cover this task mask (full pose or position).
 pub fn supports(mask: &TaskMask) -> bool {
     *mask == TaskMask::POSE || *mask == TaskMask::POSITION
 }
 
-/// Number of rows for `mask` and `chains` collision chains.
-pub fn row_count(mask: &TaskMask, chains: usize) -> usize {
-    mask.count() + chains
-}
-
-/// Writes K N_sa into `a` and −K N_p q̇_p into `b` (both resized if needed) for the task
-/// rates `task = [v_p; ω]` (velocity of the tip point, angular velocity) and the collision
-/// rows with their `ż_c`. Returns `false` (and writes nothing) for a task mask other than the
-/// full pose or the position.
-pub fn rows_into(
+/// Writes the task rows `0..mask.count()` of `kernel` and their right-hand side for the task
+/// rates `task = [v_p; ω]` (velocity of the tip point, angular velocity). The kernel must
+/// have been [`Kernel::reset`] to at least that many rows; `mask` must be supported.
+pub fn task_rows(
     robot: &Robot,
     k: &Kinematics,
     mask: &TaskMask,
+    layout: TaskRows,
     task: &[f64; 6],
-    chains: &[CollisionRow],
-    a: &mut DMatrix<f64>,
-    b: &mut DVector<f64>,
-) -> bool {
-    if !supports(mask) {
-        return false;
-    }
+    kernel: &mut Kernel,
+) {
+    debug_assert!(supports(mask));
     let n = robot.dof();
-    let m = row_count(mask, chains.len());
-    if a.shape() != (m, n) {
-        *a = DMatrix::zeros(m, n);
-    }
-    if b.len() != m {
-        *b = DVector::zeros(m);
-    }
     let p = robot.tip_pose(k).translation.vector;
     let tip_body = robot.link(robot.tip).body;
+    let pose = mask.count() == 6;
+    for j in 0..tip_body.min(n) {
+        let s: Screw = k.screws.column(j).into_owned();
+        let vp = screw::point_velocity(&s, &p);
+        let w = screw::angular(&s);
+        let column = match (pose, layout) {
+            (true, TaskRows::Screw) => [s[0], s[1], s[2], s[3], s[4], s[5]],
+            (true, TaskRows::PointVelocity) => [vp.x, vp.y, vp.z, w.x, w.y, w.z],
+            (false, _) => [vp.x, vp.y, vp.z, 0.0, 0.0, 0.0],
+        };
+        for (r, v) in column.iter().take(mask.count()).enumerate() {
+            kernel.row_mut(r)[j] = *v;
+        }
+    }
     let v = Vector3::new(task[0], task[1], task[2]);
     let w = Vector3::new(task[3], task[4], task[5]);
-    let task_rows = mask.count();
-    for j in 0..n {
-        let s: Screw = k.screws.column(j).into_owned();
-        let moves_tip = j < tip_body;
-        if task_rows == 6 {
-            for r in 0..6 {
-                a[(r, j)] = if moves_tip { s[r] } else { 0.0 };
-            }
+    let rhs = kernel.rhs_mut();
+    match (pose, layout) {
+        (true, TaskRows::Screw) => {
+            let vo = v + p.cross(&w);
+            rhs[..6].copy_from_slice(&[w.x, w.y, w.z, vo.x, vo.y, vo.z]);
+        }
+        (true, TaskRows::PointVelocity) => rhs[..6].copy_from_slice(task),
+        (false, _) => rhs[..3].copy_from_slice(&task[..3]),
+    }
+}
+
+/// The collision row `nᵀ J_p` of a chain attached at `p` (base frame) on `link` with unit
+/// normal `normal` (Eq. 22, the reciprocal screw `[p × n; n]` applied to the joint screws),
+/// into `out` (one entry per joint; zero for the joints after the link).
+pub fn normal_row(
+    robot: &Robot,
+    k: &Kinematics,
+    link: LinkId,
+    p: &Vector3<f64>,
+    normal: &Vector3<f64>,
+    out: &mut [f64],
+) {
+    let body = robot.link(link).body;
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = if j < body {
+            let s: Screw = k.screws.column(j).into_owned();
+            normal.dot(&screw::point_velocity(&s, p))
         } else {
-            // Velocity of the tip point per unit rate: v + ω × p.
-            let vp = if moves_tip {
-                screw::point_velocity(&s, &p)
-            } else {
-                Vector3::zeros()
-            };
-            for r in 0..3 {
-                a[(r, j)] = vp[r];
-            }
-        }
-        for (ci, c) in chains.iter().enumerate() {
-            let body = robot.link(c.link).body;
-            a[(task_rows + ci, j)] = if j < body {
-                c.normal.dot(&screw::point_velocity(&s, &c.point))
-            } else {
-                0.0
-            };
-        }
+            0.0
+        };
     }
-    if task_rows == 6 {
-        let vo = v + p.cross(&w);
-        for r in 0..3 {
-            b[r] = w[r];
-            b[3 + r] = vo[r];
-        }
-    } else {
-        for r in 0..3 {
-            b[r] = v[r];
-        }
-    }
-    for (ci, c) in chains.iter().enumerate() {
-        b[task_rows + ci] = c.z_rate;
-    }
-    true
 }

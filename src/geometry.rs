@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
+use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::query;
 use parry3d_f64::shape::SharedShape;
@@ -15,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::robot::{Geometry, Kinematics, LinkId, Robot};
-use crate::screw::Pose;
+use crate::screw::{Pose, Screw};
 
 /// Geometry failures, each naming the element.
 #[derive(Debug, Error)]
@@ -305,6 +306,9 @@ pub struct Obstacle {
     pub kind: ObstacleShape,
     /// Current pose in the base frame.
     pub pose: Pose,
+    /// Current twist `[ω; v]` in the base frame (`v` the velocity of the point at the base
+    /// origin, as for joint screws); zero for a fixed obstacle. See [`Obstacle::set_velocity`].
+    pub twist: Screw,
     shape: SharedShape,
 }
 
@@ -314,6 +318,7 @@ impl std::fmt::Debug for Obstacle {
             .field("name", &self.name)
             .field("kind", &self.kind)
             .field("pose", &self.pose)
+            .field("twist", &self.twist)
             .finish()
     }
 }
@@ -359,8 +364,21 @@ impl Obstacle {
             name,
             kind,
             pose,
+            twist: Screw::zeros(),
             shape,
         })
+    }
+
+    /// Sets the twist from the velocity of the obstacle frame's origin and the angular
+    /// velocity (both in the base frame).
+    pub fn set_velocity(&mut self, origin_velocity: &Vector3<f64>, angular_velocity: &Vector3<f64>) {
+        let v0 = origin_velocity - angular_velocity.cross(&self.pose.translation.vector);
+        self.twist = crate::screw::stack(angular_velocity, &v0);
+    }
+
+    /// Velocity of the obstacle's point `p` (base frame).
+    pub fn point_velocity(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        crate::screw::point_velocity(&self.twist, p)
     }
 
     /// The pose parry sees (cylinders turned from z to parry's y).
@@ -383,9 +401,10 @@ impl Obstacle {
     }
 }
 
-/// The nearest points of one link and one obstacle.
+/// A measured (link, obstacle) pair: the nearest points of the link's nearest collider and
+/// the obstacle.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Proximity {
+pub struct Pair {
     /// The link.
     pub link: LinkId,
     /// Index of the obstacle.
@@ -400,91 +419,150 @@ pub struct Proximity {
     pub normal: Vector3<f64>,
 }
 
-/// The nearest points of one collider and one obstacle (base frame).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Hit {
-    /// Signed distance (negative in penetration).
-    pub distance: f64,
-    /// Witness point on the link.
-    pub on_link: Vector3<f64>,
-    /// Witness point on the obstacle.
-    pub on_obstacle: Vector3<f64>,
-    /// Unit normal from the obstacle to the link.
-    pub normal: Vector3<f64>,
+/// Per-obstacle data computed once per pose: parry's pose and the bounding box.
+#[derive(Clone, Copy, Debug)]
+struct ObstacleCache {
+    pose: Pose,
+    parry: PPose,
+    aabb: Option<Aabb>,
 }
 
-/// Signed distance between one collider at `link_pose` (the link's pose) and `obstacle`,
-/// or `None` when they are farther apart than `cutoff`.
-pub fn collider_distance(
-    collider: &Collider,
-    link_pose: &Pose,
-    obstacle: &Obstacle,
-    cutoff: f64,
-) -> Result<Option<Hit>, query::Unsupported> {
-    let p_link = to_parry(&(link_pose * collider.local));
-    let p_obs = to_parry(&obstacle.shape_pose());
-    // Broadphase: bounding boxes farther apart than the cutoff cost no narrow phase.
-    if !obstacle.is_plane() {
-        let a = collider.shape.compute_aabb(&p_link);
-        let b = obstacle.shape.compute_aabb(&p_obs);
-        let gap = (b.mins - a.maxs).max(a.mins - b.maxs).max(PVec::ZERO);
-        if gap.length() > cutoff {
-            return Ok(None);
-        }
+/// The distance queries of a tick, in reusable buffers: collider poses and bounding boxes
+/// once per tick, obstacle poses and boxes once per obstacle pose, a broadphase against the
+/// robot's bounding box and then each collider's, and parry's narrow phase only for pairs
+/// whose boxes come within the cutoff. Allocation-free after [`Distances::reserve`] (parry's
+/// own penetration query may allocate when a convex pair overlaps).
+#[derive(Clone, Debug, Default)]
+pub struct Distances {
+    poses: Vec<PPose>,
+    boxes: Vec<Aabb>,
+    obstacles: Vec<Option<ObstacleCache>>,
+}
+
+/// The gap between two boxes (0 when they overlap).
+fn gap(a: &Aabb, b: &Aabb) -> f64 {
+    (b.mins - a.maxs).max(a.mins - b.maxs).max(PVec::ZERO).length()
+}
+
+impl Distances {
+    /// Buffers for `geometry` and `obstacles` obstacles.
+    pub fn new(geometry: &RobotGeometry, obstacles: usize) -> Self {
+        let mut d = Distances {
+            poses: Vec::with_capacity(geometry.colliders.len()),
+            boxes: Vec::with_capacity(geometry.colliders.len()),
+            obstacles: Vec::new(),
+        };
+        d.reserve(obstacles);
+        d
     }
-    let c = query::contact(
-        &p_obs,
-        obstacle.shape.as_ref(),
-        &p_link,
-        collider.shape.as_ref(),
-        cutoff,
-    )?;
-    Ok(c.map(|c| Hit {
-        distance: c.dist,
-        on_link: from_parry(c.point2),
-        on_obstacle: from_parry(c.point1),
-        normal: from_parry(c.normal1),
-    }))
+
+    /// Room for `obstacles` obstacles without allocating.
+    pub fn reserve(&mut self, obstacles: usize) {
+        self.obstacles
+            .reserve(obstacles.saturating_sub(self.obstacles.len()));
+    }
+
+    /// Every (link, obstacle) pair within `cutoff`, one per pair (the closest of the link's
+    /// colliders), into `out` (cleared first), obstacle by obstacle in link order.
+    pub fn measure(
+        &mut self,
+        robot: &Robot,
+        k: &Kinematics,
+        geometry: &RobotGeometry,
+        obstacles: &[Obstacle],
+        cutoff: f64,
+        out: &mut Vec<Pair>,
+    ) -> Result<(), GeometryError> {
+        out.clear();
+        self.poses.clear();
+        self.boxes.clear();
+        let mut all: Option<Aabb> = None;
+        for c in &geometry.colliders {
+            let p = to_parry(&(robot.link_pose(k, c.link) * c.local));
+            let b = c.shape.compute_aabb(&p);
+            all = Some(all.map_or(b, |a| a.merged(&b)));
+            self.poses.push(p);
+            self.boxes.push(b);
+        }
+        let Some(all) = all else {
+            return Ok(());
+        };
+        if self.obstacles.len() < obstacles.len() {
+            self.obstacles.resize(obstacles.len(), None);
+        }
+        for (oi, obstacle) in obstacles.iter().enumerate() {
+            let cache = match self.obstacles[oi] {
+                Some(c) if c.pose == obstacle.pose => c,
+                _ => {
+                    let parry = to_parry(&obstacle.shape_pose());
+                    let aabb = (!obstacle.is_plane()).then(|| obstacle.shape.compute_aabb(&parry));
+                    let c = ObstacleCache {
+                        pose: obstacle.pose,
+                        parry,
+                        aabb,
+                    };
+                    self.obstacles[oi] = Some(c);
+                    c
+                }
+            };
+            if let Some(b) = &cache.aabb
+                && gap(&all, b) > cutoff
+            {
+                continue;
+            }
+            for (ci, c) in geometry.colliders.iter().enumerate() {
+                if let Some(b) = &cache.aabb
+                    && gap(&self.boxes[ci], b) > cutoff
+                {
+                    continue;
+                }
+                let contact = query::contact(
+                    &cache.parry,
+                    obstacle.shape.as_ref(),
+                    &self.poses[ci],
+                    c.shape.as_ref(),
+                    cutoff,
+                )
+                .map_err(|_| GeometryError::Unsupported {
+                    link: robot.link(c.link).name.clone(),
+                    obstacle: obstacle.name.clone(),
+                })?;
+                let Some(h) = contact else {
+                    continue;
+                };
+                let p = Pair {
+                    link: c.link,
+                    obstacle: oi,
+                    distance: h.dist,
+                    point_on_link: from_parry(h.point2),
+                    point_on_obstacle: from_parry(h.point1),
+                    normal: from_parry(h.normal1),
+                };
+                // Colliders come in link order: the link's pair, if any, is the last one.
+                match out.last_mut() {
+                    Some(q) if q.link == c.link && q.obstacle == oi => {
+                        if q.distance > p.distance {
+                            *q = p;
+                        }
+                    }
+                    _ => out.push(p),
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
-/// The nearest (link, obstacle) proximities within `cutoff`, one per pair (the closest of
-/// the link's colliders), appended to `out` (cleared first).
+/// The pairs of [`Distances::measure`] with fresh buffers (for tools and tests).
 pub fn proximities(
     robot: &Robot,
     k: &Kinematics,
     geometry: &RobotGeometry,
     obstacles: &[Obstacle],
     cutoff: f64,
-    out: &mut Vec<Proximity>,
+    out: &mut Vec<Pair>,
 ) -> Result<(), GeometryError> {
-    out.clear();
-    for (oi, obstacle) in obstacles.iter().enumerate() {
-        for c in &geometry.colliders {
-            let pose = robot.link_pose(k, c.link);
-            let hit =
-                collider_distance(c, &pose, obstacle, cutoff).map_err(|_| GeometryError::Unsupported {
-                    link: robot.link(c.link).name.clone(),
-                    obstacle: obstacle.name.clone(),
-                })?;
-            let Some(h) = hit else {
-                continue;
-            };
-            let p = Proximity {
-                link: c.link,
-                obstacle: oi,
-                distance: h.distance,
-                point_on_link: h.on_link,
-                point_on_obstacle: h.on_obstacle,
-                normal: h.normal,
-            };
-            match out.iter_mut().find(|q| q.link == c.link && q.obstacle == oi) {
-                Some(q) if q.distance > h.distance => *q = p,
-                Some(_) => {}
-                None => out.push(p),
-            }
-        }
-    }
-    Ok(())
+    Distances::new(geometry, obstacles.len()).measure(robot, k, geometry, obstacles, cutoff, out)
 }
 
 /// Signed distance between two obstacle-style shapes at poses (for tests and tools).

@@ -21,12 +21,16 @@
 //!   expectations; `log` the Rerun recording (feature `rerun`).
 #![warn(missing_docs)]
 
+pub use controller::{Command, ControlError, Controller, Event, Method, Params, Report};
+
 pub mod annihilator;
 pub mod avoidance;
+pub mod controller;
 pub mod extended;
 pub mod geometry;
 pub mod graph;
 pub mod integrate;
+pub mod kernel;
 #[cfg(feature = "rerun")]
 pub mod log;
 pub mod mechanism;

@@ -25,11 +25,12 @@
 use rerun::RecordingStream;
 use thiserror::Error;
 
-use crate::geometry::{self, Obstacle, ObstacleShape, Proximity};
-use crate::robot::{Geometry, Kinematics, LinkId, Shape};
+use crate::controller::Event;
+use crate::geometry::{self, ObstacleShape, Pair};
+use crate::robot::{Geometry, LinkId, Shape};
 use crate::scene::Scene;
 use crate::screw::Pose;
-use crate::sim::{Event, Observer, StepRecord};
+use crate::sim::{Observer, StepView};
 
 /// Logging failures.
 #[derive(Debug, Error)]
@@ -185,7 +186,6 @@ pub struct RerunLogger {
     links: Vec<String>,
     joints: Vec<String>,
     obstacles: Vec<String>,
-    all_pairs: Vec<Proximity>,
     error: Option<LogError>,
     logged_steps: usize,
     series: Series,
@@ -202,7 +202,6 @@ impl RerunLogger {
             links: Vec::new(),
             joints: Vec::new(),
             obstacles: Vec::new(),
-            all_pairs: Vec::new(),
             error: None,
             logged_steps: 0,
             series: Series::default(),
@@ -403,15 +402,10 @@ impl RerunLogger {
         Ok(())
     }
 
-    fn log_step(
-        &mut self,
-        scene: &Scene,
-        k: &Kinematics,
-        obstacles: &[Obstacle],
-        r: &StepRecord,
-    ) -> Result<(), LogError> {
+    fn log_step(&mut self, scene: &Scene, r: &StepView<'_>) -> Result<(), LogError> {
         let rec = &self.rec;
         let robot = &scene.robot;
+        let (k, obstacles, report) = (r.kinematics, r.obstacles, r.report);
         // Avoidance geometry and events go out per step; poses and plots are buffered in
         // `series` and sent as columns.
         rec.set_time_sequence("step", r.step as i64);
@@ -426,12 +420,13 @@ impl RerunLogger {
                 self.series.push_pose(&path, r.step, r.t, &obstacles[oi].pose);
             }
         }
-        self.series.push_pose("world/task/target", r.step, r.t, &r.target);
+        self.series
+            .push_pose("world/task/target", r.step, r.t, &r.target.pose);
 
         // Witness segments of every pair within the influence distance.
-        let a = &scene.avoidance;
-        let near: Vec<&Proximity> = r
-            .clearances
+        let a = &scene.params.avoidance;
+        let near: Vec<&Pair> = report
+            .pairs
             .iter()
             .filter(|p| p.distance < a.influence_distance)
             .collect();
@@ -449,23 +444,21 @@ impl RerunLogger {
         )?;
         rec.log(
             "world/avoidance/attachment",
-            &rerun::Points3D::new(r.active.iter().map(|c| v3(&c.attachment)))
+            &rerun::Points3D::new(report.chains.iter().map(|c| v3(&c.attachment)))
                 .with_radii([0.015])
                 .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
         )?;
         rec.log(
             "world/avoidance/z_c",
-            &rerun::Arrows3D::from_vectors(r.active.iter().map(|c| v3(&(c.proximity.normal * 0.15))))
-                .with_origins(r.active.iter().map(|c| v3(&c.attachment)))
+            &rerun::Arrows3D::from_vectors(report.chains.iter().map(|c| v3(&(c.normal * 0.15))))
+                .with_origins(report.chains.iter().map(|c| v3(&c.attachment)))
                 .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
         )?;
 
-        // Clearance of every (moving link, obstacle) pair, measured here for the plot so that
-        // every pair has one value per logged step (the run itself only measures near pairs).
-        geometry::proximities(robot, k, &scene.geometry, obstacles, 1e6, &mut self.all_pairs)
-            .map_err(|e| LogError::Stream(e.to_string()))?;
+        // Clearance of every (moving link, obstacle) pair the controller measured (those within
+        // the report distance).
         let (step, t) = (r.step, r.t);
-        for p in self.all_pairs.iter().filter(|p| robot.link(p.link).body > 0) {
+        for p in report.pairs.iter().filter(|p| robot.link(p.link).body > 0) {
             let path = format!(
                 "metrics/clearance/{}/{}",
                 entity_name(&robot.link(p.link).name),
@@ -473,14 +466,14 @@ impl RerunLogger {
             );
             self.series.push(&path, step, t, p.distance);
         }
-        let z = r.active.first().map(|c| c.z_rate).unwrap_or(0.0);
+        let z = report.chains.first().map(|c| c.z_rate).unwrap_or(0.0);
         let metrics = [
             ("metrics/z_c_rate", z),
-            ("metrics/active_chains", r.active.len() as f64),
+            ("metrics/active_chains", report.chains.len() as f64),
             ("metrics/det", r.monitor.det),
             ("metrics/sigma_min", r.monitor.sigma_min),
-            ("metrics/error/position", r.position_error),
-            ("metrics/error/orientation", r.orientation_error),
+            ("metrics/error/position", report.position_error),
+            ("metrics/error/orientation", report.orientation_error),
         ];
         for (path, v) in metrics {
             self.series.push(path, step, t, v);
@@ -496,9 +489,9 @@ impl RerunLogger {
         Ok(())
     }
 
-    fn log_events(&self, r: &StepRecord) -> Result<(), LogError> {
-        for e in &r.events {
-            let (level, text) = describe(e);
+    fn log_events(&self, scene: &Scene, r: &StepView<'_>) -> Result<(), LogError> {
+        for e in r.events {
+            let (level, text) = (level(e), e.describe(&scene.robot, r.obstacles));
             self.rec
                 .log("events", &rerun::TextLog::new(text).with_level(level))?;
         }
@@ -543,53 +536,25 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
         .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
 }
 
-/// The level and text of an event's log line.
-pub fn describe(e: &Event) -> (rerun::TextLogLevel, String) {
+/// The level of an event's log line.
+pub fn level(e: &Event) -> rerun::TextLogLevel {
     use rerun::TextLogLevel as L;
     match e {
-        Event::PairActivated {
-            link,
-            obstacle,
-            distance,
-        } => (
-            L::INFO.into(),
-            format!("pair activated: {link} ↔ {obstacle} at {distance:.4} m"),
-        ),
-        Event::PairReleased { link, obstacle } => {
-            (L::INFO.into(), format!("pair released: {link} ↔ {obstacle}"))
-        }
-        Event::LimitReached { joint, value } => (
-            L::WARN.into(),
-            format!("limit reached: {joint} held at {value:.4}"),
-        ),
-        Event::VelocityLimited { joint, scale } => (
-            L::DEBUG.into(),
-            format!("velocity limit: {joint} binds, rates scaled by {scale:.3}"),
-        ),
-        Event::SingularityEntered {
-            status,
-            sigma_min,
-            families,
-        } => (
-            L::WARN.into(),
-            format!("singular family entered ({status}): σ_min = {sigma_min:.3e}, families {families:?}"),
-        ),
-        Event::SingularityLeft => (
-            L::INFO.into(),
-            "singularity left: solver regular again".to_string(),
-        ),
-        Event::Stopped => (L::ERROR.into(), "stop: singular posture, run halted".to_string()),
+        Event::PairActivated { .. } | Event::PairReleased { .. } | Event::SingularityLeft => L::INFO.into(),
+        Event::LimitReached { .. } | Event::SingularityEntered { .. } => L::WARN.into(),
+        Event::VelocityLimited { .. } => L::DEBUG.into(),
+        Event::Stopped => L::ERROR.into(),
     }
 }
 
 impl Observer for RerunLogger {
     fn start(&mut self, scene: &Scene) {
-        self.last_step = (scene.duration / scene.dt).round() as usize;
+        self.last_step = crate::sim::step_count(scene);
         let r = self.log_static_scene(scene);
         self.keep(r);
     }
 
-    fn step(&mut self, scene: &Scene, k: &Kinematics, obstacles: &[Obstacle], record: &StepRecord) {
+    fn step(&mut self, scene: &Scene, record: &StepView<'_>) {
         let due = record.step.is_multiple_of(self.every)
             || !record.events.is_empty()
             || record.step >= self.last_step;
@@ -597,9 +562,9 @@ impl Observer for RerunLogger {
             return;
         }
         self.logged_steps += 1;
-        let r = self.log_step(scene, k, obstacles, record);
+        let r = self.log_step(scene, record);
         self.keep(r);
-        let r = self.log_events(record);
+        let r = self.log_events(scene, record);
         self.keep(r);
     }
 }

@@ -61,6 +61,57 @@ pub enum Family {
     CollisionDirectionUnreachable,
 }
 
+impl Family {
+    /// The four families, in the order of Eq. 31's factors.
+    pub const ALL: [Family; 4] = [
+        Family::ElbowAligned,
+        Family::WristAligned,
+        Family::WristCentreOnAxis2,
+        Family::CollisionDirectionUnreachable,
+    ];
+}
+
+/// A set of singular families (a small bit set: no allocation), listed in the order of
+/// [`Family::ALL`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Families(u8);
+
+impl Families {
+    /// Whether no family is in the set.
+    pub fn is_empty(&self) -> bool {
+        self.0 == 0
+    }
+
+    /// Adds `f`.
+    pub fn insert(&mut self, f: Family) {
+        self.0 |= 1 << f as u8;
+    }
+
+    /// Whether `f` is in the set.
+    pub fn contains(&self, f: Family) -> bool {
+        self.0 & (1 << f as u8) != 0
+    }
+
+    /// The families in the set.
+    pub fn iter(&self) -> impl Iterator<Item = Family> + '_ {
+        Family::ALL.into_iter().filter(|f| self.contains(*f))
+    }
+}
+
+impl FromIterator<Family> for Families {
+    fn from_iter<I: IntoIterator<Item = Family>>(iter: I) -> Self {
+        let mut s = Families::default();
+        iter.into_iter().for_each(|f| s.insert(f));
+        s
+    }
+}
+
+impl Serialize for Families {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter())
+    }
+}
+
 /// Normal of the seed's plane, `u = Rx(θx) Ry(θy) ẑ` (Eq. 32).
 pub fn plane_normal(theta_x: f64, theta_y: f64) -> Vector3<f64> {
     plane_frame(theta_x, theta_y) * Vector3::z()
@@ -94,7 +145,7 @@ pub fn det_closed_form(dims: &Dims, q: &[f64; 7], theta_x: f64, theta_y: f64) ->
 }
 
 /// The families whose factor is below `tol` in magnitude.
-pub fn families(f: &Factors, tol: f64) -> Vec<Family> {
+pub fn families(f: &Factors, tol: f64) -> Families {
     [
         (f.s3, Family::ElbowAligned),
         (f.s6, Family::WristAligned),

@@ -13,11 +13,13 @@ use thiserror::Error;
 use crate::screw::{self, Pose, Screw};
 
 /// Index of a moving joint in chain order (base to tip), the index into `q`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
 pub struct JointId(pub usize);
 
 /// Index of a link of the model.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
 pub struct LinkId(pub usize);
 
 /// What a moving joint does.
@@ -200,6 +202,8 @@ pub struct Robot {
 /// overwrites it without allocating).
 #[derive(Clone, Debug)]
 pub struct Kinematics {
+    /// The posture these kinematics are at.
+    pub q: Vec<f64>,
     /// `prefix[k]` = product of the displacements of joints `0..k` (`prefix[0]` = identity).
     pub prefix: Vec<Pose>,
     /// Joint screws at the posture in the base frame (seed Eq. 5–6), one column per joint:
@@ -264,6 +268,7 @@ impl Robot {
     /// A workspace sized for this robot, at the zero posture.
     pub fn workspace(&self) -> Kinematics {
         let mut k = Kinematics {
+            q: vec![0.0; self.dof()],
             prefix: vec![Pose::identity(); self.dof() + 1],
             screws: Matrix6xX::zeros(self.dof()),
         };
@@ -282,6 +287,7 @@ impl Robot {
 
     /// [`Robot::update`] without the length and finiteness check (the caller guarantees it).
     pub fn update_unchecked(&self, q: &[f64], k: &mut Kinematics) {
+        k.q.copy_from_slice(q);
         for (i, j) in self.joints.iter().enumerate() {
             let before = k.prefix[i];
             k.screws.set_column(i, &screw::transform_twist(&before, &j.screw));

@@ -11,10 +11,11 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::avoidance::{Attachment, Avoidance, Law};
+use crate::controller::{Method, Params};
 use crate::geometry::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
 use crate::integrate::Integrator;
 use crate::robot::Robot;
-use crate::screw::{self, Pose};
+use crate::screw::{self, Pose, Screw};
 use crate::solver::Policy;
 use crate::task::{Circle, Line, TimeScaling, Trajectory};
 use crate::urdf::{self, LoadOptions};
@@ -51,19 +52,6 @@ pub enum SceneError {
         /// Why.
         reason: String,
     },
-}
-
-/// Which redundancy resolution runs the scene.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Method {
-    /// The seed's method: collision chains through the annihilator (Eq. 18).
-    #[default]
-    Annihilator,
-    /// Minimum-norm task solution, no avoidance.
-    Pseudoinverse,
-    /// Minimum norm plus the null-space projection of the clearance gradient.
-    GradientProjection,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize)]
@@ -314,34 +302,29 @@ impl ScriptedObstacle {
         self.keys.last().map(|k| k.1).unwrap_or(self.obstacle.pose)
     }
 
-    /// Linear velocity of the obstacle point `p` (base frame) at time `t` (the keyframe
-    /// segment's constant rates; zero when fixed).
-    pub fn point_velocity(&self, t: f64, p: &Vector3<f64>) -> Vector3<f64> {
+    /// The twist at time `t`: the keyframe segment's constant rates (zero when fixed, before
+    /// the first and after the last keyframe), `[ω; v]` with `v` the velocity of the point at
+    /// the base origin.
+    pub fn twist_at(&self, t: f64) -> Screw {
         for w in self.keys.windows(2) {
             let ((t0, p0), (t1, p1)) = (w[0], w[1]);
             if t >= t0 && t < t1 {
                 let dt = t1 - t0;
-                let w_rel = screw::log_rotation(&(p1.rotation * p0.rotation.inverse())) / dt;
-                let now = self.pose_at(t);
+                let omega = screw::log_rotation(&(p1.rotation * p0.rotation.inverse())) / dt;
                 let v = (p1.translation.vector - p0.translation.vector) / dt;
-                return v + w_rel.cross(&(p - now.translation.vector));
+                let origin = self.pose_at(t).translation.vector;
+                return screw::stack(&omega, &(v - omega.cross(&origin)));
             }
         }
-        Vector3::zeros()
+        Screw::zeros()
     }
-}
 
-/// Solver settings of a scene.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SolverSettings {
-    /// Redundancy resolution.
-    pub method: Method,
-    /// Policy near singularities.
-    pub policy: Policy,
-    /// Integration scheme.
-    pub integrator: Integrator,
-    /// Gain of the clearance gradient for `gradient_projection`.
-    pub gradient_gain: f64,
+    /// Moves `obstacle` (a copy of [`ScriptedObstacle::obstacle`]) to its pose and twist at
+    /// time `t`.
+    pub fn update(&self, t: f64, obstacle: &mut Obstacle) {
+        obstacle.pose = self.pose_at(t);
+        obstacle.twist = self.twist_at(t);
+    }
 }
 
 /// A validated scene.
@@ -363,16 +346,10 @@ pub struct Scene {
     pub obstacles: Vec<ScriptedObstacle>,
     /// The end-effector trajectory.
     pub trajectory: Trajectory,
-    /// Commanded task components.
-    pub mask: TaskMask,
-    /// Pose feedback gain (1/s).
-    pub gain: f64,
-    /// Avoidance parameters.
-    pub avoidance: Avoidance,
-    /// Pairs farther than this are not measured (m).
-    pub report_distance: f64,
-    /// Solver settings.
-    pub solver: SolverSettings,
+    /// The controller's parameters (task mask and gain, avoidance, method, policy).
+    pub params: Params,
+    /// Integration scheme.
+    pub integrator: Integrator,
     /// Time step (s).
     pub dt: f64,
     /// Duration (s).
@@ -767,16 +744,16 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         q0,
         obstacles,
         trajectory,
-        mask,
-        gain,
-        avoidance,
-        report_distance: a.report_distance,
-        solver: SolverSettings {
+        params: Params {
+            mask,
+            gain,
             method: s.method,
             policy,
-            integrator: s.integrator,
             gradient_gain: s.gradient_gain,
+            avoidance,
+            report_distance: a.report_distance,
         },
+        integrator: s.integrator,
         dt,
         duration,
         position_tolerance: raw.sim.position_tolerance,

@@ -12,8 +12,8 @@ use serde::Serialize;
 use thiserror::Error;
 
 /// What to do when `σ_min(K N_sa)` falls below `threshold`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-#[serde(tag = "policy", rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(tag = "policy", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Policy {
     /// Damped least squares: damping `λ² = λ_max² (1 − (σ_min/threshold)²)` below the
     /// threshold, zero above it.
@@ -65,6 +65,9 @@ pub struct Monitor {
     pub sigma_max: f64,
     /// σ_max / σ_min (`f64::MAX` when σ_min = 0).
     pub condition: f64,
+    /// Whether σ_min and σ_max come from an SVD (`false`: converged iterative estimates,
+    /// used when a guaranteed bound shows σ_min clear of the policy's threshold).
+    pub exact: bool,
 }
 
 /// Rates of the secondary active joints with the monitor and the status.
@@ -144,11 +147,12 @@ pub fn monitor(a: &DMatrix<f64>) -> Monitor {
         sigma_min,
         sigma_max,
         condition: condition.min(f64::MAX),
+        exact: true,
     }
 }
 
 /// What the policy makes of a σ_min.
-enum Decision {
+pub(crate) enum Decision {
     /// Solve exactly.
     Exact,
     /// Damped least squares with this λ.
@@ -157,7 +161,7 @@ enum Decision {
     Stop,
 }
 
-fn decide(policy: &Policy, sigma_min: f64) -> Decision {
+pub(crate) fn decide(policy: &Policy, sigma_min: f64) -> Decision {
     match *policy {
         Policy::Stop { threshold } if sigma_min < threshold => Decision::Stop,
         Policy::Damp {
@@ -255,6 +259,7 @@ pub fn solve_min_norm(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Re
             sigma_min: f64::MAX,
             sigma_max: 0.0,
             condition: 1.0,
+            exact: true,
         };
         return Ok(finish(Some(DVector::zeros(n)), n, m, Status::Regular));
     }

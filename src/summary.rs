@@ -1,9 +1,14 @@
 //! The run summary (DESIGN §3): how a run ended, its extreme figures, and the scene's
-//! `[expect]` judged against them.
+//! `[expect]` judged against them. The [`Accumulator`] is an observer of the steps.
 
 use serde::Serialize;
 
-use crate::scene::{Method, Scene};
+use crate::controller::{Event, Method};
+use crate::geometry::Obstacle;
+use crate::robot::LinkId;
+use crate::scene::Scene;
+use crate::sim::StepView;
+use crate::solver::Status;
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -116,6 +121,120 @@ impl Summary {
     /// Whether every expectation held.
     pub fn passed(&self) -> bool {
         self.expect.iter().all(|e| e.pass)
+    }
+}
+
+/// Gathers the summary step by step (no allocation per step).
+#[derive(Debug)]
+pub struct Accumulator {
+    summary: Summary,
+    /// Smallest clearance per obstacle (`f64::MAX`: never within the report distance).
+    by_obstacle: Vec<f64>,
+    /// Where the smallest clearance happened: link, obstacle, time.
+    at: Option<(LinkId, usize, f64)>,
+    stopped: bool,
+}
+
+impl Accumulator {
+    /// An empty summary for `scene`.
+    pub fn new(scene: &Scene) -> Self {
+        Accumulator {
+            summary: Summary {
+                scene: scene.name.clone(),
+                method: scene.params.method,
+                status: RunStatus::Completed,
+                min_clearance: None,
+                min_clearance_at: None,
+                min_clearance_by_obstacle: Default::default(),
+                max_position_error: 0.0,
+                max_orientation_error: 0.0,
+                final_position_error: 0.0,
+                final_orientation_error: 0.0,
+                min_abs_det: f64::MAX,
+                min_sigma: f64::MAX,
+                time_in_status: StatusTime::default(),
+                steps: 0,
+                steps_with_avoidance: 0,
+                max_active_chains: 0,
+                limit_events: 0,
+                velocity_limited_steps: 0,
+                wall_time: 0.0,
+                expect: Vec::new(),
+            },
+            by_obstacle: vec![f64::MAX; scene.obstacles.len()],
+            at: None,
+            stopped: false,
+        }
+    }
+
+    /// Takes one step into account.
+    pub fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
+        let s = &mut self.summary;
+        let r = v.report;
+        for c in r.pairs.iter().filter(|c| scene.robot.link(c.link).body > 0) {
+            let by = &mut self.by_obstacle[c.obstacle];
+            *by = by.min(c.distance);
+            if s.min_clearance.is_none_or(|m| c.distance < m) {
+                s.min_clearance = Some(c.distance);
+                self.at = Some((c.link, c.obstacle, v.t));
+            }
+        }
+        s.max_position_error = s.max_position_error.max(r.position_error);
+        s.max_orientation_error = s.max_orientation_error.max(r.orientation_error);
+        s.final_position_error = r.position_error;
+        s.final_orientation_error = r.orientation_error;
+        s.min_abs_det = s.min_abs_det.min(v.monitor.det.abs());
+        s.min_sigma = s.min_sigma.min(v.monitor.sigma_min);
+        s.steps = v.step;
+        if !r.chains.is_empty() {
+            s.steps_with_avoidance += 1;
+        }
+        s.max_active_chains = s.max_active_chains.max(r.chains.len());
+        if r.velocity_scale.is_some() {
+            s.velocity_limited_steps += 1;
+        }
+        for e in v.events {
+            match e {
+                Event::LimitReached { .. } => s.limit_events += 1,
+                Event::Stopped => self.stopped = true,
+                _ => {}
+            }
+        }
+        if v.advanced {
+            let dt = scene.dt;
+            match v.status {
+                Status::Regular => s.time_in_status.regular += dt,
+                Status::Damped { .. } => s.time_in_status.damped += dt,
+                Status::Singular => s.time_in_status.singular += dt,
+            }
+        }
+    }
+
+    /// The summary, with names resolved, the final status and the expectations judged.
+    pub fn finish(mut self, scene: &Scene, obstacles: &[Obstacle], wall_time: f64) -> Summary {
+        let s = &mut self.summary;
+        for (o, d) in obstacles.iter().zip(&self.by_obstacle) {
+            if *d < f64::MAX {
+                s.min_clearance_by_obstacle.insert(o.name.clone(), *d);
+            }
+        }
+        s.min_clearance_at = self.at.map(|(link, o, t)| ClearanceAt {
+            link: scene.robot.link(link).name.clone(),
+            obstacle: obstacles[o].name.clone(),
+            t,
+        });
+        s.status = if self.stopped {
+            RunStatus::SingularStop
+        } else if s.final_position_error <= scene.position_tolerance
+            && s.final_orientation_error <= scene.orientation_tolerance
+        {
+            RunStatus::Completed
+        } else {
+            RunStatus::TargetUnreachable
+        };
+        s.wall_time = wall_time;
+        s.expect = judge(scene, s);
+        self.summary
     }
 }
 

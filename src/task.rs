@@ -66,7 +66,7 @@ impl TimeScaling {
 
 /// A desired pose at time `t` with its feed-forward rates.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Sample {
+pub struct Target {
     /// Desired end-effector pose.
     pub pose: Pose,
     /// Feed-forward `[v; ω]`: end-effector point velocity and angular velocity.
@@ -89,7 +89,7 @@ pub struct Line {
 
 impl Line {
     /// The desired pose and feed-forward rates at `t`.
-    pub fn sample(&self, t: f64) -> Sample {
+    pub fn sample(&self, t: f64) -> Target {
         let (s, sdot) = self.scaling.progress(t, self.duration);
         let dp = self.end.translation.vector - self.start.translation.vector;
         let w = screw::log_rotation(&(self.end.rotation * self.start.rotation.inverse()));
@@ -99,7 +99,7 @@ impl Line {
         );
         let v = dp * sdot;
         let omega = w * sdot;
-        Sample {
+        Target {
             pose,
             rates: [v.x, v.y, v.z, omega.x, omega.y, omega.z],
         }
@@ -126,14 +126,14 @@ pub struct Circle {
 
 impl Circle {
     /// The desired pose and feed-forward rates at `t`.
-    pub fn sample(&self, t: f64) -> Sample {
+    pub fn sample(&self, t: f64) -> Target {
         let (s, sdot) = self.scaling.progress(t, self.duration);
         let sweep = 2.0 * std::f64::consts::PI * self.turns;
         let r0 = self.start.translation.vector - self.centre;
         let rot = Rotation3::from_axis_angle(&self.axis, sweep * s);
         let r = rot * r0;
         let v = self.axis.cross(&r) * (sweep * sdot);
-        Sample {
+        Target {
             pose: Pose::from_parts(Translation3::from(self.centre + r), self.start.rotation),
             rates: [v.x, v.y, v.z, 0.0, 0.0, 0.0],
         }
@@ -155,9 +155,9 @@ pub enum Trajectory {
 
 impl Trajectory {
     /// The desired pose and feed-forward rates at `t`.
-    pub fn sample(&self, t: f64) -> Sample {
+    pub fn sample(&self, t: f64) -> Target {
         match self {
-            Trajectory::Hold(p) => Sample {
+            Trajectory::Hold(p) => Target {
                 pose: *p,
                 rates: [0.0; 6],
             },
@@ -171,7 +171,7 @@ impl Trajectory {
                     }
                     t0 += l.duration;
                 }
-                Sample {
+                Target {
                     pose: Pose::identity(),
                     rates: [0.0; 6],
                 }
@@ -192,7 +192,7 @@ impl Trajectory {
 
 /// Commanded task rates `[v; ω]`: feed-forward plus `gain` times the pose error (log map,
 /// [`screw::pose_error`]).
-pub fn task_rates(sample: &Sample, current: &Pose, gain: f64) -> [f64; 6] {
+pub fn task_rates(sample: &Target, current: &Pose, gain: f64) -> [f64; 6] {
     let e = screw::pose_error(current, &sample.pose);
     let ev: Vector3<f64> = screw::linear(&e);
     let ew: Vector3<f64> = screw::angular(&e);
@@ -212,7 +212,7 @@ mod tests {
     use super::*;
 
     /// The feed-forward rates are the time derivative of the sampled pose.
-    fn check_feed_forward(sample: impl Fn(f64) -> Sample, duration: f64) {
+    fn check_feed_forward(sample: impl Fn(f64) -> Target, duration: f64) {
         let h = 1e-6;
         for i in 1..20 {
             let t = duration * i as f64 / 20.0;

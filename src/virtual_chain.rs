@@ -39,7 +39,8 @@ pub fn task_screws(p: &Vector3<f64>) -> [Screw; 6] {
 }
 
 /// Which of the task chain's six joints are commanded (primary); the others are passive.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// In serde, the six flags `[x, y, z, rx, ry, rz]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct TaskMask(pub [bool; 6]);
 
 impl TaskMask {

@@ -3,8 +3,10 @@
 
 mod common;
 
-use assur::extended::{self, CollisionRow};
-use assur::p6r::{self, Dims};
+use assur::extended::{self, TaskRows};
+use assur::kernel::Kernel;
+use assur::p6r;
+use assur::robot::{Kinematics, LinkId, Robot};
 use assur::solver::{self, Policy};
 use assur::system::RobotSystem;
 use assur::urdf::{self, LoadOptions};
@@ -12,10 +14,31 @@ use assur::virtual_chain::{CollisionChain, TaskMask, frame_from_normal};
 use common::{Rng, crate_path, random_dims, random_posture};
 use nalgebra::{DMatrix, DVector, Unit, Vector3};
 
+/// The written-out system (task rows as K N_sa, then one row per chain) in a kernel, and as
+/// matrices.
+fn written_out(
+    robot: &Robot,
+    k: &Kinematics,
+    mask: &TaskMask,
+    task: &[f64; 6],
+    chains: &[(LinkId, Vector3<f64>, Vector3<f64>, f64)],
+) -> (Kernel, DMatrix<f64>, DVector<f64>) {
+    let mut kernel = Kernel::new(robot.dof());
+    let m = mask.count() + chains.len();
+    kernel.reset(m);
+    extended::task_rows(robot, k, mask, TaskRows::Screw, task, &mut kernel);
+    for (i, (link, p, n, z)) in chains.iter().enumerate() {
+        extended::normal_row(robot, k, *link, p, n, kernel.row_mut(mask.count() + i));
+        kernel.rhs_mut()[mask.count() + i] = *z;
+    }
+    let a = DMatrix::from_fn(m, robot.dof(), |r, c| kernel.row(r)[c]);
+    let b = DVector::from_fn(m, |r, _| kernel.rhs_mut()[r]);
+    (kernel, a, b)
+}
+
 #[test]
 fn pose_task_rows_equal_k_n_sa_of_the_seed_system() {
     let mut rng = Rng::new(77);
-    let (mut a, mut b) = (DMatrix::zeros(0, 0), DVector::zeros(0));
     for _ in 0..300 {
         let dims = random_dims(&mut rng);
         let (tx, ty) = (rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4));
@@ -27,21 +50,14 @@ fn pose_task_rows_equal_k_n_sa_of_the_seed_system() {
         let task: [f64; 6] = std::array::from_fn(|_| rng.uniform(-0.2, 0.2));
         let z = rng.uniform(-0.1, 0.1);
         let (general, _) = sys.solve_at(&robot, &k, &task, &[z], &Policy::default()).unwrap();
-        let row = CollisionRow {
-            link: chain.link,
-            point: robot.point_on_link(&k, chain.link, &chain.local_point),
-            normal: chain.frame * Vector3::z(),
-            z_rate: z,
-        };
-        assert!(extended::rows_into(
+        let p = robot.point_on_link(&k, chain.link, &chain.local_point);
+        let (mut kernel, a, b) = written_out(
             &robot,
             &k,
             &TaskMask::POSE,
             &task,
-            &[row],
-            &mut a,
-            &mut b
-        ));
+            &[(chain.link, p, chain.frame * Vector3::z(), z)],
+        );
         assert!((&a - &general.kn_sa).amax() < 1e-12);
         let rhs = -(&general.kn_p * sys.primary_from_twist(&task, &[z]).unwrap());
         assert!((&b - rhs).amax() < 1e-12);
@@ -50,6 +66,15 @@ fn pose_task_rows_equal_k_n_sa_of_the_seed_system() {
             p6r::det_closed_form(&dims, &std::array::from_fn(|i| q[i]), tx, ty),
         );
         assert!((d1 - d2).abs() <= 1e-9 * d2.abs().max(1e-12), "{d1} vs {d2}");
+        // The kernel's det (from its LU) and σ_min (estimated or exact) against nalgebra.
+        let solved = kernel.solve(&Policy::Stop { threshold: 1e-9 }).unwrap();
+        assert!((solved.monitor.det - d1).abs() <= 1e-10 * d1.abs().max(1e-12));
+        let smin = a.singular_values().min();
+        assert!(
+            (solved.monitor.sigma_min - smin).abs() <= 1e-10 * smin.max(1e-6),
+            "σ_min {} vs {smin}",
+            solved.monitor.sigma_min
+        );
     }
 }
 
@@ -58,7 +83,6 @@ fn position_task_rows_give_the_general_solution_and_singular_values() {
     let robot = urdf::load(crate_path("urdf/iiwa14.urdf"), &LoadOptions::default()).unwrap();
     let mut rng = Rng::new(78);
     let links = ["iiwa_link_3", "iiwa_link_4", "iiwa_link_5", "iiwa_link_7"];
-    let (mut a, mut b) = (DMatrix::zeros(0, 0), DVector::zeros(0));
     for _ in 0..100 {
         let q = random_posture(&robot, &mut rng);
         let k = robot.forward(&q).unwrap();
@@ -79,25 +103,19 @@ fn position_task_rows_give_the_general_solution_and_singular_values() {
         let z: Vec<f64> = (0..4).map(|_| rng.uniform(-0.05, 0.05)).collect();
         let policy = Policy::Stop { threshold: 1e-9 };
         let (general, sol) = sys.solve_at(&robot, &k, &task, &z, &policy).unwrap();
-        let rows: Vec<CollisionRow> = chains
+        let rows: Vec<_> = chains
             .iter()
             .zip(&z)
-            .map(|(c, &z_rate)| CollisionRow {
-                link: c.link,
-                point: robot.point_on_link(&k, c.link, &c.local_point),
-                normal: c.frame * Vector3::z(),
-                z_rate,
+            .map(|(c, &z_rate)| {
+                (
+                    c.link,
+                    robot.point_on_link(&k, c.link, &c.local_point),
+                    c.frame * Vector3::z(),
+                    z_rate,
+                )
             })
             .collect();
-        assert!(extended::rows_into(
-            &robot,
-            &k,
-            &TaskMask::POSITION,
-            &task,
-            &rows,
-            &mut a,
-            &mut b
-        ));
+        let (_, a, b) = written_out(&robot, &k, &TaskMask::POSITION, &task, &rows);
         let fast = solver::solve(&a, &b, &policy).unwrap();
         let scale = sol.rates.amax().max(1.0);
         assert!(
@@ -120,18 +138,7 @@ fn position_task_rows_give_the_general_solution_and_singular_values() {
 
 #[test]
 fn other_masks_are_left_to_the_general_solver() {
-    let robot = p6r::robot(&Dims::REFERENCE).unwrap();
-    let k = robot.workspace();
-    let (mut a, mut b) = (DMatrix::zeros(0, 0), DVector::zeros(0));
     let mask = TaskMask([true, true, true, true, true, false]);
     assert!(!extended::supports(&mask));
-    assert!(!extended::rows_into(
-        &robot,
-        &k,
-        &mask,
-        &[0.0; 6],
-        &[],
-        &mut a,
-        &mut b
-    ));
+    assert!(extended::supports(&TaskMask::POSE) && extended::supports(&TaskMask::POSITION));
 }

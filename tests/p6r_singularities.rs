@@ -90,7 +90,11 @@ fn each_singular_family_has_zero_det_and_the_solver_reacts() {
     let d = Dims::REFERENCE;
     for (family, q, tx, ty) in family_postures() {
         let f = p6r::factors(&d, &q, tx, ty);
-        assert_eq!(p6r::families(&f, 1e-12), vec![family], "{f:?}");
+        assert_eq!(
+            p6r::families(&f, 1e-12).iter().collect::<Vec<_>>(),
+            vec![family],
+            "{f:?}"
+        );
         let (robot, mut sys) = seed_system(&d, tx, ty);
         sys.update(&robot, &robot.forward(&q).unwrap());
         let a = sys.analyze().unwrap();

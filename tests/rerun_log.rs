@@ -8,9 +8,8 @@ mod common;
 use std::collections::{BTreeMap, BTreeSet};
 
 use assur::log::RerunLogger;
-use assur::robot::Kinematics;
 use assur::scene::{self, Scene};
-use assur::sim::{self, Observer, StepRecord, Summary};
+use assur::sim::{self, Observer, StepView, Summary};
 use common::crate_path;
 use rerun::log::{Chunk, LogMsg};
 
@@ -51,9 +50,9 @@ impl Observer for Tee<'_> {
     fn start(&mut self, scene: &Scene) {
         self.logger.start(scene);
     }
-    fn step(&mut self, scene: &Scene, k: &Kinematics, o: &[assur::geometry::Obstacle], r: &StepRecord) {
+    fn step(&mut self, scene: &Scene, r: &StepView<'_>) {
         self.events += r.events.len();
-        self.logger.step(scene, k, o, r);
+        self.logger.step(scene, r);
     }
 }
 

@@ -3,8 +3,9 @@
 
 mod common;
 
+use assur::Method;
 use assur::avoidance::Law;
-use assur::scene::{self, Method, SceneError};
+use assur::scene::{self, SceneError};
 use assur::sim::{self, RunStatus};
 use common::crate_path;
 
@@ -44,9 +45,9 @@ fn every_suite_scene_meets_its_expectations() {
 #[test]
 fn p6r_plane_pseudoinverse_crosses_the_plane_and_the_annihilator_does_not() {
     let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
-    assert_eq!(s.solver.method, Method::Annihilator);
+    assert_eq!(s.params.method, Method::Annihilator);
     let ann = sim::run(&s, None).unwrap();
-    s.solver.method = Method::Pseudoinverse;
+    s.params.method = Method::Pseudoinverse;
     let pinv = sim::run(&s, None).unwrap();
     let crossing = pinv.min_clearance.unwrap();
     assert!(
@@ -55,7 +56,7 @@ fn p6r_plane_pseudoinverse_crosses_the_plane_and_the_annihilator_does_not() {
     );
     let kept = ann.min_clearance.unwrap();
     assert!(
-        kept >= s.avoidance.safety_distance,
+        kept >= s.params.avoidance.safety_distance,
         "annihilator clearance {kept}"
     );
     assert!(
@@ -74,17 +75,19 @@ fn damper_keeps_every_suite_scene_above_the_safety_distance() {
     let mut checked = 0;
     for f in suite() {
         let s = scene::load(&f).unwrap();
-        if s.avoidance.law != Law::Damper || s.solver.method != Method::Annihilator || s.obstacles.is_empty()
+        if s.params.avoidance.law != Law::Damper
+            || s.params.method != Method::Annihilator
+            || s.obstacles.is_empty()
         {
             continue;
         }
         let summary = sim::run(&s, None).unwrap();
         let c = summary.min_clearance.unwrap_or(f64::INFINITY);
         assert!(
-            c >= s.avoidance.safety_distance,
+            c >= s.params.avoidance.safety_distance,
             "{}: clearance {c} < {}",
             s.name,
-            s.avoidance.safety_distance
+            s.params.avoidance.safety_distance
         );
         checked += 1;
     }
@@ -281,18 +284,12 @@ fn joint_limits_hold_and_are_reported() {
     s.robot.joints[rail.0].limits.upper = 0.02;
     struct Watch(f64, usize);
     impl sim::Observer for Watch {
-        fn step(
-            &mut self,
-            _: &scene::Scene,
-            _: &assur::robot::Kinematics,
-            _: &[assur::geometry::Obstacle],
-            r: &sim::StepRecord,
-        ) {
+        fn step(&mut self, _: &scene::Scene, r: &sim::StepView<'_>) {
             self.0 = self.0.max(r.q[0].abs());
             self.1 += r
                 .events
                 .iter()
-                .filter(|e| matches!(e, sim::Event::LimitReached { .. }))
+                .filter(|e| matches!(e, assur::Event::LimitReached { .. }))
                 .count();
         }
     }

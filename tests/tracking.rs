@@ -40,25 +40,22 @@ fn run_line(integrator: Integrator, dt: f64) -> (f64, f64, f64, f64) {
     let policy = Policy::Stop { threshold: 1e-6 };
     let steps = (2.0 / dt).round() as usize;
     let mut worst_during = 0.0f64;
+    let mut stages = integrate::Stages::new(q.len());
     let mut sigma_min = f64::MAX;
     for i in 0..steps {
         let t = i as f64 * dt;
-        integrate::step(
-            integrator,
-            t,
-            dt,
-            &mut q,
-            |t, q, out| -> Result<(), SystemError> {
-                robot.update(q, &mut k).unwrap();
-                let rates = task_rates(&line.sample(t), &robot.tip_pose(&k), 10.0);
-                let (_, sol) = sys.solve_at(&robot, &k, &rates, &[0.0], &policy)?;
-                assert_eq!(sol.status, Status::Regular);
-                sigma_min = sigma_min.min(sol.monitor.sigma_min);
-                out.copy_from_slice(sol.rates.as_slice());
-                Ok(())
-            },
-        )
-        .unwrap();
+        let mut rate = |t: f64, q: &[f64], out: &mut [f64]| -> Result<(), SystemError> {
+            robot.update(q, &mut k).unwrap();
+            let rates = task_rates(&line.sample(t), &robot.tip_pose(&k), 10.0);
+            let (_, sol) = sys.solve_at(&robot, &k, &rates, &[0.0], &policy)?;
+            assert_eq!(sol.status, Status::Regular);
+            sigma_min = sigma_min.min(sol.monitor.sigma_min);
+            out.copy_from_slice(sol.rates.as_slice());
+            Ok(())
+        };
+        let mut k1 = vec![0.0; q.len()];
+        rate(t, &q, &mut k1).unwrap();
+        integrate::step(integrator, t, dt, &mut q, &mut stages, &k1, rate).unwrap();
         robot.update(&q, &mut k).unwrap();
         let e = screw::pose_error(&robot.tip_pose(&k), &line.sample(t + dt).pose);
         worst_during = worst_during.max(screw::linear(&e).norm());

@@ -1,0 +1,81 @@
+//! The controller inside your own 1 kHz loop: your joint readings, your obstacle poses and
+//! velocities (here a ball that sweeps past the P6R's elbow), one `Controller::step` per tick.
+//! No scene file and no Rerun: `cargo run --release --no-default-features --example embed_loop`.
+
+use std::time::Instant;
+
+use assur::geometry::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+use assur::screw::Pose;
+use assur::task::Target;
+use assur::{Controller, Params};
+use nalgebra::{Translation3, Vector3};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf");
+    let robot = assur::urdf::load(urdf, &Default::default())?;
+    let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull)?;
+    let mut params = Params::default();
+    params.avoidance.safety_distance = 0.05;
+    params.avoidance.influence_distance = 0.15;
+    let mut controller = Controller::new(robot, shapes, params)?;
+
+    // "Measured" posture: here integrated from the commands, on a real arm the encoders.
+    let mut q = vec![0.0, 0.3, 1.2, -0.9, 0.4, 0.8, 0.0];
+    let k0 = controller.robot().forward(&q)?;
+    let hold = controller.robot().tip_pose(&k0);
+    let elbow = controller
+        .robot()
+        .link_pose(&k0, controller.robot().link_id("link3")?)
+        .translation
+        .vector;
+
+    // A ball that passes by the elbow at 0.2 m/s, from "perception": pose and velocity.
+    let velocity = Vector3::new(0.0, 0.0, -0.2);
+    let start = elbow + Vector3::new(0.05, 0.25, 0.45);
+    let mut ball = Obstacle::new(
+        "ball",
+        ObstacleShape::Sphere { radius: 0.08 },
+        Pose::from_parts(Translation3::from(start), Default::default()),
+    )?;
+
+    let dt = 1e-3;
+    let mut tick_times = Vec::with_capacity(4000);
+    for i in 0..4000 {
+        let t = i as f64 * dt;
+        ball.pose.translation = Translation3::from(start + velocity * t);
+        ball.set_velocity(&velocity, &Vector3::zeros());
+        let target = Target {
+            pose: hold,
+            rates: [0.0; 6],
+        };
+        let started = Instant::now();
+        let command = controller.step(t, &q, &target, std::slice::from_ref(&ball))?;
+        tick_times.push(started.elapsed().as_secs_f64());
+        if i % 250 == 0 {
+            let nearest = command
+                .report
+                .pairs
+                .iter()
+                .map(|p| p.distance)
+                .fold(f64::INFINITY, f64::min);
+            println!(
+                "t = {t:5.3} s  status {:<22} chains {}  nearest {nearest:7.4} m  tracking {:.1e} m",
+                format!("{:?}", command.status),
+                command.report.chains.len(),
+                command.report.position_error,
+            );
+        }
+        // Send `command.qdot` to the drives; here, integrate it.
+        for (qi, v) in q.iter_mut().zip(command.qdot) {
+            *qi += v * dt;
+        }
+    }
+    tick_times.sort_by(f64::total_cmp);
+    println!(
+        "tick: median {:.2} µs, worst {:.2} µs over {} ticks",
+        tick_times[tick_times.len() / 2] * 1e6,
+        tick_times[tick_times.len() - 1] * 1e6,
+        tick_times.len()
+    );
+    Ok(())
+}

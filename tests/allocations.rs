@@ -1,0 +1,140 @@
+//! The control tick allocates nothing after construction: a counting global allocator (per
+//! thread, so other tests in this binary do not disturb it) around hundreds of ticks with
+//! the integrator's stages, on the P6R and the iiwa, with chains active, inactive and
+//! damped; and a whole scene run allocates the same for N and 2N steps.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use assur::controller::Controller;
+use assur::integrate::{self, Stages};
+use assur::scene;
+use assur::sim;
+use assur::solver::{Policy, Status};
+use common::crate_path;
+
+struct Counting;
+
+thread_local! {
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        COUNT.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        COUNT.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> u64 {
+    COUNT.with(|c| c.get())
+}
+
+/// What the ticks of one scene went through.
+#[derive(Default, Debug)]
+struct Seen {
+    ticks: usize,
+    with_chains: usize,
+    without_chains: usize,
+    damped: usize,
+    allocations: u64,
+}
+
+/// Runs `ticks` control ticks of `scene` (RK4 stages included) outside `sim::run`, counting
+/// the allocations of the ticks alone.
+fn tick_scene(file: &str, ticks: usize, damp: bool) -> Seen {
+    let mut s = scene::load(crate_path(file)).unwrap();
+    if damp && let Policy::Stop { threshold } = s.params.policy {
+        s.params.policy = Policy::Damp {
+            threshold,
+            max_damping: 0.05,
+        };
+    }
+    let mut c = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+    let mut obstacles: Vec<_> = s.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let n = s.robot.dof();
+    let (mut q, mut qdot, mut stages) = (s.q0.clone(), vec![0.0; n], Stages::new(n));
+    let mut seen = Seen::default();
+    let before = allocations();
+    for i in 0..ticks {
+        let t = i as f64 * s.dt;
+        for (o, so) in obstacles.iter_mut().zip(&s.obstacles) {
+            so.update(t, o);
+        }
+        let target = s.trajectory.sample(t);
+        let cmd = c.step(t, &q, &target, &obstacles).unwrap();
+        qdot.copy_from_slice(cmd.qdot);
+        seen.ticks += 1;
+        if cmd.report.chains.is_empty() {
+            seen.without_chains += 1;
+        } else {
+            seen.with_chains += 1;
+        }
+        if matches!(cmd.status, Status::Damped { .. }) {
+            seen.damped += 1;
+        }
+        integrate::step(
+            s.integrator,
+            t,
+            s.dt,
+            &mut q,
+            &mut stages,
+            &qdot,
+            |ts, qs, out| c.stage(ts, qs, &s.trajectory.sample(ts), out),
+        )
+        .unwrap();
+    }
+    seen.allocations = allocations() - before;
+    seen
+}
+
+#[test]
+fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
+    let runs = [
+        ("scenes/p6r_plane.toml", 1500, false),
+        ("scenes/p6r_singular_stop.toml", 1200, true),
+        ("scenes/iiwa_boxes_spheres.toml", 800, false),
+        ("scenes/iiwa_position_two_chains.toml", 800, false),
+        ("scenes/p6r_moving_plane.toml", 800, false),
+    ];
+    let mut total = Seen::default();
+    for (file, ticks, damp) in runs {
+        let seen = tick_scene(file, ticks, damp);
+        assert_eq!(seen.allocations, 0, "{file}: {seen:?}");
+        total.ticks += seen.ticks;
+        total.with_chains += seen.with_chains;
+        total.without_chains += seen.without_chains;
+        total.damped += seen.damped;
+    }
+    assert!(
+        total.with_chains > 100 && total.without_chains > 100 && total.damped > 10,
+        "the runs must cover chains active, inactive and damped: {total:?}"
+    );
+}
+
+#[test]
+fn a_scene_run_allocates_the_same_for_n_and_2n_steps() {
+    let count = |duration: f64| {
+        let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+        s.duration = duration;
+        let before = allocations();
+        let summary = sim::run(&s, None).unwrap();
+        (allocations() - before, summary.steps)
+    };
+    let (a, na) = count(1.0);
+    let (b, nb) = count(2.0);
+    assert_eq!(nb, 2 * na);
+    assert_eq!(a, b, "{a} allocations for {na} steps, {b} for {nb}");
+}

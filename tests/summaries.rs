@@ -1,0 +1,106 @@
+//! Every scene's summary, with each method, equals the one recorded on main at 73b56a0
+//! (before the loop was rebuilt on the controller) to 1e-9: numbers to 1e-9 absolute (or
+//! relative, above 1), names, statuses, counts and expectation verdicts exactly. The printed
+//! `actual` of an expectation is a rounded number and is compared as a number.
+//!
+//! The time of the smallest clearance is an argmin: where the damper holds a link at its
+//! distance for many steps, round-off picks another step of the plateau. A different time
+//! is accepted only if the run's clearance at the recorded time equals the minimum to 1e-9.
+
+mod common;
+
+use assur::Method;
+use assur::scene;
+use assur::scene::Scene;
+use assur::sim::{self, Observer, StepView};
+use common::crate_path;
+use serde_json::Value;
+
+fn close(path: &str, a: &Value, b: &Value, bad: &mut Vec<String>) {
+    match (a, b) {
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap_or(f64::NAN), y.as_f64().unwrap_or(f64::NAN));
+            let within = (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0);
+            if !within {
+                bad.push(format!("{path}: {x:e} vs {y:e}"));
+            }
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            let kx: Vec<_> = x.keys().collect();
+            let ky: Vec<_> = y.keys().collect();
+            if kx != ky {
+                bad.push(format!("{path}: keys {kx:?} vs {ky:?}"));
+                return;
+            }
+            for (k, v) in x {
+                if k == "actual" {
+                    let num = |v: &Value| v.as_str().and_then(|s| s.parse::<f64>().ok());
+                    match (num(v), num(&y[k])) {
+                        (Some(p), Some(q)) if (p - q).abs() <= 1e-9 * p.abs().max(1.0) || p == q => {}
+                        (Some(p), Some(q)) if (p - q).abs() < 1e-9 => {}
+                        (None, None) if v == &y[k] => {}
+                        _ => bad.push(format!("{path}.actual: {v} vs {}", y[k])),
+                    }
+                    continue;
+                }
+                close(&format!("{path}.{k}"), v, &y[k], bad);
+            }
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                close(&format!("{path}[{i}]"), p, q, bad);
+            }
+        }
+        _ if a == b => {}
+        _ => bad.push(format!("{path}: {a} vs {b}")),
+    }
+}
+
+/// The smallest clearance of a moving link at each step.
+struct Clearances(Vec<(f64, f64)>);
+
+impl Observer for Clearances {
+    fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
+        let d = v
+            .report
+            .pairs
+            .iter()
+            .filter(|p| scene.robot.link(p.link).body > 0)
+            .map(|p| p.distance)
+            .fold(f64::INFINITY, f64::min);
+        self.0.push((v.t, d));
+    }
+}
+
+#[test]
+fn every_scene_summary_is_unchanged_to_1e_9() {
+    let text = std::fs::read_to_string(crate_path("tests/fixtures/summaries_73b56a0.json")).unwrap();
+    let recorded: Value = serde_json::from_str(&text).unwrap();
+    let mut bad = Vec::new();
+    let mut compared = 0;
+    for (file, by_method) in recorded.as_object().unwrap() {
+        for (method, old) in by_method.as_object().unwrap() {
+            let mut s = scene::load(crate_path(&format!("scenes/{file}"))).unwrap();
+            s.params.method = serde_json::from_value::<Method>(Value::String(method.clone())).unwrap();
+            let mut seen = Clearances(Vec::new());
+            let mut new = serde_json::to_value(sim::run(&s, Some(&mut seen)).unwrap()).unwrap();
+            new.as_object_mut().unwrap().remove("wall_time");
+            let path = format!("{file}/{method}");
+            let mut diffs = Vec::new();
+            close(&path, &new, old, &mut diffs);
+            let plateau = |d: &String| {
+                let old_t = old["min_clearance_at"]["t"].as_f64().unwrap_or(f64::NAN);
+                let min = new["min_clearance"].as_f64().unwrap_or(f64::NAN);
+                d.starts_with(&format!("{path}.min_clearance_at.t:"))
+                    && seen
+                        .0
+                        .iter()
+                        .any(|&(t, c)| (t - old_t).abs() < 1e-12 && (c - min).abs() <= 1e-9)
+            };
+            bad.extend(diffs.into_iter().filter(|d| !plateau(d)));
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 27, "nine scenes × three methods");
+    assert!(bad.is_empty(), "{} differences:\n{}", bad.len(), bad.join("\n"));
+}
