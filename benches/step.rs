@@ -1,87 +1,208 @@
-//! Benchmarks: one extended-Jacobian solve of the seed's system, one whole run of the seed
-//! scene, and the same run logged to an in-memory Rerun recording (the logging cost).
+//! Benchmarks with the targets of the controller issue (criterion; medians in
+//! `target/criterion/<group>/<name>/new/estimates.json`), all single-threaded:
 //!
-//! `cargo bench --bench step` (criterion; medians in target/criterion/*/new/estimates.json).
+//! * `kernel/p6r_assur`: FK + the written-out rows with one chain + LU solve + det + σ_min;
+//!   `kernel/p6r_k_crate`: the `k` crate's FK + Jacobian + SVD pseudo-inverse step on the
+//!   same URDF, for the ratio (target ≤ 1.0 µs and ≤ 0.2 × k);
+//! * `controller/p6r_seed_plane`: one `Controller::step` of the seed's scene with its chain
+//!   active (target ≤ 3 µs);
+//! * `scene/p6r_plane_rk4`: the whole `scenes/p6r_plane.toml` run (1751 RK4 steps) through
+//!   `sim::run`, reported per step (target ≤ 8 µs), and the same logged to memory;
+//! * `obstacles/iiwa_4` and `obstacles/iiwa_256`: one iiwa tick among its scene's obstacles
+//!   plus far ones (target: 256 ≤ 3 × 4);
+//! * the general graph path and the exact monitor, for reference.
+//!
+//! `cargo bench --bench step`.
 
 use std::hint::black_box;
 use std::path::Path;
 
+use assur::controller::Controller;
+use assur::extended::{self, TaskRows};
+use assur::geometry::{Obstacle, ObstacleShape};
+use assur::kernel::Kernel;
 use assur::p6r;
+use assur::scene::Scene;
+use assur::screw::Pose;
+use assur::sim::{self, Observer, StepView};
 use assur::solver::Policy;
 use assur::system::RobotSystem;
+use assur::task::Target;
 use assur::virtual_chain::TaskMask;
-use assur::{scene, sim, urdf};
-use criterion::{Criterion, criterion_group, criterion_main};
+use assur::{scene, urdf};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use nalgebra::{Translation3, Vector3};
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn solve_step(c: &mut Criterion) {
-    let robot = urdf::load(root().join("urdf/p6r.urdf"), &Default::default()).unwrap();
+const Q: [f64; 7] = [0.1, 0.3, 0.8, -0.6, 0.1, 0.9, 0.0];
+const TASK: [f64; 6] = [0.05, -0.02, 0.03, 0.1, 0.0, -0.1];
+
+fn kernel(c: &mut Criterion) {
+    let path = root().join("urdf/p6r.urdf");
+    let robot = urdf::load(&path, &Default::default()).unwrap();
+    let (link, local) = p6r::elbow(&robot).unwrap();
+    let normal = p6r::plane_normal(0.3, -0.2);
+    let mut k = robot.workspace();
+    let mut kernel = Kernel::new(robot.dof());
+    let policy = Policy::default();
+    let mut g = c.benchmark_group("kernel");
+    g.bench_function("p6r_assur", |b| {
+        b.iter(|| {
+            robot.update(black_box(&Q), &mut k).unwrap();
+            kernel.reset(7);
+            extended::task_rows(&robot, &k, &TaskMask::POSE, TaskRows::Screw, &TASK, &mut kernel);
+            let p = robot.point_on_link(&k, link, &local);
+            extended::normal_row(&robot, &k, link, &p, &normal, kernel.row_mut(6));
+            kernel.rhs_mut()[6] = 0.02;
+            let s = kernel.solve(&policy).unwrap();
+            black_box((s.monitor.det, s.monitor.sigma_min, kernel.x()[0]))
+        })
+    });
+    let chain = k::Chain::<f64>::from_urdf_file(&path).unwrap();
+    let arm = k::SerialChain::from_end(chain.find("j7").unwrap());
+    let twist = k::nalgebra::DVector::from_column_slice(&TASK);
+    g.bench_function("p6r_k_crate", |b| {
+        b.iter(|| {
+            arm.set_joint_positions_unchecked(black_box(&Q));
+            arm.update_transforms();
+            let j = k::jacobian(&arm);
+            let pinv = j.pseudo_inverse(1e-12).unwrap();
+            black_box((pinv * &twist)[0])
+        })
+    });
+    g.finish();
+
     let chain = p6r::elbow_chain(&robot, 0.3, -0.2).unwrap();
     let mut sys = RobotSystem::new(&robot, TaskMask::POSE, vec![chain]).unwrap();
-    let q = [0.1, 0.3, 0.8, -0.6, 0.1, 0.9, 0.0];
-    let mut k = robot.workspace();
-    let task = [0.05, -0.02, 0.03, 0.1, 0.0, -0.1];
-    let policy = Policy::default();
-    c.bench_function("p6r_fk_and_annihilator_solve", |b| {
+    let mut g = c.benchmark_group("reference");
+    g.bench_function("p6r_graph_path_solve", |b| {
         b.iter(|| {
-            robot.update(black_box(&q), &mut k).unwrap();
-            let (_, s) = sys
-                .solve_at(&robot, &k, black_box(&task), &[0.02], &policy)
-                .unwrap();
+            robot.update(black_box(&Q), &mut k).unwrap();
+            let (_, s) = sys.solve_at(&robot, &k, &TASK, &[0.02], &policy).unwrap();
             black_box(s.rates[0])
         })
     });
-    let chain = sys.collisions[0].clone();
-    let mut kernel = assur::kernel::Kernel::new(robot.dof());
-    c.bench_function("p6r_fk_and_extended_solve", |b| {
-        b.iter(|| {
-            robot.update(black_box(&q), &mut k).unwrap();
-            kernel.reset(7);
-            assur::extended::task_rows(
-                &robot,
-                &k,
-                &TaskMask::POSE,
-                assur::extended::TaskRows::Screw,
-                black_box(&task),
-                &mut kernel,
-            );
-            let p = robot.point_on_link(&k, chain.link, &chain.local_point);
-            let n = chain.frame * nalgebra::Vector3::z();
-            assur::extended::normal_row(&robot, &k, chain.link, &p, &n, kernel.row_mut(6));
-            kernel.rhs_mut()[6] = 0.02;
-            let s = kernel.solve(&policy).unwrap();
-            black_box((s.monitor.det, kernel.x()[0]))
-        })
-    });
-    robot.update(&q, &mut k).unwrap();
+    robot.update(&Q, &mut k).unwrap();
     sys.update(&robot, &k);
-    c.bench_function("p6r_analyze_only", |b| {
-        b.iter(|| black_box(sys.analyze().unwrap().kn_sa[(0, 0)]))
-    });
     let a = sys.analyze().unwrap();
-    c.bench_function("p6r_monitor_only", |b| {
+    g.bench_function("p6r_exact_svd_monitor", |b| {
         b.iter(|| black_box(assur::solver::monitor(&a.kn_sa).det))
     });
-    c.bench_function("p6r_fk_only", |b| {
+    g.bench_function("p6r_fk", |b| {
         b.iter(|| {
-            robot.update(black_box(&q), &mut k).unwrap();
+            robot.update(black_box(&Q), &mut k).unwrap();
             black_box(k.prefix[7].translation.vector.x)
         })
     });
+    g.finish();
+}
+
+/// The posture, time and obstacles of the step where the scene's smallest clearance
+/// happened (a chain is active there).
+struct Nearest {
+    best: f64,
+    q: Vec<f64>,
+    t: f64,
+    obstacles: Vec<Obstacle>,
+}
+
+impl Observer for Nearest {
+    fn step(&mut self, _: &Scene, v: &StepView<'_>) {
+        let d = v.report.pairs.iter().map(|p| p.distance).fold(f64::MAX, f64::min);
+        if d < self.best && !v.report.chains.is_empty() {
+            self.best = d;
+            self.q = v.q.to_vec();
+            self.t = v.t;
+            self.obstacles = v.obstacles.to_vec();
+        }
+    }
+}
+
+fn nearest_step(s: &Scene) -> Nearest {
+    let mut n = Nearest {
+        best: f64::MAX,
+        q: Vec::new(),
+        t: 0.0,
+        obstacles: Vec::new(),
+    };
+    sim::run(s, Some(&mut n)).unwrap();
+    n
+}
+
+fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstacle>) {
+    let at = nearest_step(s);
+    let mut obstacles = at.obstacles.clone();
+    obstacles.extend(extra);
+    let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+    ctl.reserve_obstacles(obstacles.len());
+    let target: Target = s.trajectory.sample(at.t);
+    let chains = ctl
+        .step(at.t, &at.q, &target, &obstacles)
+        .unwrap()
+        .report
+        .chains
+        .len();
+    assert!(chains > 0, "{name}: the benchmarked tick has an active chain");
+    let mut g = c.benchmark_group(group);
+    g.bench_function(name, |b| {
+        b.iter(|| {
+            let cmd = ctl.step(at.t, black_box(&at.q), &target, &obstacles).unwrap();
+            black_box(cmd.qdot[0])
+        })
+    });
+    g.finish();
+}
+
+fn controller(c: &mut Criterion) {
+    let s = scene::load(root().join("scenes/p6r_plane.toml")).unwrap();
+    tick(c, "controller", "p6r_seed_plane", &s, Vec::new());
+}
+
+/// `count` spheres 3–8 m from the base, scattered on a spiral: far from every link.
+fn far_obstacles(count: usize) -> Vec<Obstacle> {
+    (0..count)
+        .map(|i| {
+            let a = i as f64 * 2.399;
+            let r = 3.0 + 5.0 * (i as f64 / count.max(1) as f64);
+            let p = Vector3::new(r * a.cos(), r * a.sin(), (i % 7) as f64 * 0.3);
+            let shape = if i % 2 == 0 {
+                ObstacleShape::Sphere { radius: 0.1 }
+            } else {
+                ObstacleShape::Box {
+                    size: [0.2, 0.3, 0.1],
+                }
+            };
+            Obstacle::new(
+                format!("far{i}"),
+                shape,
+                Pose::from_parts(Translation3::from(p), Default::default()),
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+fn obstacles(c: &mut Criterion) {
+    let s = scene::load(root().join("scenes/iiwa_boxes_spheres.toml")).unwrap();
+    let own = s.obstacles.len();
+    tick(c, "obstacles", "iiwa_4", &s, far_obstacles(4 - own));
+    tick(c, "obstacles", "iiwa_256", &s, far_obstacles(256 - own));
 }
 
 fn scene_runs(c: &mut Criterion) {
     let s = scene::load(root().join("scenes/p6r_plane.toml")).unwrap();
-    let mut g = c.benchmark_group("p6r_plane_scene");
+    let steps = sim::step_count(&s) as u64 + 1;
+    let mut g = c.benchmark_group("scene");
     g.sample_size(20);
-    g.bench_function("run_without_logging", |b| {
+    g.throughput(Throughput::Elements(steps));
+    g.bench_function("p6r_plane_rk4", |b| {
         b.iter(|| black_box(sim::run(&s, None).unwrap().steps))
     });
     #[cfg(feature = "rerun")]
-    g.bench_function("run_logged_to_memory", |b| {
+    g.bench_function("p6r_plane_rk4_logged_to_memory", |b| {
         b.iter(|| {
             let (rec, storage) = rerun::RecordingStreamBuilder::new("assur_bench")
                 .memory()
@@ -95,5 +216,5 @@ fn scene_runs(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, solve_step, scene_runs);
+criterion_group!(benches, kernel, controller, obstacles, scene_runs);
 criterion_main!(benches);

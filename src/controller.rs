@@ -612,9 +612,16 @@ fn evaluate(
     let rates = task_rates(target, &robot.tip_pose(k), params.gain);
     free.reset(params.mask.count());
     rows::task_rows(robot, k, &params.mask, TaskRows::PointVelocity, &rates, free);
-    let solved_free = free
-        .solve(&params.policy)
-        .map_err(|_| ControlError::NonFinite("task rows"))?;
+    // The monitor is computed for the system that decides the step's rates, at the step only.
+    let free_reported = at_step && (params.method != Method::Annihilator || chains.is_empty());
+    let solve = |kernel: &mut Kernel, report: bool| {
+        if report {
+            kernel.solve(&params.policy)
+        } else {
+            kernel.solve_rates(&params.policy)
+        }
+    };
+    let solved_free = solve(free, free_reported).map_err(|_| ControlError::NonFinite("task rows"))?;
     let solved = match params.method {
         Method::Pseudoinverse => {
             out.copy_from_slice(free.x());
@@ -661,9 +668,7 @@ fn evaluate(
                     c.z_rate = z_rate;
                 }
             }
-            let solved = full
-                .solve(&params.policy)
-                .map_err(|_| ControlError::NonFinite("chain rows"))?;
+            let solved = solve(full, at_step).map_err(|_| ControlError::NonFinite("chain rows"))?;
             out.copy_from_slice(full.x());
             solved
         }

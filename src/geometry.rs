@@ -476,17 +476,21 @@ impl Distances {
         out.clear();
         self.poses.clear();
         self.boxes.clear();
-        let mut all: Option<Aabb> = None;
         for c in &geometry.colliders {
-            let p = to_parry(&(robot.link_pose(k, c.link) * c.local));
-            let b = c.shape.compute_aabb(&p);
-            all = Some(all.map_or(b, |a| a.merged(&b)));
-            self.poses.push(p);
-            self.boxes.push(b);
+            self.poses.push(to_parry(&(robot.link_pose(k, c.link) * c.local)));
         }
-        let Some(all) = all else {
+        if self.poses.is_empty() {
             return Ok(());
-        };
+        }
+        // Bounding boxes only when some obstacle is bounded (planes are always queried).
+        let mut all: Option<Aabb> = None;
+        if obstacles.iter().any(|o| !o.is_plane()) {
+            for (c, p) in geometry.colliders.iter().zip(&self.poses) {
+                let b = c.shape.compute_aabb(p);
+                all = Some(all.map_or(b, |a| a.merged(&b)));
+                self.boxes.push(b);
+            }
+        }
         if self.obstacles.len() < obstacles.len() {
             self.obstacles.resize(obstacles.len(), None);
         }
@@ -505,8 +509,8 @@ impl Distances {
                     c
                 }
             };
-            if let Some(b) = &cache.aabb
-                && gap(&all, b) > cutoff
+            if let (Some(b), Some(all)) = (&cache.aabb, &all)
+                && gap(all, b) > cutoff
             {
                 continue;
             }

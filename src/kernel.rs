@@ -1,40 +1,55 @@
 //! The extended system of one control tick solved in preallocated buffers (seed Eq. 16–19):
 //! LU for the square K N_sa, an LQ factorisation for a wide system (redundancy left), the
-//! determinant from the factor the solve already has, and σ_min by warm-started inverse
-//! iteration with a guaranteed lower bound, so that an exact SVD is needed only where the
-//! policy's decision depends on it.
+//! determinant from the factor the solve already has, and a policy decision that is the one
+//! an SVD would take, without an SVD in the regular regime.
 //!
 //! * Square `A` (n × n): `P A = L U` with partial pivoting; `det A = ±∏ U_ii`.
 //! * Wide `A` (m × n, m < n): `A = L Qᵀ` (Householder QR of `Aᵀ`), so the singular values of
 //!   the m × m triangle `L` are those of `A` and `∏ |L_ii| = √det(A Aᵀ)`, the product of the
 //!   singular values; the minimum-norm solution is `x = Q [L⁻¹ b; 0]`.
 //!
-//! For the square factor `S` (A itself, or L) the explicit inverse gives
-//! `σ_min ≥ 1/‖S⁻¹‖_F` (a bound never more than √m below σ_min). When that bound clears the
-//! policy threshold the step is certainly regular and σ_min is the converged inverse
-//! iteration estimate; otherwise the singular values come from an SVD of `S` (nalgebra,
-//! fixed size, no heap), so every decision is the one an SVD would take. Nothing here
-//! allocates after [`Kernel::new`].
+//! **The decision.** The policy acts when σ_min falls below its threshold. A guaranteed lower
+//! bound decides the regular case: `σ_min(S) ≥ 1/‖S⁻¹‖_F` for the square factor `S` (never
+//! more than √m below σ_min), computed at a reference matrix `A_r`, and carried to the next
+//! ticks by Weyl's inequality, `σ_min(A) ≥ σ_min(A_r) − ‖A − A_r‖_F`, which costs one pass
+//! over the matrix. When the carried bound no longer clears the threshold a fresh one is
+//! computed; when that does not either, the singular values come from an SVD of `S`
+//! (nalgebra, fixed size 8 or 16, no heap), exact, and the policy decides on them.
+//!
+//! **The monitor.** Where a tick reports it, σ_min is the converged, warm-started inverse
+//! iteration on `S⁻¹ S⁻ᵀ` (solves with the factor) and σ_max the power iteration on `A Aᵀ`;
+//! [`Monitor::exact`] says when they come from the SVD instead. Nothing here allocates after
+//! [`Kernel::new`].
 
 use nalgebra::SMatrix;
 
-use crate::solver::{Monitor, Policy, Status};
+use crate::solver::{Decision, Monitor, Policy, Status, decide};
 
 /// The largest number of joints the kernel handles.
 pub const MAX_DOF: usize = 16;
 
 /// Relative change of the σ estimates at which the iterations stop.
-const CONVERGED: f64 = 1e-14;
+const CONVERGED: f64 = 1e-12;
 /// Iterations after which an unconverged estimate falls back to the SVD.
 const MAX_ITERATIONS: usize = 40;
+/// Relative margin taken off a computed lower bound for round-off.
+const BOUND_MARGIN: f64 = 1e-10;
 
 /// How the last solve went: the rates are in [`Kernel::x`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Solved {
-    /// The singularity monitor of the system.
+    /// The singularity monitor of the system (σ values `NaN` when the solve was asked for
+    /// the rates only and the regime was regular).
     pub monitor: Monitor,
     /// Regular, damped or singular.
     pub status: Status,
+}
+
+/// The reference of the carried lower bound for one row count.
+#[derive(Clone, Debug)]
+struct Reference {
+    a: Vec<f64>,
+    lower: f64,
 }
 
 /// Buffers for systems of up to `n` rows and exactly `n` columns.
@@ -42,26 +57,32 @@ pub struct Solved {
 pub struct Kernel {
     n: usize,
     rows: usize,
-    /// The system, row-major m × n.
+    /// The system, row-major m × n, and its right-hand side.
     a: Vec<f64>,
-    /// Its right-hand side.
     b: Vec<f64>,
-    /// LU (square) or LQ with Householder vectors (wide), row-major.
+    /// LU (square) or LQ with Householder vectors right of the diagonal (wide), row-major
+    /// with stride n.
     f: Vec<f64>,
     piv: Vec<usize>,
     tau: Vec<f64>,
-    /// The square factor S (m × m) whose singular values are A's, and its inverse.
-    s: Vec<f64>,
-    s_inv: Vec<f64>,
-    /// Warm starts of the σ_min and σ_max iterations, one pair per row count.
+    factored: bool,
+    /// S⁻¹ (m × m) when a fresh bound needed it; the damped system's Cholesky factor.
+    inv: Vec<f64>,
+    g: Vec<f64>,
+    refs: Vec<Reference>,
     warm_min: Vec<Vec<f64>>,
     warm_max: Vec<Vec<f64>>,
     t1: Vec<f64>,
     t2: Vec<f64>,
-    /// Whether the last factorisation has no zero pivot.
-    factored: bool,
-    /// The solution.
     x: Vec<f64>,
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|a| a * a).sum::<f64>().sqrt()
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 impl Kernel {
@@ -77,13 +98,19 @@ impl Kernel {
             f: vec![0.0; n * n],
             piv: vec![0; n],
             tau: vec![0.0; n],
-            s: vec![0.0; n * n],
-            s_inv: vec![0.0; n * n],
+            factored: false,
+            inv: vec![0.0; n * n],
+            g: vec![0.0; n * n],
+            refs: (0..=n)
+                .map(|_| Reference {
+                    a: vec![0.0; n * n],
+                    lower: f64::NEG_INFINITY,
+                })
+                .collect(),
             warm_min: (0..=n).map(start).collect(),
             warm_max: (0..=n).map(start).collect(),
             t1: vec![0.0; n],
             t2: vec![0.0; n],
-            factored: false,
             x: vec![0.0; n],
         }
     }
@@ -121,14 +148,24 @@ impl Kernel {
         &mut self.b[..self.rows]
     }
 
-    /// The solution of the last [`Kernel::solve`].
+    /// The solution of the last solve.
     pub fn x(&self) -> &[f64] {
         &self.x
     }
 
-    /// Solves the system under `policy`: exact, damped or stopped, with the monitor. A
-    /// non-finite entry is reported as `Err` with the row (or `rows` for the right-hand side).
+    /// Solves the system under `policy` with the singularity monitor. A non-finite entry is
+    /// reported as `Err` with the row (or `rows` for the right-hand side).
     pub fn solve(&mut self, policy: &Policy) -> Result<Solved, usize> {
+        self.solve_with(policy, true)
+    }
+
+    /// Solves the system under `policy`; the monitor's σ values are computed only where the
+    /// policy needs them (near the threshold).
+    pub fn solve_rates(&mut self, policy: &Policy) -> Result<Solved, usize> {
+        self.solve_with(policy, false)
+    }
+
+    fn solve_with(&mut self, policy: &Policy, report: bool) -> Result<Solved, usize> {
         let (m, n) = (self.rows, self.n);
         if let Some(r) = (0..m).find(|&r| self.row(r).iter().any(|v| !v.is_finite())) {
             return Err(r);
@@ -151,39 +188,55 @@ impl Kernel {
                 status: Status::Regular,
             });
         }
-        let (det, factored) = if m == n { self.lu() } else { self.lq() };
-        self.factored = factored;
-        let mut monitor = self.estimate(det, factored);
+        let det = if m == n { self.lu() } else { self.lq() };
+        self.factored = det != 0.0 && det.is_finite();
         let threshold = match *policy {
             Policy::Damp { threshold, .. } | Policy::Stop { threshold } => threshold,
         };
-        let lower = if factored { self.lower_bound() } else { 0.0 };
-        if lower.is_nan() || lower < threshold || !monitor.sigma_min.is_finite() {
+        let mut monitor = Monitor {
+            det,
+            sigma_min: f64::NAN,
+            sigma_max: f64::NAN,
+            condition: f64::NAN,
+            exact: false,
+        };
+        let regular = self.factored && self.bound_clears(threshold);
+        if !regular {
             let (lo, hi) = self.exact_sigma();
             monitor.sigma_min = lo;
             monitor.sigma_max = hi;
             monitor.condition = if lo > 0.0 { hi / lo } else { f64::MAX };
             monitor.exact = true;
+            self.set_reference(lo * (1.0 - BOUND_MARGIN));
+        } else if report {
+            self.estimate(&mut monitor);
         }
-        let status = match crate::solver::decide(policy, monitor.sigma_min) {
-            crate::solver::Decision::Exact if factored => {
+        let decision = if regular {
+            Decision::Exact
+        } else {
+            decide(policy, monitor.sigma_min)
+        };
+        let status = match decision {
+            Decision::Exact if self.factored => {
                 if m == n {
-                    self.lu_solve();
+                    self.t1.copy_from_slice(&self.b[..n]);
+                    self.lu_apply();
+                    self.x.copy_from_slice(&self.t1);
                 } else {
-                    self.lq_solve();
+                    lq_apply(&self.f, &self.tau, m, n, &self.b, &mut self.x);
                 }
                 Status::Regular
             }
-            crate::solver::Decision::Exact => {
-                // Regular by the SVD yet the factorisation broke down: damp minimally.
+            Decision::Exact => {
+                // Regular by the SVD yet a pivot vanished: the minimum-norm solution.
                 self.damped(0.0);
                 Status::Regular
             }
-            crate::solver::Decision::Damp(lambda) => {
+            Decision::Damp(lambda) => {
                 self.damped(lambda);
                 Status::Damped { damping: lambda }
             }
-            crate::solver::Decision::Stop => Status::Singular,
+            Decision::Stop => Status::Singular,
         };
         if self.x.iter().any(|v| !v.is_finite()) {
             self.x.fill(0.0);
@@ -195,145 +248,264 @@ impl Kernel {
         Ok(Solved { monitor, status })
     }
 
-    /// `P A = L U` in `f`; `s` gets A. Returns det and whether U has no zero pivot.
-    fn lu(&mut self) -> (f64, bool) {
+    /// Whether a guaranteed lower bound of σ_min clears `threshold`: the carried bound of the
+    /// reference, else a fresh `1/‖S⁻¹‖_F` (which becomes the reference).
+    fn bound_clears(&mut self, threshold: f64) -> bool {
+        let (m, n) = (self.rows, self.n);
+        let r = &self.refs[m];
+        if r.lower > threshold {
+            let drift = self.a[..m * n]
+                .iter()
+                .zip(&r.a[..m * n])
+                .map(|(x, y)| (x - y) * (x - y))
+                .sum::<f64>()
+                .sqrt();
+            if r.lower - drift >= threshold {
+                return true;
+            }
+        }
+        self.invert_s();
+        let fresh = 1.0 / norm(&self.inv[..m * m]) * (1.0 - BOUND_MARGIN);
+        if fresh.is_nan() || fresh < threshold {
+            return false;
+        }
+        self.set_reference(fresh);
+        true
+    }
+
+    fn set_reference(&mut self, lower: f64) {
+        let len = self.rows * self.n;
+        let r = &mut self.refs[self.rows];
+        r.a[..len].copy_from_slice(&self.a[..len]);
+        r.lower = lower;
+    }
+
+    /// `P A = L U` in `f`. Returns det (0 at a zero pivot).
+    fn lu(&mut self) -> f64 {
         let n = self.n;
-        self.f[..n * n].copy_from_slice(&self.a[..n * n]);
-        self.s[..n * n].copy_from_slice(&self.a[..n * n]);
-        let f = &mut self.f;
+        let f = &mut self.f[..n * n];
+        f.copy_from_slice(&self.a[..n * n]);
         let mut det = 1.0;
         for k in 0..n {
-            let p = (k..n)
-                .max_by(|&i, &j| f[i * n + k].abs().total_cmp(&f[j * n + k].abs()))
-                .unwrap_or(k);
+            let mut p = k;
+            for i in k + 1..n {
+                if f[i * n + k].abs() > f[p * n + k].abs() {
+                    p = i;
+                }
+            }
             self.piv[k] = p;
             if p != k {
-                for j in 0..n {
-                    f.swap(k * n + j, p * n + j);
-                }
+                let (top, bottom) = f.split_at_mut(p * n);
+                top[k * n..(k + 1) * n].swap_with_slice(&mut bottom[..n]);
                 det = -det;
             }
             let d = f[k * n + k];
             det *= d;
             if d == 0.0 {
-                continue;
+                return 0.0;
             }
-            for i in k + 1..n {
-                let l = f[i * n + k] / d;
-                f[i * n + k] = l;
-                for j in k + 1..n {
-                    f[i * n + j] -= l * f[k * n + j];
+            let (top, bottom) = f.split_at_mut((k + 1) * n);
+            let pivot_row = &top[k * n..(k + 1) * n];
+            for row in bottom.chunks_exact_mut(n) {
+                let l = row[k] / d;
+                row[k] = l;
+                for (x, y) in row[k + 1..].iter_mut().zip(&pivot_row[k + 1..]) {
+                    *x -= l * y;
                 }
             }
         }
-        let ok = det != 0.0 && det.is_finite();
-        if ok {
-            // S⁻¹ = A⁻¹ column by column.
-            for c in 0..n {
-                self.t1.fill(0.0);
-                self.t1[c] = 1.0;
-                self.lu_apply();
-                for r in 0..n {
-                    self.s_inv[r * n + c] = self.t1[r];
-                }
-            }
-        }
-        (det, ok)
+        det
     }
 
     /// `t1 ← A⁻¹ t1` from the LU.
     fn lu_apply(&mut self) {
         let n = self.n;
-        let (f, x) = (&self.f, &mut self.t1);
+        let (f, x) = (&self.f[..n * n], &mut self.t1[..n]);
         for k in 0..n {
             x.swap(k, self.piv[k]);
         }
+        for i in 1..n {
+            let s = dot(&f[i * n..i * n + i], &x[..i]);
+            x[i] -= s;
+        }
+        for i in (0..n).rev() {
+            let s = dot(&f[i * n + i + 1..(i + 1) * n], &x[i + 1..]);
+            x[i] = (x[i] - s) / f[i * n + i];
+        }
+    }
+
+    /// `t1 ← A⁻ᵀ t1` from the LU (`Aᵀ = Uᵀ Lᵀ P`).
+    fn lu_apply_transposed(&mut self) {
+        let n = self.n;
+        let (f, x) = (&self.f[..n * n], &mut self.t1[..n]);
         for i in 0..n {
             let mut s = x[i];
             for j in 0..i {
-                s -= f[i * n + j] * x[j];
+                s -= f[j * n + i] * x[j];
             }
-            x[i] = s;
+            x[i] = s / f[i * n + i];
         }
         for i in (0..n).rev() {
             let mut s = x[i];
             for j in i + 1..n {
-                s -= f[i * n + j] * x[j];
+                s -= f[j * n + i] * x[j];
             }
-            x[i] = s / f[i * n + i];
+            x[i] = s;
+        }
+        for k in (0..n).rev() {
+            x.swap(k, self.piv[k]);
         }
     }
 
-    fn lu_solve(&mut self) {
-        let n = self.n;
-        self.t1[..n].copy_from_slice(&self.b[..n]);
-        self.lu_apply();
-        self.x[..n].copy_from_slice(&self.t1[..n]);
-    }
-
-    /// `A = L Qᵀ` (Householder QR of Aᵀ, row by row of A) in `f`; `s` gets L. Returns
-    /// `∏ |L_ii|` and whether L has no zero diagonal.
-    fn lq(&mut self) -> (f64, bool) {
+    /// `A = L Qᵀ` (Householder QR of Aᵀ, row by row of A) in `f`. Returns `∏ |L_ii|`.
+    fn lq(&mut self) -> f64 {
         let (m, n) = (self.rows, self.n);
-        self.f[..m * n].copy_from_slice(&self.a[..m * n]);
-        let f = &mut self.f;
+        let f = &mut self.f[..m * n];
+        f.copy_from_slice(&self.a[..m * n]);
+        let mut det = 1.0;
         for k in 0..m {
-            let alpha = f[k * n + k];
-            let tail: f64 = (k + 1..n)
-                .map(|i| f[k * n + i] * f[k * n + i])
-                .sum::<f64>()
-                .sqrt();
+            let (top, bottom) = f.split_at_mut((k + 1) * n);
+            let v = &mut top[k * n..];
+            let alpha = v[k];
+            let tail = norm(&v[k + 1..]);
             if tail == 0.0 {
                 self.tau[k] = 0.0;
+                det *= alpha.abs();
                 continue;
             }
-            let beta = -alpha.signum() * alpha.hypot(tail);
+            let beta = -alpha.signum() * (alpha * alpha + tail * tail).sqrt();
             let beta = if beta == 0.0 { tail } else { beta };
-            self.tau[k] = (beta - alpha) / beta;
+            let tau = (beta - alpha) / beta;
+            self.tau[k] = tau;
             let scale = 1.0 / (alpha - beta);
-            for i in k + 1..n {
-                f[k * n + i] *= scale;
-            }
-            f[k * n + k] = beta;
-            for j in k + 1..m {
-                let mut s = f[j * n + k];
-                for i in k + 1..n {
-                    s += f[k * n + i] * f[j * n + i];
-                }
-                s *= self.tau[k];
-                f[j * n + k] -= s;
-                for i in k + 1..n {
-                    f[j * n + i] -= s * f[k * n + i];
+            v[k + 1..].iter_mut().for_each(|x| *x *= scale);
+            v[k] = beta;
+            det *= beta.abs();
+            for row in bottom.chunks_exact_mut(n) {
+                let s = tau * (row[k] + dot(&v[k + 1..], &row[k + 1..]));
+                row[k] -= s;
+                for (x, y) in row[k + 1..].iter_mut().zip(&v[k + 1..]) {
+                    *x -= s * y;
                 }
             }
         }
-        let mut det = 1.0;
-        for r in 0..m {
-            for c in 0..m {
-                self.s[r * m + c] = if c <= r { f[r * n + c] } else { 0.0 };
-            }
-            det *= f[r * n + r].abs();
-        }
-        let ok = det != 0.0 && det.is_finite();
-        if ok {
-            // L⁻¹, lower triangular, by forward substitution on the unit vectors.
-            let s = &self.s;
-            for c in 0..m {
-                for r in 0..m {
-                    let mut v = if r == c { 1.0 } else { 0.0 };
-                    for j in c..r {
-                        v -= s[r * m + j] * self.s_inv[j * m + c];
-                    }
-                    self.s_inv[r * m + c] = if r < c { 0.0 } else { v / s[r * m + r] };
-                }
-            }
-        }
-        (det, ok)
+        det
     }
 
-    /// `x = Q [L⁻¹ b; 0]`: the minimum-norm solution.
-    fn lq_solve(&mut self) {
-        lq_apply(&self.f, &self.tau, self.rows, self.n, &self.b, &mut self.x);
+    /// `t1 ← S⁻¹ t1` (or `S⁻ᵀ t1`) for the square factor `S`: A itself, or the LQ's L.
+    fn s_apply(&mut self, transposed: bool) {
+        let (m, n) = (self.rows, self.n);
+        match (m == n, transposed) {
+            (true, false) => self.lu_apply(),
+            (true, true) => self.lu_apply_transposed(),
+            (false, false) => {
+                let (f, x) = (&self.f, &mut self.t1[..m]);
+                for r in 0..m {
+                    let s = dot(&f[r * n..r * n + r], &x[..r]);
+                    x[r] = (x[r] - s) / f[r * n + r];
+                }
+            }
+            (false, true) => {
+                let (f, x) = (&self.f, &mut self.t1[..m]);
+                for r in (0..m).rev() {
+                    let mut s = x[r];
+                    for j in r + 1..m {
+                        s -= f[j * n + r] * x[j];
+                    }
+                    x[r] = s / f[r * n + r];
+                }
+            }
+        }
+    }
+
+    /// S⁻¹ into `inv` (m × m), column by column.
+    fn invert_s(&mut self) {
+        let m = self.rows;
+        for c in 0..m {
+            self.t1[..m].fill(0.0);
+            self.t1[c] = 1.0;
+            self.s_apply(false);
+            for r in 0..m {
+                self.inv[r * m + c] = self.t1[r];
+            }
+        }
+    }
+
+    /// Entry `(r, c)` of the square factor `S`.
+    fn s_at(&self, r: usize, c: usize) -> f64 {
+        let n = self.n;
+        if self.rows == n {
+            self.a[r * n + c]
+        } else if c <= r {
+            self.f[r * n + c]
+        } else {
+            0.0
+        }
+    }
+
+    /// σ_min by inverse iteration on `S⁻¹ S⁻ᵀ` and σ_max by power iteration on `A Aᵀ`, both
+    /// warm-started from the previous solve with the same row count; the SVD when either
+    /// does not converge.
+    fn estimate(&mut self, monitor: &mut Monitor) {
+        let (m, n) = (self.rows, self.n);
+        let mut v = std::mem::take(&mut self.warm_min[m]);
+        let mut prev = f64::NAN;
+        let mut inv_norm = f64::NAN;
+        for _ in 0..MAX_ITERATIONS {
+            self.t1[..m].copy_from_slice(&v);
+            self.s_apply(true);
+            let est = norm(&self.t1[..m]);
+            self.s_apply(false);
+            let z = norm(&self.t1[..m]);
+            if z.is_nan() || z <= 0.0 || z.is_infinite() {
+                break;
+            }
+            v.iter_mut().zip(&self.t1[..m]).for_each(|(a, b)| *a = b / z);
+            if (est - prev).abs() <= CONVERGED * est {
+                inv_norm = est;
+                break;
+            }
+            prev = est;
+        }
+        self.warm_min[m] = v;
+        let mut v = std::mem::take(&mut self.warm_max[m]);
+        let mut prev = f64::NAN;
+        let mut sigma_max = f64::NAN;
+        for _ in 0..MAX_ITERATIONS {
+            // u = Aᵀ v (n), σ ≈ ‖u‖; v ← A u, normalised.
+            self.t2.fill(0.0);
+            for (r, vr) in v.iter().enumerate() {
+                for (u, a) in self.t2.iter_mut().zip(&self.a[r * n..(r + 1) * n]) {
+                    *u += a * vr;
+                }
+            }
+            let est = norm(&self.t2);
+            for (r, vr) in v.iter_mut().enumerate() {
+                *vr = dot(&self.a[r * n..(r + 1) * n], &self.t2);
+            }
+            let w = norm(&v);
+            if w.is_nan() || w <= 0.0 || w.is_infinite() {
+                break;
+            }
+            v.iter_mut().for_each(|a| *a /= w);
+            if (est - prev).abs() <= CONVERGED * est {
+                sigma_max = est;
+                break;
+            }
+            prev = est;
+        }
+        self.warm_max[m] = v;
+        if inv_norm.is_finite() && sigma_max.is_finite() {
+            monitor.sigma_min = 1.0 / inv_norm;
+            monitor.sigma_max = sigma_max;
+            monitor.condition = sigma_max * inv_norm;
+        } else {
+            let (lo, hi) = self.exact_sigma();
+            monitor.sigma_min = lo;
+            monitor.sigma_max = hi;
+            monitor.condition = if lo > 0.0 { hi / lo } else { f64::MAX };
+            monitor.exact = true;
+        }
     }
 
     /// Removes from `g` its component in the row space of the last factored system:
@@ -348,10 +520,10 @@ impl Kernel {
             return false;
         }
         for r in 0..m {
-            self.t2[r] = self.row(r).iter().zip(g.iter()).map(|(a, b)| a * b).sum();
+            self.t2[r] = dot(self.row(r), g);
         }
         if m == n {
-            self.t1[..n].copy_from_slice(&self.t2[..n]);
+            self.t1.copy_from_slice(&self.t2);
             self.lu_apply();
         } else {
             lq_apply(&self.f, &self.tau, m, n, &self.t2, &mut self.t1);
@@ -363,22 +535,18 @@ impl Kernel {
     /// `x = Aᵀ (A Aᵀ + λ² I)⁻¹ b` by Cholesky (the damped minimum-norm solution).
     fn damped(&mut self, lambda: f64) {
         let (m, n) = (self.rows, self.n);
-        // G = A Aᵀ + λ² I in `f` (m × m, row-major with stride m), then its Cholesky factor.
+        let g = &mut self.g;
         for i in 0..m {
             for j in 0..=i {
-                let mut g: f64 = (0..n).map(|c| self.a[i * n + c] * self.a[j * n + c]).sum();
+                let mut v = dot(&self.a[i * n..(i + 1) * n], &self.a[j * n..(j + 1) * n]);
                 if i == j {
-                    g += lambda * lambda;
+                    v += lambda * lambda;
                 }
-                self.f[i * m + j] = g;
+                g[i * m + j] = v;
             }
         }
-        let g = &mut self.f;
         for j in 0..m {
-            let mut d = g[j * m + j];
-            for k in 0..j {
-                d -= g[j * m + k] * g[j * m + k];
-            }
+            let d = g[j * m + j] - dot(&g[j * m..j * m + j], &g[j * m..j * m + j]);
             if d.is_nan() || d <= 0.0 {
                 self.x.fill(f64::NAN);
                 return;
@@ -386,63 +554,22 @@ impl Kernel {
             let d = d.sqrt();
             g[j * m + j] = d;
             for i in j + 1..m {
-                let mut v = g[i * m + j];
-                for k in 0..j {
-                    v -= g[i * m + k] * g[j * m + k];
-                }
-                g[i * m + j] = v / d;
+                let s = (0..j).map(|k| g[i * m + k] * g[j * m + k]).sum::<f64>();
+                g[i * m + j] = (g[i * m + j] - s) / d;
             }
         }
         let y = &mut self.t1;
         for i in 0..m {
-            let mut v = self.b[i];
-            for k in 0..i {
-                v -= g[i * m + k] * y[k];
-            }
-            y[i] = v / g[i * m + i];
+            let s = dot(&g[i * m..i * m + i], &y[..i]);
+            y[i] = (self.b[i] - s) / g[i * m + i];
         }
         for i in (0..m).rev() {
-            let mut v = y[i];
-            for k in i + 1..m {
-                v -= g[k * m + i] * y[k];
-            }
-            y[i] = v / g[i * m + i];
+            let s = (i + 1..m).map(|k| g[k * m + i] * y[k]).sum::<f64>();
+            y[i] = (y[i] - s) / g[i * m + i];
         }
         for c in 0..n {
             self.x[c] = (0..m).map(|r| self.a[r * n + c] * y[r]).sum();
         }
-    }
-
-    /// `1/‖S⁻¹‖_F ≤ σ_min`.
-    fn lower_bound(&self) -> f64 {
-        let m = self.rows;
-        let f2: f64 = self.s_inv[..m * m].iter().map(|v| v * v).sum();
-        1.0 / f2.sqrt()
-    }
-
-    /// σ_min by inverse iteration on `S⁻¹ S⁻ᵀ`, σ_max by power iteration on `Sᵀ S`, both
-    /// warm-started from the previous solve with the same row count.
-    fn estimate(&mut self, det: f64, factored: bool) -> Monitor {
-        let m = self.rows;
-        let mut monitor = Monitor {
-            det,
-            sigma_min: f64::NAN,
-            sigma_max: f64::NAN,
-            condition: f64::NAN,
-            exact: false,
-        };
-        if !factored {
-            return monitor;
-        }
-        let (s, s_inv) = (&self.s[..m * m], &self.s_inv[..m * m]);
-        // ‖S⁻ᵀ v‖ → 1/σ_min and ‖S v‖ → σ_max.
-        let inv = iterate(s_inv, m, true, &mut self.warm_min[m], &mut self.t1, &mut self.t2);
-        let sigma_min = 1.0 / inv;
-        let sigma_max = iterate(s, m, false, &mut self.warm_max[m], &mut self.t1, &mut self.t2);
-        monitor.sigma_min = sigma_min;
-        monitor.sigma_max = sigma_max;
-        monitor.condition = sigma_max / sigma_min;
-        monitor
     }
 
     /// The extreme singular values of `S` by a fixed-size SVD (no heap): S is placed in the
@@ -450,13 +577,18 @@ impl Kernel {
     /// singular values (between σ_min and σ_max, so it changes neither).
     fn exact_sigma(&self) -> (f64, f64) {
         let m = self.rows;
-        let s = &self.s[..m * m];
-        let c = (s.iter().map(|v| v * v).sum::<f64>() / m as f64).sqrt();
+        let mut f2 = 0.0;
+        for r in 0..m {
+            for c in 0..m {
+                f2 += self.s_at(r, c).powi(2);
+            }
+        }
+        let c = (f2 / m as f64).sqrt();
         macro_rules! padded {
             ($n:literal) => {{
                 let big = SMatrix::<f64, $n, $n>::from_fn(|r, col| {
                     if r < m && col < m {
-                        s[r * m + col]
+                        self.s_at(r, col)
                     } else if r == col {
                         c
                     } else {
@@ -476,64 +608,18 @@ impl Kernel {
 fn lq_apply(f: &[f64], tau: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]) {
     x.fill(0.0);
     for r in 0..m {
-        let mut v = b[r];
-        for c in 0..r {
-            v -= f[r * n + c] * x[c];
-        }
-        x[r] = v / f[r * n + r];
+        let s = dot(&f[r * n..r * n + r], &x[..r]);
+        x[r] = (b[r] - s) / f[r * n + r];
     }
     for k in (0..m).rev() {
         if tau[k] == 0.0 {
             continue;
         }
-        let mut s = x[k];
-        for i in k + 1..n {
-            s += f[k * n + i] * x[i];
-        }
-        s *= tau[k];
+        let v = &f[k * n + k + 1..(k + 1) * n];
+        let s = tau[k] * (x[k] + dot(v, &x[k + 1..]));
         x[k] -= s;
-        for i in k + 1..n {
-            x[i] -= s * f[k * n + i];
+        for (xi, vi) in x[k + 1..].iter_mut().zip(v) {
+            *xi -= s * vi;
         }
     }
-}
-
-/// `y = M v` (or `Mᵀ v` when `transposed`) for the row-major m × m matrix `M`.
-fn apply(mat: &[f64], m: usize, transposed: bool, v: &[f64], y: &mut [f64]) {
-    for (i, yi) in y.iter_mut().take(m).enumerate() {
-        *yi = (0..m)
-            .map(|j| if transposed { mat[j * m + i] } else { mat[i * m + j] } * v[j])
-            .sum();
-    }
-}
-
-/// The largest singular value of `M` by power iteration on `MᵀM` from the warm start `v`
-/// (updated): `NaN` when it does not converge to [`CONVERGED`] in [`MAX_ITERATIONS`].
-/// `first_transposed` applies `Mᵀ` first (the same value, for `M = S⁻¹`: the iteration on
-/// `S⁻¹S⁻ᵀ`).
-fn iterate(
-    mat: &[f64],
-    m: usize,
-    first_transposed: bool,
-    v: &mut [f64],
-    t1: &mut [f64],
-    t2: &mut [f64],
-) -> f64 {
-    let norm = |x: &[f64]| x.iter().take(m).map(|a| a * a).sum::<f64>().sqrt();
-    let mut prev = f64::NAN;
-    for _ in 0..MAX_ITERATIONS {
-        apply(mat, m, first_transposed, v, t1);
-        let est = norm(t1);
-        apply(mat, m, !first_transposed, t1, t2);
-        let n2 = norm(t2);
-        if n2.is_nan() || n2 <= 0.0 || n2.is_infinite() {
-            return f64::NAN;
-        }
-        v.iter_mut().zip(t2.iter()).for_each(|(a, b)| *a = b / n2);
-        if (est - prev).abs() <= CONVERGED * est {
-            return est;
-        }
-        prev = est;
-    }
-    f64::NAN
 }
