@@ -17,19 +17,19 @@
 use std::hint::black_box;
 use std::path::Path;
 
-use assur::controller::Controller;
-use assur::extended::{self, TaskRows};
-use assur::geometry::{Obstacle, ObstacleShape};
-use assur::kernel::Kernel;
-use assur::p6r;
-use assur::scene::Scene;
-use assur::screw::Pose;
+use assur::control::controller::Controller;
+use assur::control::extended::{self, TaskRows};
+use assur::control::kernel::Kernel;
+use assur::control::task::Target;
+use assur::davies::p6r;
+use assur::davies::solver::Policy;
+use assur::davies::system::RobotSystem;
+use assur::davies::virtual_chain::TaskMask;
+use assur::io::scene::Scene;
+use assur::io::{scene, urdf};
 use assur::sim::{self, Observer, StepView};
-use assur::solver::Policy;
-use assur::system::RobotSystem;
-use assur::task::Target;
-use assur::virtual_chain::TaskMask;
-use assur::{scene, urdf};
+use assur::spatial::screw::Pose;
+use assur::world::{Obstacle, ObstacleShape};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{Translation3, Vector3};
 
@@ -89,7 +89,7 @@ fn kernel(c: &mut Criterion) {
     sys.update(&robot, &k);
     let a = sys.analyze().unwrap();
     g.bench_function("p6r_exact_svd_monitor", |b| {
-        b.iter(|| black_box(assur::solver::monitor(&a.kn_sa).det))
+        b.iter(|| black_box(assur::davies::solver::monitor(&a.kn_sa).det))
     });
     g.bench_function("p6r_fk", |b| {
         b.iter(|| {
@@ -207,7 +207,7 @@ fn scene_runs(c: &mut Criterion) {
             let (rec, storage) = rerun::RecordingStreamBuilder::new("assur_bench")
                 .memory()
                 .unwrap();
-            let mut logger = assur::log::RerunLogger::new(rec, 1);
+            let mut logger = assur::io::log::RerunLogger::new(rec, 1);
             let steps = sim::run(&s, Some(&mut logger)).unwrap().steps;
             logger.finish().unwrap();
             black_box((steps, storage.take().len()))

@@ -4,11 +4,11 @@
 //! The scene is written in TOML in memory and parsed by the same validator as scene files;
 //! the obstacle is built in code next to the robot's elbow.
 
-use assur::geometry::{Obstacle, ObstacleShape};
-use assur::log::RerunLogger;
-use assur::scene::{self, ScriptedObstacle};
-use assur::screw::Pose;
+use assur::io::log::RerunLogger;
+use assur::io::scene::{self, ScriptedObstacle};
 use assur::sim;
+use assur::spatial::screw::Pose;
+use assur::world::{Obstacle, ObstacleShape};
 use nalgebra::{Translation3, Vector3};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -20,11 +20,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or_else(|| root.join("urdf/iiwa14.urdf"));
     let tip = args.get(1).map(|t| format!("tip = \"{t}\"")).unwrap_or_default();
     // Bend the arm (alternating joints ±0.7 rad, within limits) so that it has an elbow.
-    let options = assur::urdf::LoadOptions {
+    let options = assur::io::urdf::LoadOptions {
         tip: args.get(1).cloned(),
         ..Default::default()
     };
-    let robot = assur::urdf::load(&urdf, &options)?;
+    let robot = assur::io::urdf::load(&urdf, &options)?;
     let initial: Vec<String> = robot
         .joints
         .iter()
@@ -67,7 +67,7 @@ duration = 2.5
     let at = |i: usize| {
         scene
             .robot
-            .link_pose(&k, assur::robot::LinkId(i))
+            .link_pose(&k, assur::kinematics::LinkId(i))
             .translation
             .vector
     };

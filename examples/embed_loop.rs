@@ -4,15 +4,15 @@
 
 use std::time::Instant;
 
-use assur::geometry::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
-use assur::screw::Pose;
-use assur::task::Target;
+use assur::control::task::Target;
+use assur::spatial::screw::Pose;
+use assur::world::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
 use assur::{Controller, Params};
 use nalgebra::{Translation3, Vector3};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf");
-    let robot = assur::urdf::load(urdf, &Default::default())?;
+    let robot = assur::io::urdf::load(urdf, &Default::default())?;
     let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull)?;
     let mut params = Params::default();
     params.avoidance.safety_distance = 0.05;

@@ -1,8 +1,9 @@
 //! The seed's scene through the library API, recorded to `p6r_plane.rrd`:
 //! `cargo run --release --example p6r_plane` then `rerun p6r_plane.rrd`.
 
-use assur::log::RerunLogger;
-use assur::{scene, sim};
+use assur::io::log::RerunLogger;
+use assur::io::scene;
+use assur::sim;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/p6r_plane.toml");

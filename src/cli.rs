@@ -10,15 +10,15 @@ use clap::{Parser, Subcommand};
 use serde::Serialize;
 
 use assur::Method;
-use assur::p6r;
-use assur::robot::Robot;
-use assur::scene::{self, Scene};
-use assur::screw::Pose;
+use assur::davies::p6r;
+use assur::davies::solver;
+use assur::davies::system::RobotSystem;
+use assur::davies::virtual_chain::{CollisionChain, TaskMask, plane_frame};
+use assur::io::scene::{self, Scene};
+use assur::io::urdf::{self, LoadOptions};
+use assur::kinematics::Robot;
 use assur::sim::{self, Summary};
-use assur::solver;
-use assur::system::RobotSystem;
-use assur::urdf::{self, LoadOptions};
-use assur::virtual_chain::{CollisionChain, TaskMask, plane_frame};
+use assur::spatial::screw::Pose;
 use nalgebra::Vector3;
 
 #[derive(Parser)]
@@ -218,7 +218,7 @@ fn fk(chain: &ChainArgs, q: &str, json: bool) -> Result<()> {
             screws,
             links: (0..robot.links.len())
                 .map(|i| {
-                    let id = assur::robot::LinkId(i);
+                    let id = assur::kinematics::LinkId(i);
                     (robot.link(id).name.clone(), (&robot.link_pose(&k, id)).into())
                 })
                 .collect(),
@@ -271,7 +271,7 @@ fn rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
 }
 
 /// Parses `LINK:x,y,z`.
-fn parse_attach(robot: &Robot, text: &str) -> Result<(assur::robot::LinkId, Vector3<f64>)> {
+fn parse_attach(robot: &Robot, text: &str) -> Result<(assur::kinematics::LinkId, Vector3<f64>)> {
     let (link, point) = text
         .rsplit_once(':')
         .with_context(|| format!("--attach `{text}` is not LINK:x,y,z"))?;
@@ -426,7 +426,7 @@ impl sim::Observer for Observers<'_> {
 }
 
 #[cfg(feature = "rerun")]
-fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::log::RerunLogger>> {
+fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::RerunLogger>> {
     if !args.wanted() {
         return Ok(None);
     }
@@ -447,7 +447,7 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::log::Rerun
         let Some(path) = args.rrd.as_deref() else {
             return Ok(None);
         };
-        return Ok(Some(assur::log::RerunLogger::new(
+        return Ok(Some(assur::io::log::RerunLogger::new(
             builder()
                 .save(path)
                 .with_context(|| format!("cannot write {}", path.display()))?,
@@ -459,7 +459,7 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::log::Rerun
         rec.save(path)
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    Ok(Some(assur::log::RerunLogger::new(rec, args.log_every)))
+    Ok(Some(assur::io::log::RerunLogger::new(rec, args.log_every)))
 }
 
 fn run_scene(

@@ -6,43 +6,27 @@
 //! its circulation laws as one network matrix, and an annihilating matrix of reciprocal
 //! screws leaves a square extended Jacobian whose determinant shows the real singularities.
 //!
-//! Modules, one concept each:
-//! - [`screw`] twists, wrenches, displacements, adjoint (Eq. 1–7);
-//! - [`robot`] and [`urdf`] the model and its loading;
-//! - [`graph`] kinematic graph, circuits, network matrix (Eq. 8–9, 24); [`partition`] joint
-//!   roles (Eq. 10–13); [`virtual_chain`] 3P3R task and collision chains (Eq. 22–23);
-//! - [`annihilator`] reciprocal screws and K (Eq. 14–15, 28–29); [`mechanism`] graph + roles
-//!   → K N_sa, K N_p; [`solver`] Eq. 12 and 18 with the singularity monitor and policies;
-//!   [`system`] a robot closed by virtual chains; [`extended`] the same extended Jacobian
-//!   written out for the standard chains; [`p6r`] the closed forms of Eq. 31;
-//! - [`geometry`] parry distances; [`avoidance`] the z_c laws and pair selection; [`task`]
-//!   trajectories and pose feedback; [`integrate`] Euler and RK4;
-//! - [`scene`] TOML scenes; [`sim`] the run loop; [`summary`] the run's figures and its
-//!   expectations; `log` the Rerun recording (feature `rerun`).
+//! The front door is the [`Controller`]: one allocation-free call per control tick from the
+//! measured posture, the task target and the obstacles to joint rates, a typed status, the
+//! singularity monitor and a report of the step.
+//!
+//! Layers, each depending only on those before it:
+//! - [`spatial`] twists, wrenches, displacements, adjoint (Eq. 1–7);
+//! - [`kinematics`] the robot model and the data at a posture (FK by Eq. 3–6, Jacobians);
+//! - [`world`] parry colliders, obstacles and signed distances;
+//! - [`davies`] the general path: kinematic graph, network matrix, partitions, virtual chains,
+//!   annihilator, solver (Eq. 8–19, 22–29) and the P6R closed forms (Eq. 31–32);
+//! - [`control`] the controller, its kernel, the written-out extended rows, avoidance, tasks;
+//! - [`sim`] the run loop, integrators, the run summary;
+//! - [`io`] URDF, TOML scenes, the Rerun recording (feature `rerun`).
 #![warn(missing_docs)]
 
-pub use controller::{Command, ControlError, Controller, Event, Method, Params, Report};
-
-pub mod annihilator;
-pub mod avoidance;
-pub mod controller;
-pub mod extended;
-pub mod geometry;
-pub mod graph;
-pub mod integrate;
-pub mod kernel;
-#[cfg(feature = "rerun")]
-pub mod log;
-pub mod mechanism;
-pub mod p6r;
-pub mod partition;
-pub mod robot;
-pub mod scene;
-pub mod screw;
+pub mod control;
+pub mod davies;
+pub mod io;
+pub mod kinematics;
 pub mod sim;
-pub mod solver;
-pub mod summary;
-pub mod system;
-pub mod task;
-pub mod urdf;
-pub mod virtual_chain;
+pub mod spatial;
+pub mod world;
+
+pub use control::{Chain, Command, ControlError, Controller, Event, Method, Params, Report};

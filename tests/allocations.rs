@@ -8,11 +8,11 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use assur::controller::Controller;
-use assur::integrate::{self, Stages};
-use assur::scene;
+use assur::control::controller::Controller;
+use assur::davies::solver::{Policy, Status};
+use assur::io::scene;
 use assur::sim;
-use assur::solver::{Policy, Status};
+use assur::sim::integrate::{self, Stages};
 use common::crate_path;
 
 struct Counting;

@@ -23,7 +23,7 @@ fn fk_json_is_one_object_in_chain_order() {
     assert_eq!(v["screws"][0].as_array().unwrap().len(), 6);
     assert_eq!(v["pose"]["rotation"].as_array().unwrap().len(), 3);
     // The pose agrees with the library and with the tool0 entry of `links`.
-    let robot = assur::urdf::load(crate_path("urdf/p6r.urdf"), &Default::default()).unwrap();
+    let robot = assur::io::urdf::load(crate_path("urdf/p6r.urdf"), &Default::default()).unwrap();
     let k = robot.forward(&[0.0, 0.3, 0.8, -0.6, 0.1, 0.9, 0.0]).unwrap();
     let t = robot.tip_pose(&k).translation.vector;
     for i in 0..3 {

@@ -3,14 +3,14 @@
 
 mod common;
 
-use assur::graph::{EdgeId, Graph};
-use assur::mechanism::Mechanism;
-use assur::partition::{Partition, PartitionError, Role};
-use assur::screw;
-use assur::solver::{Policy, SolverError, Status};
-use assur::system::{RobotSystem, SystemError};
-use assur::urdf::{self, LoadOptions};
-use assur::virtual_chain::{CollisionChain, TaskMask, frame_from_normal};
+use assur::davies::graph::{EdgeId, Graph};
+use assur::davies::mechanism::Mechanism;
+use assur::davies::partition::{Partition, PartitionError, Role};
+use assur::davies::solver::{Policy, SolverError, Status};
+use assur::davies::system::{RobotSystem, SystemError};
+use assur::davies::virtual_chain::{CollisionChain, TaskMask, frame_from_normal};
+use assur::io::urdf::{self, LoadOptions};
+use assur::spatial::screw;
 use common::{Rng, crate_path};
 use nalgebra::{DVector, Unit, Vector3};
 
@@ -78,11 +78,11 @@ fn four_bar_velocity_ratio_equals_the_closed_form() {
     assert!(checked >= 100, "only {checked} crank angles assemble");
 }
 
-fn iiwa() -> assur::robot::Robot {
+fn iiwa() -> assur::kinematics::Robot {
     urdf::load(crate_path("urdf/iiwa14.urdf"), &LoadOptions::default()).unwrap()
 }
 
-fn chain_on(robot: &assur::robot::Robot, link: &str, normal: Vector3<f64>) -> CollisionChain {
+fn chain_on(robot: &assur::kinematics::Robot, link: &str, normal: Vector3<f64>) -> CollisionChain {
     CollisionChain {
         link: robot.link_id(link).unwrap(),
         local_point: Vector3::new(0.0, 0.05, 0.1),
@@ -256,7 +256,7 @@ fn mismatched_lengths_and_non_finite_input_are_errors() {
     // A non-square matrix handed straight to the solver.
     let rect = nalgebra::DMatrix::<f64>::zeros(6, 7);
     assert_eq!(
-        assur::solver::solve(&rect, &DVector::zeros(6), &Policy::default()).unwrap_err(),
+        assur::davies::solver::solve(&rect, &DVector::zeros(6), &Policy::default()).unwrap_err(),
         SolverError::NotSquare {
             constraint_rows: 6,
             active_joints: 7

@@ -3,14 +3,14 @@
 
 mod common;
 
-use assur::extended::{self, TaskRows};
-use assur::kernel::Kernel;
-use assur::p6r;
-use assur::robot::{Kinematics, LinkId, Robot};
-use assur::solver::{self, Policy};
-use assur::system::RobotSystem;
-use assur::urdf::{self, LoadOptions};
-use assur::virtual_chain::{CollisionChain, TaskMask, frame_from_normal};
+use assur::control::extended::{self, TaskRows};
+use assur::control::kernel::Kernel;
+use assur::davies::p6r;
+use assur::davies::solver::{self, Policy};
+use assur::davies::system::RobotSystem;
+use assur::davies::virtual_chain::{CollisionChain, TaskMask, frame_from_normal};
+use assur::io::urdf::{self, LoadOptions};
+use assur::kinematics::{Kinematics, LinkId, Robot};
 use common::{Rng, crate_path, random_dims, random_posture};
 use nalgebra::{DMatrix, DVector, Unit, Vector3};
 

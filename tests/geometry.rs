@@ -2,9 +2,9 @@
 
 mod common;
 
-use assur::geometry::{self, MeshMode, Obstacle, ObstacleShape, RobotGeometry};
-use assur::screw::Pose;
-use assur::urdf::{self, LoadOptions};
+use assur::io::urdf::{self, LoadOptions};
+use assur::spatial::screw::Pose;
+use assur::world::{self, MeshMode, Obstacle, ObstacleShape, RobotGeometry};
 use common::{Rng, crate_path};
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 
@@ -37,7 +37,7 @@ fn sphere_plane_distance_is_the_closed_form() {
         .unwrap();
         let n = plane_pose.rotation * Vector3::z();
         let expected = n.dot(&(c - plane_pose.translation.vector)) - r;
-        let d = geometry::shape_distance(&plane, &sphere).unwrap();
+        let d = world::shape_distance(&plane, &sphere).unwrap();
         assert!((d - expected).abs() < 1e-9, "{d} vs {expected}");
     }
 }
@@ -60,7 +60,7 @@ fn box_plane_distance_is_the_closed_form() {
         let nl = bp.rotation.inverse() * n;
         let support = 0.5 * (size[0] * nl.x.abs() + size[1] * nl.y.abs() + size[2] * nl.z.abs());
         let expected = n.dot(&(bp.translation.vector - plane_pose.translation.vector)) - support;
-        let d = geometry::shape_distance(&plane, &boxed).unwrap();
+        let d = world::shape_distance(&plane, &boxed).unwrap();
         assert!((d - expected).abs() < 1e-9, "{d} vs {expected}");
     }
 }
@@ -100,7 +100,7 @@ fn capsule_sphere_distance_is_the_closed_form() {
         if expected < -0.5 * rc.min(rs) {
             continue; // deep penetration: EPA depth, not this formula
         }
-        let d = geometry::shape_distance(&capsule, &sphere).unwrap();
+        let d = world::shape_distance(&capsule, &sphere).unwrap();
         assert!((d - expected).abs() < 1e-9, "{d} vs {expected}");
     }
 }
@@ -122,14 +122,14 @@ fn cylinder_obstacles_lie_along_their_z_axis() {
         pose(Vector3::new(0.0, 0.0, 0.8), Vector3::zeros()),
     )
     .unwrap();
-    assert!((geometry::shape_distance(&cyl, &above).unwrap() - 0.2).abs() < 1e-9);
+    assert!((world::shape_distance(&cyl, &above).unwrap() - 0.2).abs() < 1e-9);
     let side = Obstacle::new(
         "s",
         ObstacleShape::Sphere { radius: 0.1 },
         pose(Vector3::new(0.5, 0.0, 0.0), Vector3::zeros()),
     )
     .unwrap();
-    assert!((geometry::shape_distance(&cyl, &side).unwrap() - 0.3).abs() < 1e-9);
+    assert!((world::shape_distance(&cyl, &side).unwrap() - 0.3).abs() < 1e-9);
 }
 
 #[test]
@@ -146,7 +146,7 @@ fn p6r_link_distances_to_a_plane_have_witnesses_and_normals() {
     let plane = Obstacle::new("floor", ObstacleShape::Plane, plane_pose).unwrap();
     let k = robot.forward(&[0.0, 0.3, 0.8, -0.6, 0.1, 0.9, 0.0]).unwrap();
     let mut out = Vec::new();
-    geometry::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 10.0, &mut out).unwrap();
+    world::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 10.0, &mut out).unwrap();
     assert_eq!(out.len(), geom.links().len());
     for p in &out {
         assert!((p.normal - n.into_inner()).norm() < 1e-9);
@@ -160,7 +160,7 @@ fn p6r_link_distances_to_a_plane_have_witnesses_and_normals() {
     }
     assert!(out.iter().all(|p| p.distance > 0.5), "{out:?}");
     // A cutoff below every distance leaves nothing.
-    geometry::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 1e-3, &mut out).unwrap();
+    world::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 1e-3, &mut out).unwrap();
     assert!(out.is_empty());
 }
 
@@ -185,7 +185,7 @@ fn stl_meshes_load_as_hulls_and_trimeshes() {
         )
         .unwrap();
         // The tetrahedron's face z = 0 is closest: distance 0.3 − 0.05.
-        let d = geometry::shape_distance(&m, &s).unwrap();
+        let d = world::shape_distance(&m, &s).unwrap();
         assert!((d - 0.25).abs() < 1e-9, "{mode:?}: {d}");
     }
     let missing = Obstacle::new(
@@ -197,7 +197,7 @@ fn stl_meshes_load_as_hulls_and_trimeshes() {
         },
         Pose::identity(),
     );
-    assert!(matches!(missing, Err(geometry::GeometryError::BadMesh { .. })));
+    assert!(matches!(missing, Err(world::GeometryError::BadMesh { .. })));
 }
 
 #[test]
@@ -222,7 +222,7 @@ fn obj_meshes_load_like_stl() {
     )
     .unwrap();
     let expected = (c.sum() - 0.2) / 3f64.sqrt() - 0.02;
-    let d = geometry::shape_distance(&m, &s).unwrap();
+    let d = world::shape_distance(&m, &s).unwrap();
     // OBJ and STL readers store coordinates as f32: 0.1 carries a 1.5e-9 rounding.
     assert!((d - expected).abs() < 1e-7, "{d} vs {expected}");
 }
@@ -241,7 +241,7 @@ fn a_missing_collision_mesh_is_an_error_where_geometry_is_needed() {
     );
     // ... building the colliders does not.
     match RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap_err() {
-        geometry::GeometryError::MissingMesh { link, uri } => {
+        world::GeometryError::MissingMesh { link, uri } => {
             assert_eq!((link.as_str(), uri.as_str()), ("b", "package://nowhere/m.stl"));
         }
         e => panic!("unexpected {e}"),

@@ -3,9 +3,9 @@
 
 mod common;
 
-use assur::robot::Robot;
-use assur::screw::{self, Screw};
-use assur::urdf::{self, LoadOptions};
+use assur::io::urdf::{self, LoadOptions};
+use assur::kinematics::Robot;
+use assur::spatial::screw::{self, Screw};
 use common::{Rng, crate_path, pose_diff, random_posture, urdf_chain_fk};
 use nalgebra::Vector3;
 
@@ -28,7 +28,7 @@ fn fk_matches_urdf_chain(rel: &str, seed: u64) {
         for (i, link) in robot.links.iter().enumerate() {
             let q_upto = &q[..link.body];
             let reference = urdf_chain_fk(&raw, &link.name, q_upto);
-            let ours = robot.link_pose(&k, assur::robot::LinkId(i));
+            let ours = robot.link_pose(&k, assur::kinematics::LinkId(i));
             worst = worst.max(pose_diff(&ours, &reference));
         }
     }
@@ -114,7 +114,7 @@ fn fd_jacobian_check(rel: &str, seed: u64) {
         // Point velocity of a point on every link.
         let qdot: Vec<f64> = (0..robot.dof()).map(|_| rng.uniform(-1.0, 1.0)).collect();
         for (li, _) in robot.links.iter().enumerate() {
-            let link = assur::robot::LinkId(li);
+            let link = assur::kinematics::LinkId(li);
             let local = Vector3::new(
                 rng.uniform(-0.2, 0.2),
                 rng.uniform(-0.2, 0.2),
@@ -162,7 +162,7 @@ fn wrong_length_and_non_finite_postures_are_typed_errors() {
     let (robot, _) = load("urdf/p6r.urdf");
     assert_eq!(
         robot.forward(&[0.0; 3]).unwrap_err(),
-        assur::robot::KinematicsError::WrongLength {
+        assur::kinematics::KinematicsError::WrongLength {
             what: "q",
             expected: 7,
             got: 3
@@ -171,7 +171,7 @@ fn wrong_length_and_non_finite_postures_are_typed_errors() {
     let mut q = vec![0.0; 7];
     q[4] = f64::NAN;
     match robot.forward(&q).unwrap_err() {
-        assur::robot::KinematicsError::NonFinite { index, joint, .. } => {
+        assur::kinematics::KinematicsError::NonFinite { index, joint, .. } => {
             assert_eq!(index, 4);
             assert_eq!(joint, "j5");
         }

@@ -3,13 +3,13 @@
 
 mod common;
 
-use assur::p6r::{self, Dims, Family};
-use assur::solver::{Policy, Status};
-use assur::system::RobotSystem;
-use assur::virtual_chain::TaskMask;
+use assur::davies::p6r::{self, Dims, Family};
+use assur::davies::solver::{Policy, Status};
+use assur::davies::system::RobotSystem;
+use assur::davies::virtual_chain::TaskMask;
 use common::{Rng, random_dims};
 
-fn seed_system(dims: &Dims, theta_x: f64, theta_y: f64) -> (assur::robot::Robot, RobotSystem) {
+fn seed_system(dims: &Dims, theta_x: f64, theta_y: f64) -> (assur::kinematics::Robot, RobotSystem) {
     let robot = p6r::robot(dims).unwrap();
     let chain = p6r::elbow_chain(&robot, theta_x, theta_y).unwrap();
     let sys = RobotSystem::new(&robot, TaskMask::POSE, vec![chain]).unwrap();
@@ -174,7 +174,7 @@ fn reciprocal_screw_is_the_unit_force_along_the_plane_normal_through_the_elbow()
     let w = block.reciprocal[0];
     let n = p6r::plane_normal(tx, ty);
     let p = sys.attachment(&robot, &k, 0);
-    let expected = assur::screw::stack(&p.cross(&n), &n);
+    let expected = assur::spatial::screw::stack(&p.cross(&n), &n);
     assert!((w - expected).amax() < 1e-12, "{w} vs {expected}");
     // The extra row of K N_sa is n · (velocity of p per joint rate).
     let jp = robot.point_jacobian(&k, sys.collisions[0].link, &p);
@@ -205,7 +205,8 @@ fn annihilator_removes_every_passive_column() {
         let mut sys = RobotSystem::redundant(&robot, mask, chains).unwrap();
         sys.update(&robot, &robot.forward(&q).unwrap());
         let a = sys.mechanism.analyze();
-        let kn_sp = &a.annihilator.k * assur::mechanism::columns(&a.n, &sys.mechanism.partition.passive);
+        let kn_sp =
+            &a.annihilator.k * assur::davies::mechanism::columns(&a.n, &sys.mechanism.partition.passive);
         worst = worst.max(kn_sp.amax());
     }
     assert!(worst < 1e-12, "max |K N_sp| = {worst:e}");

@@ -7,8 +7,8 @@ mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use assur::log::RerunLogger;
-use assur::scene::{self, Scene};
+use assur::io::log::RerunLogger;
+use assur::io::scene::{self, Scene};
 use assur::sim::{self, Observer, StepView, Summary};
 use common::crate_path;
 use rerun::log::{Chunk, LogMsg};
@@ -84,7 +84,7 @@ fn memory_recording_holds_every_entity_once_per_logged_step() {
     assert!(steps > 1750 / 5, "{steps}");
     let translation = |e: &str| t.get(e).and_then(|c| c.get("Transform3D:translation")).copied();
     for l in &scene.robot.links {
-        let e = format!("world/robot/{}", assur::log::entity_name(&l.name));
+        let e = format!("world/robot/{}", assur::io::log::entity_name(&l.name));
         assert_eq!(translation(&e), Some((0, steps)), "{e}");
     }
     let mut plots = vec![
@@ -152,7 +152,7 @@ fn saved_rrd_of_the_seed_scene_decodes_with_the_same_entities() {
     let t = tabulate(msgs);
     assert_eq!(steps, 1751);
     for l in &scene.robot.links {
-        let e = format!("world/robot/{}", assur::log::entity_name(&l.name));
+        let e = format!("world/robot/{}", assur::io::log::entity_name(&l.name));
         assert_eq!(t[&e]["Transform3D:translation"], (0, steps), "{e}");
     }
     // Same entity set as the in-memory recording.

@@ -4,8 +4,8 @@
 mod common;
 
 use assur::Method;
-use assur::avoidance::Law;
-use assur::scene::{self, SceneError};
+use assur::control::avoidance::Law;
+use assur::io::scene::{self, SceneError};
 use assur::sim::{self, RunStatus};
 use common::crate_path;
 

@@ -1,6 +1,6 @@
 //! Property tests of the screw algebra (seed Eq. 3–7).
 
-use assur::screw::{self, Pose, Screw};
+use assur::spatial::screw::{self, Pose, Screw};
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 use proptest::prelude::*;
 

@@ -10,8 +10,8 @@
 mod common;
 
 use assur::Method;
-use assur::scene;
-use assur::scene::Scene;
+use assur::io::scene;
+use assur::io::scene::Scene;
 use assur::sim::{self, Observer, StepView};
 use common::crate_path;
 use serde_json::Value;

@@ -3,14 +3,14 @@
 
 mod common;
 
-use assur::integrate::{self, Integrator};
-use assur::p6r;
-use assur::screw::{self, Pose};
-use assur::solver::{Policy, Status};
-use assur::system::{RobotSystem, SystemError};
-use assur::task::{Line, TimeScaling, task_rates};
-use assur::urdf::{self, LoadOptions};
-use assur::virtual_chain::TaskMask;
+use assur::control::task::{Line, TimeScaling, task_rates};
+use assur::davies::p6r;
+use assur::davies::solver::{Policy, Status};
+use assur::davies::system::{RobotSystem, SystemError};
+use assur::davies::virtual_chain::TaskMask;
+use assur::io::urdf::{self, LoadOptions};
+use assur::sim::integrate::{self, Integrator};
+use assur::spatial::screw::{self, Pose};
 use common::crate_path;
 use nalgebra::{Rotation3, Translation3, Vector3};
 

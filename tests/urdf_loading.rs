@@ -2,8 +2,8 @@
 
 mod common;
 
-use assur::robot::{Geometry, JointKind, LinkId};
-use assur::urdf::{self, LoadOptions, UrdfError};
+use assur::io::urdf::{self, LoadOptions, UrdfError};
+use assur::kinematics::{Geometry, JointKind, LinkId};
 use common::{Rng, crate_path, pose_diff, urdf_chain_fk};
 
 const TREE: &str = "tests/fixtures/demo_pkg/urdf/torso_two_arms.urdf";

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use assur::screw::Pose;
+use assur::spatial::screw::Pose;
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 
 /// Path of a file in the crate.
@@ -89,8 +89,8 @@ pub fn pose_diff(a: &Pose, b: &Pose) -> f64 {
 }
 
 /// Random P6R dimensions over the ranges the closed-form tests sweep.
-pub fn random_dims(rng: &mut Rng) -> assur::p6r::Dims {
-    assur::p6r::Dims {
+pub fn random_dims(rng: &mut Rng) -> assur::davies::p6r::Dims {
+    assur::davies::p6r::Dims {
         a2: rng.uniform(0.2, 1.5),
         a3: rng.uniform(0.2, 1.5),
         a4: rng.uniform(0.05, 1.0),
@@ -99,7 +99,7 @@ pub fn random_dims(rng: &mut Rng) -> assur::p6r::Dims {
 }
 
 /// A random posture inside the joint limits (continuous joints in [−π, π]).
-pub fn random_posture(robot: &assur::robot::Robot, rng: &mut Rng) -> Vec<f64> {
+pub fn random_posture(robot: &assur::kinematics::Robot, rng: &mut Rng) -> Vec<f64> {
     robot
         .joints
         .iter()

@@ -6,14 +6,17 @@ use std::time::Instant;
 
 use thiserror::Error;
 
-use crate::controller::{ControlError, Controller, Event, Report};
-use crate::geometry::Obstacle;
-use crate::integrate::{self, Stages};
-use crate::robot::{JointId, Kinematics};
-use crate::scene::Scene;
-use crate::solver::{Monitor, Policy, Status};
-pub use crate::summary::{Accumulator, ClearanceAt, ExpectResult, RunStatus, StatusTime, Summary, judge};
-use crate::task::Target;
+pub mod integrate;
+pub mod summary;
+
+use crate::control::controller::{ControlError, Controller, Event, Report};
+use crate::control::task::Target;
+use crate::davies::solver::{Monitor, Policy, Status};
+use crate::io::scene::Scene;
+use crate::kinematics::{JointId, Kinematics};
+use crate::world::Obstacle;
+use integrate::Stages;
+pub use summary::{Accumulator, ClearanceAt, ExpectResult, RunStatus, StatusTime, Summary, judge};
 
 /// Why a run could not proceed (bad numbers are caught when the scene loads; this is the
 /// controller refusing a posture or a geometry query failing).

@@ -10,16 +10,16 @@ use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::avoidance::{Attachment, Avoidance, Law};
-use crate::controller::{Method, Params};
-use crate::geometry::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
-use crate::integrate::Integrator;
-use crate::robot::Robot;
-use crate::screw::{self, Pose, Screw};
-use crate::solver::Policy;
-use crate::task::{Circle, Line, TimeScaling, Trajectory};
-use crate::urdf::{self, LoadOptions};
-use crate::virtual_chain::{TaskMask, plane_frame};
+use crate::control::avoidance::{Attachment, Avoidance, Law};
+use crate::control::controller::{Method, Params};
+use crate::control::task::{Circle, Line, TimeScaling, Trajectory};
+use crate::davies::solver::Policy;
+use crate::davies::virtual_chain::{TaskMask, plane_frame};
+use crate::io::urdf::{self, LoadOptions};
+use crate::kinematics::Robot;
+use crate::sim::integrate::Integrator;
+use crate::spatial::screw::{self, Pose, Screw};
+use crate::world::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
 
 /// A scene that cannot be used, naming the file, the key and the reason.
 #[derive(Debug, Error)]

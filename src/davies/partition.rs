@@ -6,7 +6,7 @@
 
 use thiserror::Error;
 
-use crate::graph::EdgeId;
+use crate::davies::graph::EdgeId;
 
 /// The role of a joint in the solve.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

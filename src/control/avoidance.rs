@@ -4,8 +4,8 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::Pair;
-use crate::robot::{LinkId, Robot};
+use crate::kinematics::{LinkId, Robot};
+use crate::world::Pair;
 
 /// The law that commands `ż_c` of an active pair.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]

@@ -6,9 +6,9 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::robot::{LinkId, Robot};
-use crate::urdf::{self, LoadOptions, UrdfError};
-use crate::virtual_chain::{CollisionChain, plane_frame};
+use crate::davies::virtual_chain::{CollisionChain, plane_frame};
+use crate::io::urdf::{self, LoadOptions, UrdfError};
+use crate::kinematics::{LinkId, Robot};
 
 /// The P6R's dimensions (m).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -230,7 +230,7 @@ pub fn robot(dims: &Dims) -> Result<Robot, UrdfError> {
 
 /// The seed's elbow attachment: link 3 (`link3`) where the $4 axis meets it, i.e. the
 /// position of joint `j4` in link 3's frame (`(a3, 0, 0)`).
-pub fn elbow(robot: &Robot) -> Result<(LinkId, Vector3<f64>), crate::robot::KinematicsError> {
+pub fn elbow(robot: &Robot) -> Result<(LinkId, Vector3<f64>), crate::kinematics::KinematicsError> {
     let link = robot.link_id("link3")?;
     let j4 = robot.joint(robot.joint_id("j4")?);
     let local = robot
@@ -245,7 +245,7 @@ pub fn elbow_chain(
     robot: &Robot,
     theta_x: f64,
     theta_y: f64,
-) -> Result<CollisionChain, crate::robot::KinematicsError> {
+) -> Result<CollisionChain, crate::kinematics::KinematicsError> {
     let (link, local_point) = elbow(robot)?;
     Ok(CollisionChain {
         link,

@@ -11,7 +11,7 @@
 use nalgebra::DMatrix;
 use thiserror::Error;
 
-use crate::screw::Screw;
+use crate::spatial::screw::Screw;
 
 /// Index of an edge (joint) of a [`Graph`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -13,9 +13,9 @@ use std::ops::Range;
 
 use nalgebra::{DMatrix, Matrix6};
 
-use crate::graph::{Circuit, Graph};
-use crate::partition::Partition;
-use crate::screw::Screw;
+use crate::davies::graph::{Circuit, Graph};
+use crate::davies::partition::Partition;
+use crate::spatial::screw::Screw;
 
 /// Singular values below `RANK_TOL · max(1, σ_max)` count as zero.
 pub const RANK_TOL: f64 = 1e-9;

@@ -23,16 +23,16 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::avoidance::{Attachment, Avoidance};
-use crate::extended::{self as rows, TaskRows};
-use crate::geometry::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
-use crate::kernel::{Kernel, MAX_DOF, Solved};
-use crate::p6r::{self, Families};
-use crate::robot::{JointId, Kinematics, KinematicsError, LinkId, Robot};
-use crate::screw;
-use crate::solver::{Monitor, Policy, Status};
-use crate::task::{Target, task_rates};
-use crate::virtual_chain::TaskMask;
+use crate::control::avoidance::{Attachment, Avoidance};
+use crate::control::extended::{self as rows, TaskRows};
+use crate::control::kernel::{Kernel, MAX_DOF, Solved};
+use crate::control::task::{Target, task_rates};
+use crate::davies::p6r::{self, Families};
+use crate::davies::solver::{Monitor, Policy, Status};
+use crate::davies::virtual_chain::TaskMask;
+use crate::kinematics::{JointId, Kinematics, KinematicsError, LinkId, Robot};
+use crate::spatial::screw;
+use crate::world::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
 
 /// Which redundancy resolution the controller runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -386,10 +386,10 @@ impl Controller {
     ///
     /// ```
     /// use assur::{Controller, Params};
-    /// use assur::geometry::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
-    /// use assur::task::Target;
+    /// use assur::world::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+    /// use assur::control::task::Target;
     ///
-    /// let robot = assur::urdf::load(concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf"), &Default::default())?;
+    /// let robot = assur::io::urdf::load(concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf"), &Default::default())?;
     /// let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull)?;
     /// let mut controller = Controller::new(robot, shapes, Params::default())?;
     /// let q = [0.0, 0.3, 1.2, -0.9, 0.4, 0.8, 0.0];

@@ -2,15 +2,16 @@
 //! (the form of seed Table 1), links with their shapes, and forward kinematics by successive
 //! screw displacements (seed Eq. 3–6).
 //!
-//! A [`Robot`] is built by [`crate::urdf::load`] (or [`crate::urdf::load_str`]). Joints and
-//! links are addressed by [`JointId`] and [`LinkId`]; names are resolved once.
+//! A [`Robot`] is built by [`crate::io::urdf::load`] (or [`crate::io::urdf::load_str`]). Joints and
+//! links are addressed by [`JointId`] and [`LinkId`]; names are resolved once. The model is
+//! immutable; what depends on a posture lives in [`super::Kinematics`] (the data).
 
 use std::path::PathBuf;
 
-use nalgebra::{Matrix3xX, Matrix6xX, Point3, Unit, Vector3};
+use nalgebra::{Unit, Vector3};
 use thiserror::Error;
 
-use crate::screw::{self, Pose, Screw};
+use crate::spatial::screw::{Pose, Screw};
 
 /// Index of a moving joint in chain order (base to tip), the index into `q`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
@@ -198,19 +199,6 @@ pub struct Robot {
     pub warnings: Vec<String>,
 }
 
-/// Link poses and joint screws at one posture (a reusable workspace: [`Robot::update`]
-/// overwrites it without allocating).
-#[derive(Clone, Debug)]
-pub struct Kinematics {
-    /// The posture these kinematics are at.
-    pub q: Vec<f64>,
-    /// `prefix[k]` = product of the displacements of joints `0..k` (`prefix[0]` = identity).
-    pub prefix: Vec<Pose>,
-    /// Joint screws at the posture in the base frame (seed Eq. 5–6), one column per joint:
-    /// the space Jacobian.
-    pub screws: Matrix6xX<f64>,
-}
-
 impl Robot {
     /// Number of moving joints.
     pub fn dof(&self) -> usize {
@@ -263,112 +251,6 @@ impl Robot {
             }),
             None => Ok(()),
         }
-    }
-
-    /// A workspace sized for this robot, at the zero posture.
-    pub fn workspace(&self) -> Kinematics {
-        let mut k = Kinematics {
-            q: vec![0.0; self.dof()],
-            prefix: vec![Pose::identity(); self.dof() + 1],
-            screws: Matrix6xX::zeros(self.dof()),
-        };
-        self.update_unchecked(&vec![0.0; self.dof()], &mut k);
-        k
-    }
-
-    /// Forward kinematics at `q` into `k` (seed Eq. 3–6): the product of successive screw
-    /// displacements `A_1(q_1) ⋯ A_k(q_k)` and the joint screws moved to the posture,
-    /// `$_i(q) = Ad(A_1 ⋯ A_{i−1}) $_i(0)`.
-    pub fn update(&self, q: &[f64], k: &mut Kinematics) -> Result<(), KinematicsError> {
-        self.check_vector("q", q)?;
-        self.update_unchecked(q, k);
-        Ok(())
-    }
-
-    /// [`Robot::update`] without the length and finiteness check (the caller guarantees it).
-    pub fn update_unchecked(&self, q: &[f64], k: &mut Kinematics) {
-        k.q.copy_from_slice(q);
-        for (i, j) in self.joints.iter().enumerate() {
-            let before = k.prefix[i];
-            k.screws.set_column(i, &screw::transform_twist(&before, &j.screw));
-            let d = match j.kind {
-                JointKind::Revolute => screw::displacement(&j.axis, &j.point, q[i], 0.0),
-                JointKind::Prismatic => screw::displacement(&j.axis, &j.point, 0.0, q[i]),
-            };
-            k.prefix[i + 1] = before * d;
-        }
-    }
-
-    /// Forward kinematics into a new workspace.
-    pub fn forward(&self, q: &[f64]) -> Result<Kinematics, KinematicsError> {
-        let mut k = self.workspace();
-        self.update(q, &mut k)?;
-        Ok(k)
-    }
-
-    /// Pose of `link` in the base frame for the posture held in `k`.
-    pub fn link_pose(&self, k: &Kinematics, link: LinkId) -> Pose {
-        let l = &self.links[link.0];
-        k.prefix[l.body] * l.zero_pose
-    }
-
-    /// Pose of the tip link in the base frame.
-    pub fn tip_pose(&self, k: &Kinematics) -> Pose {
-        self.link_pose(k, self.tip)
-    }
-
-    /// Base-frame position of the point `local` given in the frame of `link`.
-    pub fn point_on_link(&self, k: &Kinematics, link: LinkId, local: &Vector3<f64>) -> Vector3<f64> {
-        (self.link_pose(k, link) * Point3::from(*local)).coords
-    }
-
-    /// The point Jacobian of the point `p` (base frame) carried by `link`: column `i` is the
-    /// velocity of `p` per unit rate of joint `i` (`v_i + ω_i × p`; zero for joints after
-    /// the link). Writes into `out` (3 × dof).
-    pub fn point_jacobian_into(
-        &self,
-        k: &Kinematics,
-        link: LinkId,
-        p: &Vector3<f64>,
-        out: &mut Matrix3xX<f64>,
-    ) {
-        let body = self.links[link.0].body;
-        out.fill(0.0);
-        for i in 0..body {
-            let s = k.screws.column(i).into_owned();
-            out.set_column(i, &screw::point_velocity(&s, p));
-        }
-    }
-
-    /// The point Jacobian of [`Robot::point_jacobian_into`] in a new matrix.
-    pub fn point_jacobian(&self, k: &Kinematics, link: LinkId, p: &Vector3<f64>) -> Matrix3xX<f64> {
-        let mut out = Matrix3xX::zeros(self.dof());
-        self.point_jacobian_into(k, link, p, &mut out);
-        out
-    }
-
-    /// Velocity of the point `local` (link frame) of `link` for joint rates `qdot`.
-    pub fn point_velocity(
-        &self,
-        k: &Kinematics,
-        link: LinkId,
-        local: &Vector3<f64>,
-        qdot: &[f64],
-    ) -> Result<Vector3<f64>, KinematicsError> {
-        self.check_vector("qdot", qdot)?;
-        let p = self.point_on_link(k, link, local);
-        let body = self.links[link.0].body;
-        Ok((0..body).fold(Vector3::zeros(), |acc, i| {
-            let s = k.screws.column(i).into_owned();
-            acc + screw::point_velocity(&s, &p) * qdot[i]
-        }))
-    }
-
-    /// Twist of the tip link, `Σ $_i(q) q̇_i` in `[ω; v]` base-frame form.
-    pub fn tip_twist(&self, k: &Kinematics, qdot: &[f64]) -> Result<Screw, KinematicsError> {
-        self.check_vector("qdot", qdot)?;
-        let body = self.links[self.tip.0].body;
-        Ok((0..body).fold(Screw::zeros(), |acc, i| acc + k.screws.column(i) * qdot[i]))
     }
 
     /// Clamps `q` into the position limits, returning the ids of the joints that were clamped.

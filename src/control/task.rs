@@ -7,7 +7,7 @@
 
 use nalgebra::{Rotation3, Translation3, Vector3};
 
-use crate::screw::{self, Pose};
+use crate::spatial::screw::{self, Pose};
 
 /// Smooth time scaling `s(τ)` on `[0, 1]` with its derivative.
 #[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize, serde::Deserialize)]

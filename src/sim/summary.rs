@@ -3,12 +3,12 @@
 
 use serde::Serialize;
 
-use crate::controller::{Event, Method};
-use crate::geometry::Obstacle;
-use crate::robot::LinkId;
-use crate::scene::Scene;
+use crate::control::controller::{Event, Method};
+use crate::davies::solver::Status;
+use crate::io::scene::Scene;
+use crate::kinematics::LinkId;
 use crate::sim::StepView;
-use crate::solver::Status;
+use crate::world::Obstacle;
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

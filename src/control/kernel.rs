@@ -23,7 +23,7 @@
 
 use nalgebra::SMatrix;
 
-use crate::solver::{Decision, Monitor, Policy, Status, decide};
+use crate::davies::solver::{Decision, Monitor, Policy, Status, decide};
 
 /// The largest number of joints the kernel handles.
 pub const MAX_DOF: usize = 16;

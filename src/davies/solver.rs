@@ -318,7 +318,7 @@ pub fn davies_solve(
         return Ok(x);
     }
     let svd = n_s.clone().svd(true, true);
-    let tol = crate::annihilator::RANK_TOL * svd.singular_values.max().max(1.0);
+    let tol = crate::davies::annihilator::RANK_TOL * svd.singular_values.max().max(1.0);
     let rank = svd.rank(tol);
     if rank < n_s.ncols() {
         return Err(SolverError::RankDeficient {

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Unit, Vector3};
 use thiserror::Error;
 
-use crate::robot::{Geometry, Joint, JointKind, Limits, Link, LinkId, Robot, Shape};
-use crate::screw::{self, Pose};
+use crate::kinematics::{Geometry, Joint, JointKind, Limits, Link, LinkId, Robot, Shape};
+use crate::spatial::screw::{self, Pose};
 
 /// Where and how to load.
 #[derive(Clone, Debug, Default)]

@@ -10,13 +10,13 @@
 use nalgebra::{DVector, Vector3};
 use thiserror::Error;
 
-use crate::graph::{EdgeId, Graph};
-use crate::mechanism::{Analysis, Mechanism, MechanismError};
-use crate::partition::{Partition, Role};
-use crate::robot::{Kinematics, Robot};
-use crate::screw::Screw;
-use crate::solver::{Policy, Solution, SolverError};
-use crate::virtual_chain::{self, COLLISION_JOINTS, CollisionChain, TASK_JOINTS, TaskMask, Z_C};
+use crate::davies::graph::{EdgeId, Graph};
+use crate::davies::mechanism::{Analysis, Mechanism, MechanismError};
+use crate::davies::partition::{Partition, Role};
+use crate::davies::solver::{Policy, Solution, SolverError};
+use crate::davies::virtual_chain::{self, COLLISION_JOINTS, CollisionChain, TASK_JOINTS, TaskMask, Z_C};
+use crate::kinematics::{Kinematics, Robot};
+use crate::spatial::screw::Screw;
 
 /// Why a system cannot be built or solved.
 #[derive(Debug, Error, PartialEq)]
@@ -75,7 +75,7 @@ impl RobotSystem {
 
     /// Like [`RobotSystem::new`], but fewer constraint rows than joints are allowed: the
     /// redundancy left over is resolved by the minimum-norm solution
-    /// ([`crate::solver::solve_min_norm`]). More rows than joints are still an error.
+    /// ([`crate::davies::solver::solve_min_norm`]). More rows than joints are still an error.
     pub fn redundant(
         robot: &Robot,
         task: TaskMask,

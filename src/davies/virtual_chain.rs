@@ -11,8 +11,8 @@
 
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
-use crate::robot::LinkId;
-use crate::screw::{self, Screw};
+use crate::kinematics::LinkId;
+use crate::spatial::screw::{self, Screw};
 
 /// Names of the task chain's joints, in order.
 pub const TASK_JOINTS: [&str; 6] = ["x_d", "y_d", "z_d", "rx_d", "ry_d", "rz_d"];

@@ -4,10 +4,10 @@
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
-use crate::annihilator::{self, Annihilator};
-use crate::graph::{Circuit, EdgeId, Graph, GraphError};
-use crate::partition::{Partition, PartitionError};
-use crate::solver::{self, Policy, Solution, SolverError};
+use crate::davies::annihilator::{self, Annihilator};
+use crate::davies::graph::{Circuit, EdgeId, Graph, GraphError};
+use crate::davies::partition::{Partition, PartitionError};
+use crate::davies::solver::{self, Policy, Solution, SolverError};
 
 /// Why a mechanism cannot be set up.
 #[derive(Debug, Error, PartialEq)]

@@ -25,12 +25,12 @@
 use rerun::RecordingStream;
 use thiserror::Error;
 
-use crate::controller::Event;
-use crate::geometry::{self, ObstacleShape, Pair};
-use crate::robot::{Geometry, LinkId, Shape};
-use crate::scene::Scene;
-use crate::screw::Pose;
+use crate::control::controller::Event;
+use crate::io::scene::Scene;
+use crate::kinematics::{Geometry, LinkId, Shape};
 use crate::sim::{Observer, StepView};
+use crate::spatial::screw::Pose;
+use crate::world::{self, ObstacleShape, Pair};
 
 /// Logging failures.
 #[derive(Debug, Error)]
@@ -268,7 +268,7 @@ impl RerunLogger {
                 path: file, scale, ..
             } => {
                 if let Some(file) = file
-                    && let Ok((v, t)) = geometry::load_mesh(file, scale)
+                    && let Ok((v, t)) = world::load_mesh(file, scale)
                 {
                     self.log_mesh(path, &v, &t, color)?;
                 }
@@ -374,7 +374,7 @@ impl RerunLogger {
                         .with_colors([grey]),
                 )?,
                 ObstacleShape::Mesh { path, scale, .. } => {
-                    if let Ok((v, t)) = geometry::load_mesh(path, &nalgebra::Vector3::from(*scale)) {
+                    if let Ok((v, t)) = world::load_mesh(path, &nalgebra::Vector3::from(*scale)) {
                         self.log_mesh(&shape_path, &v, &t, [150, 150, 160, 140])?;
                     }
                 }

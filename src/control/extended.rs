@@ -1,5 +1,5 @@
 //! The extended Jacobian written out for the standard chains (seed Eq. 28–30; DESIGN §1):
-//! the same K N_sa and right-hand side −K N_p q̇_p that [`crate::mechanism`] builds from the
+//! the same K N_sa and right-hand side −K N_p q̇_p that [`crate::davies::mechanism`] builds from the
 //! graph, without forming N or computing null spaces, written into a [`Kernel`].
 //!
 //! * Full pose task (3P3R, all six joints primary): K = I on the task circuit, so its rows are
@@ -22,10 +22,10 @@
 
 use nalgebra::Vector3;
 
-use crate::kernel::Kernel;
-use crate::robot::{Kinematics, LinkId, Robot};
-use crate::screw::{self, Screw};
-use crate::virtual_chain::TaskMask;
+use crate::control::kernel::Kernel;
+use crate::davies::virtual_chain::TaskMask;
+use crate::kinematics::{Kinematics, LinkId, Robot};
+use crate::spatial::screw::{self, Screw};
 
 /// How the task rows are written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

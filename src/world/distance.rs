@@ -1,0 +1,193 @@
+//! Signed link–obstacle distances with witness points and normals, the quantity that drives
+//! `z_c`: a reusable [`Distances`] with its broadphase, and one-off helpers.
+
+use nalgebra::Vector3;
+use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
+use parry3d_f64::math::{Pose as PPose, Vector as PVec};
+use parry3d_f64::query;
+
+use super::shape::{GeometryError, Obstacle, RobotGeometry, from_parry, to_parry};
+use crate::kinematics::{Kinematics, LinkId, Robot};
+use crate::spatial::screw::Pose;
+
+/// A measured (link, obstacle) pair: the nearest points of the link's nearest collider and
+/// the obstacle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pair {
+    /// The link.
+    pub link: LinkId,
+    /// Index of the obstacle.
+    pub obstacle: usize,
+    /// Signed distance (negative in penetration).
+    pub distance: f64,
+    /// Witness point on the link (base frame).
+    pub point_on_link: Vector3<f64>,
+    /// Witness point on the obstacle (base frame).
+    pub point_on_obstacle: Vector3<f64>,
+    /// Unit normal from the obstacle to the link.
+    pub normal: Vector3<f64>,
+}
+
+/// Per-obstacle data computed once per pose: parry's pose and the bounding box.
+#[derive(Clone, Copy, Debug)]
+struct ObstacleCache {
+    pose: Pose,
+    parry: PPose,
+    aabb: Option<Aabb>,
+}
+
+/// The distance queries of a tick, in reusable buffers: collider poses and bounding boxes
+/// once per tick, obstacle poses and boxes once per obstacle pose, a broadphase against the
+/// robot's bounding box and then each collider's, and parry's narrow phase only for pairs
+/// whose boxes come within the cutoff. Allocation-free after [`Distances::reserve`] (parry's
+/// own penetration query may allocate when a convex pair overlaps).
+#[derive(Clone, Debug, Default)]
+pub struct Distances {
+    poses: Vec<PPose>,
+    boxes: Vec<Aabb>,
+    obstacles: Vec<Option<ObstacleCache>>,
+}
+
+/// The gap between two boxes (0 when they overlap).
+fn gap(a: &Aabb, b: &Aabb) -> f64 {
+    (b.mins - a.maxs).max(a.mins - b.maxs).max(PVec::ZERO).length()
+}
+
+impl Distances {
+    /// Buffers for `geometry` and `obstacles` obstacles.
+    pub fn new(geometry: &RobotGeometry, obstacles: usize) -> Self {
+        let mut d = Distances {
+            poses: Vec::with_capacity(geometry.colliders.len()),
+            boxes: Vec::with_capacity(geometry.colliders.len()),
+            obstacles: Vec::new(),
+        };
+        d.reserve(obstacles);
+        d
+    }
+
+    /// Room for `obstacles` obstacles without allocating.
+    pub fn reserve(&mut self, obstacles: usize) {
+        self.obstacles
+            .reserve(obstacles.saturating_sub(self.obstacles.len()));
+    }
+
+    /// Every (link, obstacle) pair within `cutoff`, one per pair (the closest of the link's
+    /// colliders), into `out` (cleared first), obstacle by obstacle in link order.
+    pub fn measure(
+        &mut self,
+        robot: &Robot,
+        k: &Kinematics,
+        geometry: &RobotGeometry,
+        obstacles: &[Obstacle],
+        cutoff: f64,
+        out: &mut Vec<Pair>,
+    ) -> Result<(), GeometryError> {
+        out.clear();
+        self.poses.clear();
+        self.boxes.clear();
+        for c in &geometry.colliders {
+            self.poses.push(to_parry(&(robot.link_pose(k, c.link) * c.local)));
+        }
+        if self.poses.is_empty() {
+            return Ok(());
+        }
+        // Bounding boxes only when some obstacle is bounded (planes are always queried).
+        let mut all: Option<Aabb> = None;
+        if obstacles.iter().any(|o| !o.is_plane()) {
+            for (c, p) in geometry.colliders.iter().zip(&self.poses) {
+                let b = c.shape.compute_aabb(p);
+                all = Some(all.map_or(b, |a| a.merged(&b)));
+                self.boxes.push(b);
+            }
+        }
+        if self.obstacles.len() < obstacles.len() {
+            self.obstacles.resize(obstacles.len(), None);
+        }
+        for (oi, obstacle) in obstacles.iter().enumerate() {
+            let cache = match self.obstacles[oi] {
+                Some(c) if c.pose == obstacle.pose => c,
+                _ => {
+                    let parry = to_parry(&obstacle.shape_pose());
+                    let aabb = (!obstacle.is_plane()).then(|| obstacle.shape.compute_aabb(&parry));
+                    let c = ObstacleCache {
+                        pose: obstacle.pose,
+                        parry,
+                        aabb,
+                    };
+                    self.obstacles[oi] = Some(c);
+                    c
+                }
+            };
+            if let (Some(b), Some(all)) = (&cache.aabb, &all)
+                && gap(all, b) > cutoff
+            {
+                continue;
+            }
+            for (ci, c) in geometry.colliders.iter().enumerate() {
+                if let Some(b) = &cache.aabb
+                    && gap(&self.boxes[ci], b) > cutoff
+                {
+                    continue;
+                }
+                let contact = query::contact(
+                    &cache.parry,
+                    obstacle.shape.as_ref(),
+                    &self.poses[ci],
+                    c.shape.as_ref(),
+                    cutoff,
+                )
+                .map_err(|_| GeometryError::Unsupported {
+                    link: robot.link(c.link).name.clone(),
+                    obstacle: obstacle.name.clone(),
+                })?;
+                let Some(h) = contact else {
+                    continue;
+                };
+                let p = Pair {
+                    link: c.link,
+                    obstacle: oi,
+                    distance: h.dist,
+                    point_on_link: from_parry(h.point2),
+                    point_on_obstacle: from_parry(h.point1),
+                    normal: from_parry(h.normal1),
+                };
+                // Colliders come in link order: the link's pair, if any, is the last one.
+                match out.last_mut() {
+                    Some(q) if q.link == c.link && q.obstacle == oi => {
+                        if q.distance > p.distance {
+                            *q = p;
+                        }
+                    }
+                    _ => out.push(p),
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The pairs of [`Distances::measure`] with fresh buffers (for tools and tests).
+pub fn proximities(
+    robot: &Robot,
+    k: &Kinematics,
+    geometry: &RobotGeometry,
+    obstacles: &[Obstacle],
+    cutoff: f64,
+    out: &mut Vec<Pair>,
+) -> Result<(), GeometryError> {
+    Distances::new(geometry, obstacles.len()).measure(robot, k, geometry, obstacles, cutoff, out)
+}
+
+/// Signed distance between two obstacle-style shapes at poses (for tests and tools).
+pub fn shape_distance(a: &Obstacle, b: &Obstacle) -> Option<f64> {
+    query::contact(
+        &to_parry(&a.shape_pose()),
+        a.shape.as_ref(),
+        &to_parry(&b.shape_pose()),
+        b.shape.as_ref(),
+        f64::MAX / 4.0,
+    )
+    .ok()
+    .flatten()
+    .map(|c| c.dist)
+}
