@@ -29,7 +29,7 @@ use assur::io::scene::Scene;
 use assur::io::{scene, urdf};
 use assur::sim::{self, Observer, StepView};
 use assur::spatial::screw::Pose;
-use assur::world::{Obstacle, ObstacleShape};
+use assur::world::{Geometry, Obstacle};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{Translation3, Vector3};
 
@@ -169,10 +169,10 @@ fn far_obstacles(count: usize) -> Vec<Obstacle> {
             let r = 3.0 + 5.0 * (i as f64 / count.max(1) as f64);
             let p = Vector3::new(r * a.cos(), r * a.sin(), (i % 7) as f64 * 0.3);
             let shape = if i % 2 == 0 {
-                ObstacleShape::Sphere { radius: 0.1 }
+                Geometry::Sphere { radius: 0.1 }
             } else {
-                ObstacleShape::Box {
-                    size: [0.2, 0.3, 0.1],
+                Geometry::Box {
+                    size: Vector3::new(0.2, 0.3, 0.1),
                 }
             };
             Obstacle::new(

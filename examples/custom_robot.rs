@@ -8,7 +8,7 @@ use assur::io::log::RerunLogger;
 use assur::io::scene::{self, ScriptedObstacle};
 use assur::sim;
 use assur::spatial::screw::Pose;
-use assur::world::{Obstacle, ObstacleShape};
+use assur::world::{Geometry, Obstacle};
 use nalgebra::{Translation3, Vector3};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -78,7 +78,7 @@ duration = 2.5
         .unwrap_or(Vector3::y());
     let ball = Obstacle::new(
         "ball",
-        ObstacleShape::Sphere { radius: 0.05 },
+        Geometry::Sphere { radius: 0.05 },
         Pose::from_parts(Translation3::from(elbow + off_plane * 0.2), Default::default()),
     )?;
     scene.obstacles = vec![ScriptedObstacle {

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use assur::control::task::Target;
 use assur::spatial::screw::Pose;
-use assur::world::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 use assur::{Controller, Params};
 use nalgebra::{Translation3, Vector3};
 
@@ -34,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let start = elbow + Vector3::new(0.05, 0.25, 0.45);
     let mut ball = Obstacle::new(
         "ball",
-        ObstacleShape::Sphere { radius: 0.08 },
+        Geometry::Sphere { radius: 0.08 },
         Pose::from_parts(Translation3::from(start), Default::default()),
     )?;
 

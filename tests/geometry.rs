@@ -4,7 +4,7 @@ mod common;
 
 use assur::io::urdf::{self, LoadOptions};
 use assur::spatial::screw::Pose;
-use assur::world::{self, MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+use assur::world::{self, Geometry, MeshMode, Obstacle, RobotGeometry};
 use common::{Rng, crate_path};
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 
@@ -22,19 +22,14 @@ fn sphere_plane_distance_is_the_closed_form() {
     let mut rng = Rng::new(1);
     for _ in 0..500 {
         let plane_pose = random_pose(&mut rng, 1.0);
-        let plane = Obstacle::new("plane", ObstacleShape::Plane, plane_pose).unwrap();
+        let plane = Obstacle::new("plane", Geometry::Plane, plane_pose).unwrap();
         let r = rng.uniform(0.01, 0.5);
         let c = Vector3::new(
             rng.uniform(-2.0, 2.0),
             rng.uniform(-2.0, 2.0),
             rng.uniform(-2.0, 2.0),
         );
-        let sphere = Obstacle::new(
-            "s",
-            ObstacleShape::Sphere { radius: r },
-            pose(c, Vector3::zeros()),
-        )
-        .unwrap();
+        let sphere = Obstacle::new("s", Geometry::Sphere { radius: r }, pose(c, Vector3::zeros())).unwrap();
         let n = plane_pose.rotation * Vector3::z();
         let expected = n.dot(&(c - plane_pose.translation.vector)) - r;
         let d = world::shape_distance(&plane, &sphere).unwrap();
@@ -47,14 +42,21 @@ fn box_plane_distance_is_the_closed_form() {
     let mut rng = Rng::new(2);
     for _ in 0..500 {
         let plane_pose = random_pose(&mut rng, 1.0);
-        let plane = Obstacle::new("plane", ObstacleShape::Plane, plane_pose).unwrap();
+        let plane = Obstacle::new("plane", Geometry::Plane, plane_pose).unwrap();
         let size = [
             rng.uniform(0.05, 0.6),
             rng.uniform(0.05, 0.6),
             rng.uniform(0.05, 0.6),
         ];
         let bp = random_pose(&mut rng, 2.0);
-        let boxed = Obstacle::new("b", ObstacleShape::Box { size }, bp).unwrap();
+        let boxed = Obstacle::new(
+            "b",
+            Geometry::Box {
+                size: Vector3::from(size),
+            },
+            bp,
+        )
+        .unwrap();
         // Lowest corner along the normal: centre height minus the support of the half-extents.
         let n = plane_pose.rotation * Vector3::z();
         let nl = bp.rotation.inverse() * n;
@@ -73,7 +75,7 @@ fn capsule_sphere_distance_is_the_closed_form() {
         let (rc, len) = (rng.uniform(0.02, 0.3), rng.uniform(0.1, 1.0));
         let capsule = Obstacle::new(
             "c",
-            ObstacleShape::Capsule {
+            Geometry::Capsule {
                 radius: rc,
                 length: len,
             },
@@ -88,7 +90,7 @@ fn capsule_sphere_distance_is_the_closed_form() {
         );
         let sphere = Obstacle::new(
             "s",
-            ObstacleShape::Sphere { radius: rs },
+            Geometry::Sphere { radius: rs },
             pose(centre, Vector3::zeros()),
         )
         .unwrap();
@@ -109,7 +111,7 @@ fn capsule_sphere_distance_is_the_closed_form() {
 fn cylinder_obstacles_lie_along_their_z_axis() {
     let cyl = Obstacle::new(
         "c",
-        ObstacleShape::Cylinder {
+        Geometry::Cylinder {
             radius: 0.1,
             length: 1.0,
         },
@@ -118,14 +120,14 @@ fn cylinder_obstacles_lie_along_their_z_axis() {
     .unwrap();
     let above = Obstacle::new(
         "s",
-        ObstacleShape::Sphere { radius: 0.1 },
+        Geometry::Sphere { radius: 0.1 },
         pose(Vector3::new(0.0, 0.0, 0.8), Vector3::zeros()),
     )
     .unwrap();
     assert!((world::shape_distance(&cyl, &above).unwrap() - 0.2).abs() < 1e-9);
     let side = Obstacle::new(
         "s",
-        ObstacleShape::Sphere { radius: 0.1 },
+        Geometry::Sphere { radius: 0.1 },
         pose(Vector3::new(0.5, 0.0, 0.0), Vector3::zeros()),
     )
     .unwrap();
@@ -143,7 +145,7 @@ fn p6r_link_distances_to_a_plane_have_witnesses_and_normals() {
         Translation3::new(0.0, 0.0, -1.5),
         Rotation3::rotation_between(&Vector3::z(), &n).unwrap(),
     );
-    let plane = Obstacle::new("floor", ObstacleShape::Plane, plane_pose).unwrap();
+    let plane = Obstacle::new("floor", Geometry::Plane, plane_pose).unwrap();
     let k = robot.forward(&[0.0, 0.3, 0.8, -0.6, 0.1, 0.9, 0.0]).unwrap();
     let mut out = Vec::new();
     world::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 10.0, &mut out).unwrap();
@@ -170,17 +172,18 @@ fn stl_meshes_load_as_hulls_and_trimeshes() {
     for mode in [MeshMode::ConvexHull, MeshMode::TriMesh] {
         let m = Obstacle::new(
             "tetra",
-            ObstacleShape::Mesh {
-                path: path.clone(),
-                scale: [1.0; 3],
-                mode,
+            Geometry::Mesh {
+                uri: String::new(),
+                path: Some(path.clone()),
+                scale: Vector3::repeat(1.0),
+                mode: Some(mode),
             },
             Pose::identity(),
         )
         .unwrap();
         let s = Obstacle::new(
             "s",
-            ObstacleShape::Sphere { radius: 0.05 },
+            Geometry::Sphere { radius: 0.05 },
             pose(Vector3::new(0.0, 0.0, -0.3), Vector3::zeros()),
         )
         .unwrap();
@@ -190,10 +193,11 @@ fn stl_meshes_load_as_hulls_and_trimeshes() {
     }
     let missing = Obstacle::new(
         "x",
-        ObstacleShape::Mesh {
-            path: "nope.stl".into(),
-            scale: [1.0; 3],
-            mode: MeshMode::ConvexHull,
+        Geometry::Mesh {
+            uri: String::new(),
+            path: Some("nope.stl".into()),
+            scale: Vector3::repeat(1.0),
+            mode: Some(MeshMode::ConvexHull),
         },
         Pose::identity(),
     );
@@ -205,22 +209,18 @@ fn obj_meshes_load_like_stl() {
     let path = crate_path("tests/fixtures/demo_pkg/meshes/tetra.obj");
     let m = Obstacle::new(
         "tetra",
-        ObstacleShape::Mesh {
-            path,
-            scale: [2.0, 2.0, 2.0],
-            mode: MeshMode::ConvexHull,
+        Geometry::Mesh {
+            uri: String::new(),
+            path: Some(path),
+            scale: Vector3::repeat(2.0),
+            mode: Some(MeshMode::ConvexHull),
         },
         Pose::identity(),
     )
     .unwrap();
     // Scaled by 2: the slanted face x + y + z = 0.2; a sphere centred on the diagonal.
     let c = Vector3::new(0.3, 0.3, 0.3);
-    let s = Obstacle::new(
-        "s",
-        ObstacleShape::Sphere { radius: 0.02 },
-        pose(c, Vector3::zeros()),
-    )
-    .unwrap();
+    let s = Obstacle::new("s", Geometry::Sphere { radius: 0.02 }, pose(c, Vector3::zeros())).unwrap();
     let expected = (c.sum() - 0.2) / 3f64.sqrt() - 0.02;
     let d = world::shape_distance(&m, &s).unwrap();
     // OBJ and STL readers store coordinates as f32: 0.1 carries a 1.5e-9 rounding.

@@ -386,7 +386,7 @@ impl Controller {
     ///
     /// ```
     /// use assur::{Controller, Params};
-    /// use assur::world::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+    /// use assur::world::{MeshMode, Obstacle, Geometry, RobotGeometry};
     /// use assur::control::task::Target;
     ///
     /// let robot = assur::io::urdf::load(concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf"), &Default::default())?;
@@ -394,7 +394,7 @@ impl Controller {
     /// let mut controller = Controller::new(robot, shapes, Params::default())?;
     /// let q = [0.0, 0.3, 1.2, -0.9, 0.4, 0.8, 0.0];
     /// let start = controller.robot().tip_pose(&controller.robot().forward(&q)?);
-    /// let ball = Obstacle::new("ball", ObstacleShape::Sphere { radius: 0.1 }, start)?;
+    /// let ball = Obstacle::new("ball", Geometry::Sphere { radius: 0.1 }, start)?;
     /// // Hold the tip where it is, with a ball sitting on it.
     /// let target = Target { pose: start, rates: [0.0; 6] };
     /// let command = controller.step(0.0, &q, &target, std::slice::from_ref(&ball))?;

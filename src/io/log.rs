@@ -30,7 +30,7 @@ use crate::io::scene::Scene;
 use crate::kinematics::{Geometry, LinkId, Shape};
 use crate::sim::{Observer, StepView};
 use crate::spatial::screw::Pose;
-use crate::world::{self, ObstacleShape, Pair};
+use crate::world::{self, Pair};
 
 /// Logging failures.
 #[derive(Debug, Error)]
@@ -235,8 +235,27 @@ impl RerunLogger {
 
     fn log_shape(&self, path: &str, shape: &Shape, color: [u8; 4]) -> Result<(), LogError> {
         self.rec.log_static(path.to_string(), &transform(&shape.origin))?;
+        self.log_geometry(path, &shape.geometry, color)
+    }
+
+    /// Draws one geometry at `path` (static): the same match for link shapes and obstacles.
+    fn log_geometry(&self, path: &str, g: &Geometry, color: [u8; 4]) -> Result<(), LogError> {
         let c = rerun::Color::from_unmultiplied_rgba(color[0], color[1], color[2], color[3]);
-        match &shape.geometry {
+        match g {
+            Geometry::Plane => {
+                self.rec.log_static(
+                    path.to_string(),
+                    &rerun::Boxes3D::from_centers_and_half_sizes([[0.0, 0.0, -0.005]], [[1.0, 1.0, 0.005]])
+                        .with_colors([c])
+                        .with_fill_mode(rerun::FillMode::Solid),
+                )?;
+                let parent = path.rsplit_once('/').map_or(path, |(p, _)| p);
+                self.rec.log_static(
+                    format!("{parent}/normal"),
+                    &rerun::Arrows3D::from_vectors([[0.0, 0.0, 0.2]])
+                        .with_colors([rerun::Color::from_rgb(80, 160, 255)]),
+                )?
+            }
             Geometry::Box { size } => self.rec.log_static(
                 path.to_string(),
                 &rerun::Boxes3D::from_half_sizes([[
@@ -327,58 +346,7 @@ impl RerunLogger {
             if o.keys.is_empty() {
                 self.rec.log_static(base.clone(), &transform(&o.obstacle.pose))?;
             }
-            let shape_path = format!("{base}/shape");
-            let grey = rerun::Color::from_unmultiplied_rgba(150, 150, 160, 140);
-            match &o.obstacle.kind {
-                ObstacleShape::Plane => {
-                    self.rec.log_static(
-                        shape_path,
-                        &rerun::Boxes3D::from_centers_and_half_sizes(
-                            [[0.0, 0.0, -0.005]],
-                            [[1.0, 1.0, 0.005]],
-                        )
-                        .with_colors([grey])
-                        .with_fill_mode(rerun::FillMode::Solid),
-                    )?;
-                    self.rec.log_static(
-                        format!("{base}/normal"),
-                        &rerun::Arrows3D::from_vectors([[0.0, 0.0, 0.2]])
-                            .with_colors([rerun::Color::from_rgb(80, 160, 255)]),
-                    )?;
-                }
-                ObstacleShape::Box { size } => self.rec.log_static(
-                    shape_path,
-                    &rerun::Boxes3D::from_half_sizes([[
-                        size[0] as f32 / 2.0,
-                        size[1] as f32 / 2.0,
-                        size[2] as f32 / 2.0,
-                    ]])
-                    .with_colors([grey])
-                    .with_fill_mode(rerun::FillMode::Solid),
-                )?,
-                ObstacleShape::Sphere { radius } => self.rec.log_static(
-                    shape_path,
-                    &rerun::Ellipsoids3D::from_radii([*radius as f32])
-                        .with_colors([grey])
-                        .with_fill_mode(rerun::FillMode::Solid),
-                )?,
-                ObstacleShape::Cylinder { radius, length } => self.rec.log_static(
-                    shape_path,
-                    &rerun::Cylinders3D::from_lengths_and_radii([*length as f32], [*radius as f32])
-                        .with_colors([grey]),
-                )?,
-                ObstacleShape::Capsule { radius, length } => self.rec.log_static(
-                    shape_path,
-                    &rerun::Capsules3D::from_lengths_and_radii([*length as f32], [*radius as f32])
-                        .with_translations([[0.0, 0.0, -(*length as f32) / 2.0]])
-                        .with_colors([grey]),
-                )?,
-                ObstacleShape::Mesh { path, scale, .. } => {
-                    if let Ok((v, t)) = world::load_mesh(path, &nalgebra::Vector3::from(*scale)) {
-                        self.log_mesh(&shape_path, &v, &t, [150, 150, 160, 140])?;
-                    }
-                }
-            }
+            self.log_geometry(&format!("{base}/shape"), &o.obstacle.kind, [150, 150, 160, 140])?;
         }
         // The target path, sampled.
         let duration = scene.trajectory.duration().max(scene.dt);

@@ -19,7 +19,7 @@ use crate::io::urdf::{self, LoadOptions};
 use crate::kinematics::Robot;
 use crate::sim::integrate::Integrator;
 use crate::spatial::screw::{self, Pose, Screw};
-use crate::world::{MeshMode, Obstacle, ObstacleShape, RobotGeometry};
+use crate::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 
 /// A scene that cannot be used, naming the file, the key and the reason.
 #[derive(Debug, Error)]
@@ -100,7 +100,7 @@ struct RawRobot {
 #[serde(deny_unknown_fields)]
 struct RawObstacle {
     name: String,
-    shape: ObstacleShape,
+    shape: Geometry,
     position: Option<[f64; 3]>,
     rpy: Option<[f64; 3]>,
     plane_angles: Option<[f64; 2]>,
@@ -498,12 +498,16 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         if o.plane_angles.is_some() && o.rpy.is_some() {
             return Err(ctx.err(key("plane_angles"), "give either plane_angles or rpy, not both"));
         }
-        if o.plane_angles.is_some() && o.shape != ObstacleShape::Plane {
+        if o.plane_angles.is_some() && o.shape != Geometry::Plane {
             return Err(ctx.err(key("plane_angles"), "plane_angles only apply to planes"));
         }
         let mut shape = o.shape.clone();
-        if let ObstacleShape::Mesh { path, .. } = &mut shape {
-            *path = dir.join(&*path);
+        if let Geometry::Mesh { path, uri, .. } = &mut shape {
+            let Some(p) = path else {
+                return Err(ctx.err(key("shape.path"), "a mesh needs its `path`"));
+            };
+            *uri = p.display().to_string();
+            *p = dir.join(&*p);
         }
         let pose = pose_of(o.position, o.rpy, o.plane_angles);
         let obstacle =

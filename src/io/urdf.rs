@@ -537,6 +537,7 @@ fn convert_geometry(
                 uri: filename.clone(),
                 path,
                 scale: Vector3::from(scale),
+                mode: None,
             }
         }
     })

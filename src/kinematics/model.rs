@@ -83,9 +83,30 @@ pub struct Joint {
     pub child: LinkId,
 }
 
-/// Geometry of a collision or visual element, in the element's own frame.
-#[derive(Clone, Debug, PartialEq)]
+/// How triangle meshes become collision shapes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeshMode {
+    /// The convex hull (robust signed distances; the default).
+    #[default]
+    ConvexHull,
+    /// The triangle mesh itself (exact surface, distances to the surface).
+    TriMesh,
+}
+
+fn unit_scale() -> Vector3<f64> {
+    Vector3::repeat(1.0)
+}
+
+/// A solid in its own frame: the one shape type of URDF `<collision>`/`<visual>` elements and
+/// of obstacles (in scenes: `{ type = "box", size = [x, y, z] }` and so on). Cylinders and
+/// capsules lie along the local z axis.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Geometry {
+    /// The half-space `z ≤ 0`: a plane with normal +z toward free space (obstacles; URDF has
+    /// no planes).
+    Plane,
     /// Box with full side lengths.
     Box {
         /// Side lengths along x, y, z.
@@ -110,15 +131,33 @@ pub enum Geometry {
         /// Radius.
         radius: f64,
     },
-    /// Triangle mesh from a file.
+    /// Triangle mesh from a file (STL or OBJ).
     Mesh {
-        /// The URI as written in the URDF.
+        /// The URI as written in the URDF (empty for a scene's mesh).
+        #[serde(default, skip_deserializing)]
         uri: String,
-        /// The file it resolved to, if it was found.
+        /// The file it resolved to, if it was found (in scenes: relative to the scene file).
         path: Option<PathBuf>,
         /// Scale along x, y, z.
+        #[serde(default = "unit_scale")]
         scale: Vector3<f64>,
+        /// Convex hull or triangle mesh; `None`: the robot's (or the default) mode.
+        #[serde(default)]
+        mode: Option<MeshMode>,
     },
+}
+
+impl Geometry {
+    /// A mesh file at `path`, unit scale, the default mode.
+    pub fn mesh(path: impl Into<PathBuf>) -> Self {
+        let path = path.into();
+        Geometry::Mesh {
+            uri: path.display().to_string(),
+            path: Some(path),
+            scale: unit_scale(),
+            mode: None,
+        }
+    }
 }
 
 /// A collision or visual element of a link.

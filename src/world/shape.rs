@@ -10,10 +10,10 @@ use std::path::{Path, PathBuf};
 use nalgebra::{UnitQuaternion, Vector3};
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::shape::SharedShape;
-use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::kinematics::{Geometry, LinkId, Robot};
+pub use crate::kinematics::{Geometry, MeshMode};
+use crate::kinematics::{LinkId, Robot};
 use crate::spatial::screw::{Pose, Screw};
 
 /// Geometry failures, each naming the element.
@@ -68,17 +68,6 @@ pub fn to_parry(p: &Pose) -> PPose {
 /// Converts a parry vector to nalgebra.
 pub fn from_parry(v: PVec) -> Vector3<f64> {
     Vector3::new(v.x, v.y, v.z)
-}
-
-/// How triangle meshes become collision shapes.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum MeshMode {
-    /// The convex hull (robust signed distances; the default).
-    #[default]
-    ConvexHull,
-    /// The triangle mesh itself (exact surface, distances to the surface).
-    TriMesh,
 }
 
 /// A triangle mesh: vertices (scaled, in the file's frame) and triangles.
@@ -168,29 +157,58 @@ fn mesh_shape(path: &Path, scale: &Vector3<f64>, mode: MeshMode) -> Result<Share
     }
 }
 
-/// The parry shape of a URDF geometry, and the extra local pose it needs (parry's cylinders
-/// lie along y, URDF's along z).
-fn urdf_shape(link: &str, g: &Geometry, mode: MeshMode) -> Result<(SharedShape, Pose), GeometryError> {
+/// The parry shape of a geometry and the extra local pose it needs (parry's cylinders lie
+/// along y, ours along z). `owner` names the link or obstacle in errors; `mode` applies to
+/// meshes that do not set their own. Sizes must be positive and finite.
+pub fn parry_shape(owner: &str, g: &Geometry, mode: MeshMode) -> Result<(SharedShape, Pose), GeometryError> {
+    let positive = |what: &'static str, value: f64| {
+        if value.is_finite() && value > 0.0 {
+            Ok(value)
+        } else {
+            Err(GeometryError::BadSize {
+                obstacle: owner.to_string(),
+                what,
+                value,
+            })
+        }
+    };
     let z_to_y = Pose::from_parts(
         nalgebra::Translation3::identity(),
         nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
     );
     Ok(match g {
+        Geometry::Plane => (SharedShape::halfspace(PVec::Z), Pose::identity()),
         Geometry::Box { size } => (
-            SharedShape::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
+            SharedShape::cuboid(
+                positive("box size x", size.x)? / 2.0,
+                positive("box size y", size.y)? / 2.0,
+                positive("box size z", size.z)? / 2.0,
+            ),
             Pose::identity(),
         ),
-        Geometry::Cylinder { radius, length } => (SharedShape::cylinder(length / 2.0, *radius), z_to_y),
-        Geometry::Capsule { radius, length } => {
-            (SharedShape::capsule_z(length / 2.0, *radius), Pose::identity())
-        }
-        Geometry::Sphere { radius } => (SharedShape::ball(*radius), Pose::identity()),
-        Geometry::Mesh { uri, path, scale } => {
+        Geometry::Cylinder { radius, length } => (
+            SharedShape::cylinder(positive("length", *length)? / 2.0, positive("radius", *radius)?),
+            z_to_y,
+        ),
+        Geometry::Capsule { radius, length } => (
+            SharedShape::capsule_z(positive("length", *length)? / 2.0, positive("radius", *radius)?),
+            Pose::identity(),
+        ),
+        Geometry::Sphere { radius } => (SharedShape::ball(positive("radius", *radius)?), Pose::identity()),
+        Geometry::Mesh {
+            uri,
+            path,
+            scale,
+            mode: own,
+        } => {
             let path = path.as_ref().ok_or_else(|| GeometryError::MissingMesh {
-                link: link.to_string(),
+                link: owner.to_string(),
                 uri: uri.clone(),
             })?;
-            (mesh_shape(path, scale, mode)?, Pose::identity())
+            for (i, s) in scale.iter().enumerate() {
+                positive(["scale x", "scale y", "scale z"][i], *s)?;
+            }
+            (mesh_shape(path, scale, own.unwrap_or(mode))?, Pose::identity())
         }
     })
 }
@@ -229,7 +247,7 @@ impl RobotGeometry {
         let mut colliders = Vec::new();
         for (i, l) in robot.links.iter().enumerate() {
             for c in &l.collisions {
-                let (shape, fix) = urdf_shape(&l.name, &c.geometry, mode)?;
+                let (shape, fix) = parry_shape(&l.name, &c.geometry, mode)?;
                 colliders.push(Collider {
                     link: LinkId(i),
                     local: c.origin * fix,
@@ -248,66 +266,21 @@ impl RobotGeometry {
     }
 }
 
-/// Shape of an obstacle, in its own frame.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
-pub enum ObstacleShape {
-    /// The half-space `z ≤ 0` of the obstacle frame: a plane with normal +z toward free space.
-    Plane,
-    /// A box with full side lengths.
-    Box {
-        /// Side lengths.
-        size: [f64; 3],
-    },
-    /// A sphere.
-    Sphere {
-        /// Radius.
-        radius: f64,
-    },
-    /// A cylinder along the obstacle's z axis.
-    Cylinder {
-        /// Radius.
-        radius: f64,
-        /// Length along z.
-        length: f64,
-    },
-    /// A capsule along z (cylinder part `length`).
-    Capsule {
-        /// Radius.
-        radius: f64,
-        /// Length of the cylindrical part.
-        length: f64,
-    },
-    /// A mesh file (STL or OBJ), relative to the scene file.
-    Mesh {
-        /// File path.
-        path: PathBuf,
-        /// Scale per axis.
-        #[serde(default = "unit_scale")]
-        scale: [f64; 3],
-        /// Convex hull (default) or the triangle mesh.
-        #[serde(default)]
-        mode: MeshMode,
-    },
-}
-
-fn unit_scale() -> [f64; 3] {
-    [1.0; 3]
-}
-
 /// An obstacle: a named parry shape at a pose (updated as it moves).
 #[derive(Clone)]
 pub struct Obstacle {
     /// Name.
     pub name: String,
-    /// Its shape description.
-    pub kind: ObstacleShape,
+    /// Its shape.
+    pub kind: Geometry,
     /// Current pose in the base frame.
     pub pose: Pose,
     /// Current twist `[ω; v]` in the base frame (`v` the velocity of the point at the base
     /// origin, as for joint screws); zero for a fixed obstacle. See [`Obstacle::set_velocity`].
     pub twist: Screw,
     pub(crate) shape: SharedShape,
+    /// parry's frame of the shape in the obstacle frame (cylinders turned from z to y).
+    fix: Pose,
 }
 
 impl std::fmt::Debug for Obstacle {
@@ -323,47 +296,16 @@ impl std::fmt::Debug for Obstacle {
 
 impl Obstacle {
     /// Builds the obstacle; mesh paths are taken as given (resolve them before).
-    pub fn new(name: impl Into<String>, kind: ObstacleShape, pose: Pose) -> Result<Self, GeometryError> {
+    pub fn new(name: impl Into<String>, kind: Geometry, pose: Pose) -> Result<Self, GeometryError> {
         let name = name.into();
-        let positive = |what: &'static str, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(value)
-            } else {
-                Err(GeometryError::BadSize {
-                    obstacle: name.clone(),
-                    what,
-                    value,
-                })
-            }
-        };
-        let shape = match &kind {
-            ObstacleShape::Plane => SharedShape::halfspace(PVec::Z),
-            ObstacleShape::Box { size } => SharedShape::cuboid(
-                positive("box size x", size[0])? / 2.0,
-                positive("box size y", size[1])? / 2.0,
-                positive("box size z", size[2])? / 2.0,
-            ),
-            ObstacleShape::Sphere { radius } => SharedShape::ball(positive("radius", *radius)?),
-            // parry's cylinder lies along y; `shape_pose` turns it onto the obstacle's z.
-            ObstacleShape::Cylinder { radius, length } => {
-                SharedShape::cylinder(positive("length", *length)? / 2.0, positive("radius", *radius)?)
-            }
-            ObstacleShape::Capsule { radius, length } => {
-                SharedShape::capsule_z(positive("length", *length)? / 2.0, positive("radius", *radius)?)
-            }
-            ObstacleShape::Mesh { path, scale, mode } => {
-                for (i, s) in scale.iter().enumerate() {
-                    positive(["scale x", "scale y", "scale z"][i], *s)?;
-                }
-                mesh_shape(path, &Vector3::from(*scale), *mode)?
-            }
-        };
+        let (shape, fix) = parry_shape(&name, &kind, MeshMode::default())?;
         Ok(Obstacle {
             name,
             kind,
             pose,
             twist: Screw::zeros(),
             shape,
+            fix,
         })
     }
 
@@ -381,20 +323,11 @@ impl Obstacle {
 
     /// The pose parry sees (cylinders turned from z to parry's y).
     pub(crate) fn shape_pose(&self) -> Pose {
-        match self.kind {
-            ObstacleShape::Cylinder { .. } => {
-                self.pose
-                    * Pose::from_parts(
-                        nalgebra::Translation3::identity(),
-                        nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
-                    )
-            }
-            _ => self.pose,
-        }
+        self.pose * self.fix
     }
 
     /// Whether this obstacle is an infinite half-space.
     pub fn is_plane(&self) -> bool {
-        matches!(self.kind, ObstacleShape::Plane)
+        matches!(self.kind, Geometry::Plane)
     }
 }
