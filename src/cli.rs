@@ -554,9 +554,12 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
         "completes",
         "status",
     ];
-    println!(
-        "{:<28} {:<20} {:<22} {:<20} {:<22} {:<15} {:<10} {:<20}",
-        "scene", "status", keys[0], keys[1], keys[2], keys[3], keys[4], keys[5]
+    let mut table = comfy_table::Table::new();
+    table.load_preset(comfy_table::presets::ASCII_MARKDOWN);
+    table.set_header(
+        ["scene", "run status"]
+            .into_iter()
+            .chain(keys.map(|k| if k == "status" { "expected status" } else { k })),
     );
     let mut code = 0;
     for f in &files {
@@ -569,7 +572,7 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
             .and_then(|s| Ok(sim::run(&s, None)?));
         match result {
             Err(e) => {
-                println!("{name:<28} error: {e}");
+                table.add_row([name, format!("error: {e}")]);
                 code = 2;
             }
             Ok(s) => {
@@ -580,16 +583,10 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
                         .map(|e| format!("{} {}", if e.pass { "ok" } else { "FAIL" }, e.actual))
                         .unwrap_or_else(|| "-".into())
                 };
-                println!(
-                    "{:<28} {:<20} {:<22} {:<20} {:<22} {:<15} {:<10} {:<20}",
-                    name,
-                    s.status.as_str(),
-                    cell(keys[0]),
-                    cell(keys[1]),
-                    cell(keys[2]),
-                    cell(keys[3]),
-                    cell(keys[4]),
-                    cell(keys[5])
+                table.add_row(
+                    [name, s.status.as_str().to_string()]
+                        .into_iter()
+                        .chain(keys.map(cell)),
                 );
                 if !s.passed() && code == 0 {
                     code = 1;
@@ -597,6 +594,7 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
             }
         }
     }
+    println!("{table}");
     println!(
         "{} scenes, {}",
         files.len(),

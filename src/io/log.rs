@@ -26,8 +26,8 @@ use rerun::RecordingStream;
 use thiserror::Error;
 
 use crate::control::controller::Event;
-use crate::io::scene::Scene;
 use crate::kinematics::{Geometry, LinkId, Shape};
+use crate::sim::Scene;
 use crate::sim::{Observer, StepView};
 use crate::spatial::screw::Pose;
 use crate::world::{self, Pair};

@@ -1,14 +1,14 @@
 //! Scene files: TOML through serde, unknown keys rejected, every number checked, every
-//! name resolved. A [`Scene`] is everything a run needs: the robot with its colliders, the
-//! initial posture, scripted obstacles, the task trajectory, the avoidance, the solver, the
-//! time step and the expectations.
+//! name resolved, into a [`Scene`] (the run's description, [`crate::sim::Scene`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use thiserror::Error;
+
+pub use crate::sim::{Expect, Scene, ScriptedObstacle};
 
 use crate::control::avoidance::{Attachment, Avoidance, Law};
 use crate::control::controller::{Method, Params};
@@ -16,9 +16,8 @@ use crate::control::task::{Circle, Line, TimeScaling, Trajectory};
 use crate::davies::solver::Policy;
 use crate::davies::virtual_chain::{TaskMask, plane_frame};
 use crate::io::urdf::{self, LoadOptions};
-use crate::kinematics::Robot;
 use crate::sim::integrate::Integrator;
-use crate::spatial::screw::{self, Pose, Screw};
+use crate::spatial::screw::Pose;
 use crate::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 
 /// A scene that cannot be used, naming the file, the key and the reason.
@@ -251,115 +250,6 @@ fn d_pos_tol() -> f64 {
 }
 fn d_rot_tol() -> f64 {
     1e-2
-}
-
-/// What a scene expects of its run; absent keys are not checked.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Expect {
-    /// Smallest clearance over the run (m) must be at least this.
-    pub min_clearance: Option<f64>,
-    /// Largest end-effector position error (m) must be at most this.
-    pub max_position_error: Option<f64>,
-    /// Largest orientation error (rad) must be at most this.
-    pub max_orientation_error: Option<f64>,
-    /// `true`: no step damped or stopped near a singularity.
-    pub no_singularity: Option<bool>,
-    /// `true`: the run must end with status `completed`; `false`: it must not.
-    pub completes: Option<bool>,
-    /// The exact final status (`completed`, `singular_stop`, `target_unreachable`).
-    pub status: Option<String>,
-}
-
-/// An obstacle with its scripted motion.
-#[derive(Clone, Debug)]
-pub struct ScriptedObstacle {
-    /// The obstacle at its first pose.
-    pub obstacle: Obstacle,
-    /// Keyframes `(t, pose)`, strictly increasing in time; empty for a fixed obstacle.
-    pub keys: Vec<(f64, Pose)>,
-}
-
-impl ScriptedObstacle {
-    /// Pose at time `t`: linear in position, slerp in rotation between keyframes, held
-    /// before the first and after the last.
-    pub fn pose_at(&self, t: f64) -> Pose {
-        let Some(first) = self.keys.first() else {
-            return self.obstacle.pose;
-        };
-        if t <= first.0 {
-            return first.1;
-        }
-        for w in self.keys.windows(2) {
-            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
-            if t <= t1 {
-                let s = (t - t0) / (t1 - t0);
-                let a = screw::to_isometry(&p0);
-                let b = screw::to_isometry(&p1);
-                return screw::from_isometry(&a.lerp_slerp(&b, s));
-            }
-        }
-        self.keys.last().map(|k| k.1).unwrap_or(self.obstacle.pose)
-    }
-
-    /// The twist at time `t`: the keyframe segment's constant rates (zero when fixed, before
-    /// the first and after the last keyframe), `[ω; v]` with `v` the velocity of the point at
-    /// the base origin.
-    pub fn twist_at(&self, t: f64) -> Screw {
-        for w in self.keys.windows(2) {
-            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
-            if t >= t0 && t < t1 {
-                let dt = t1 - t0;
-                let omega = screw::log_rotation(&(p1.rotation * p0.rotation.inverse())) / dt;
-                let v = (p1.translation.vector - p0.translation.vector) / dt;
-                let origin = self.pose_at(t).translation.vector;
-                return screw::stack(&omega, &(v - omega.cross(&origin)));
-            }
-        }
-        Screw::zeros()
-    }
-
-    /// Moves `obstacle` (a copy of [`ScriptedObstacle::obstacle`]) to its pose and twist at
-    /// time `t`.
-    pub fn update(&self, t: f64, obstacle: &mut Obstacle) {
-        obstacle.pose = self.pose_at(t);
-        obstacle.twist = self.twist_at(t);
-    }
-}
-
-/// A validated scene.
-#[derive(Clone, Debug)]
-pub struct Scene {
-    /// Name (default: the file stem).
-    pub name: String,
-    /// Free text.
-    pub description: String,
-    /// The scene file.
-    pub path: PathBuf,
-    /// The robot.
-    pub robot: Robot,
-    /// Its colliders.
-    pub geometry: RobotGeometry,
-    /// Initial posture, chain order.
-    pub q0: Vec<f64>,
-    /// Obstacles.
-    pub obstacles: Vec<ScriptedObstacle>,
-    /// The end-effector trajectory.
-    pub trajectory: Trajectory,
-    /// The controller's parameters (task mask and gain, avoidance, method, policy).
-    pub params: Params,
-    /// Integration scheme.
-    pub integrator: Integrator,
-    /// Time step (s).
-    pub dt: f64,
-    /// Duration (s).
-    pub duration: f64,
-    /// Final position error (m) below which the run counts as completed.
-    pub position_tolerance: f64,
-    /// Final orientation error (rad) below which the run counts as completed.
-    pub orientation_tolerance: f64,
-    /// Expectations.
-    pub expect: Expect,
 }
 
 /// Every float in the document must be finite; names the first one that is not.

@@ -7,12 +7,14 @@ use std::time::Instant;
 use thiserror::Error;
 
 pub mod integrate;
+mod scene;
 pub mod summary;
+
+pub use scene::{Expect, Scene, ScriptedObstacle};
 
 use crate::control::controller::{ControlError, Controller, Event, Report};
 use crate::control::task::Target;
 use crate::davies::solver::{Monitor, Policy, Status};
-use crate::io::scene::Scene;
 use crate::kinematics::{JointId, Kinematics};
 use crate::world::Obstacle;
 use integrate::Stages;

@@ -5,8 +5,8 @@ use serde::Serialize;
 
 use crate::control::controller::{Event, Method};
 use crate::davies::solver::Status;
-use crate::io::scene::Scene;
 use crate::kinematics::LinkId;
+use crate::sim::Scene;
 use crate::sim::StepView;
 use crate::world::Obstacle;
 

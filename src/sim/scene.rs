@@ -1,0 +1,156 @@
+//! A run's description, however it was made (a TOML scene file through
+//! [`crate::io::scene`], or code): the robot with its colliders, the initial posture,
+//! scripted obstacles, the task trajectory, the controller's parameters, the integrator,
+//! the time step and the expectations.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::Params;
+use crate::control::task::Trajectory;
+use crate::kinematics::Robot;
+use crate::sim::integrate::Integrator;
+use crate::spatial::screw::{self, Pose, Screw};
+use crate::world::{Obstacle, RobotGeometry};
+
+/// What a scene expects of its run; absent keys are not checked.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expect {
+    /// Smallest clearance over the run (m) must be at least this.
+    pub min_clearance: Option<f64>,
+    /// Largest end-effector position error (m) must be at most this.
+    pub max_position_error: Option<f64>,
+    /// Largest orientation error (rad) must be at most this.
+    pub max_orientation_error: Option<f64>,
+    /// `true`: no step damped or stopped near a singularity.
+    pub no_singularity: Option<bool>,
+    /// `true`: the run must end with status `completed`; `false`: it must not.
+    pub completes: Option<bool>,
+    /// The exact final status (`completed`, `singular_stop`, `target_unreachable`).
+    pub status: Option<String>,
+}
+
+/// An obstacle with its scripted motion.
+#[derive(Clone, Debug)]
+pub struct ScriptedObstacle {
+    /// The obstacle at its first pose.
+    pub obstacle: Obstacle,
+    /// Keyframes `(t, pose)`, strictly increasing in time; empty for a fixed obstacle.
+    pub keys: Vec<(f64, Pose)>,
+}
+
+impl ScriptedObstacle {
+    /// Pose at time `t`: linear in position, slerp in rotation between keyframes, held
+    /// before the first and after the last.
+    pub fn pose_at(&self, t: f64) -> Pose {
+        let Some(first) = self.keys.first() else {
+            return self.obstacle.pose;
+        };
+        if t <= first.0 {
+            return first.1;
+        }
+        for w in self.keys.windows(2) {
+            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
+            if t <= t1 {
+                let s = (t - t0) / (t1 - t0);
+                let a = screw::to_isometry(&p0);
+                let b = screw::to_isometry(&p1);
+                return screw::from_isometry(&a.lerp_slerp(&b, s));
+            }
+        }
+        self.keys.last().map(|k| k.1).unwrap_or(self.obstacle.pose)
+    }
+
+    /// The twist at time `t`: the keyframe segment's constant rates (zero when fixed, before
+    /// the first and after the last keyframe), `[ω; v]` with `v` the velocity of the point at
+    /// the base origin.
+    pub fn twist_at(&self, t: f64) -> Screw {
+        for w in self.keys.windows(2) {
+            let ((t0, p0), (t1, p1)) = (w[0], w[1]);
+            if t >= t0 && t < t1 {
+                let dt = t1 - t0;
+                let omega = screw::log_rotation(&(p1.rotation * p0.rotation.inverse())) / dt;
+                let v = (p1.translation.vector - p0.translation.vector) / dt;
+                let origin = self.pose_at(t).translation.vector;
+                return screw::stack(&omega, &(v - omega.cross(&origin)));
+            }
+        }
+        Screw::zeros()
+    }
+
+    /// Moves `obstacle` (a copy of [`ScriptedObstacle::obstacle`]) to its pose and twist at
+    /// time `t`.
+    pub fn update(&self, t: f64, obstacle: &mut Obstacle) {
+        obstacle.pose = self.pose_at(t);
+        obstacle.twist = self.twist_at(t);
+    }
+}
+
+/// A validated scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Name (default: the file stem).
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The scene file.
+    pub path: PathBuf,
+    /// The robot.
+    pub robot: Robot,
+    /// Its colliders.
+    pub geometry: RobotGeometry,
+    /// Initial posture, chain order.
+    pub q0: Vec<f64>,
+    /// Obstacles.
+    pub obstacles: Vec<ScriptedObstacle>,
+    /// The end-effector trajectory.
+    pub trajectory: Trajectory,
+    /// The controller's parameters (task mask and gain, avoidance, method, policy).
+    pub params: Params,
+    /// Integration scheme.
+    pub integrator: Integrator,
+    /// Time step (s).
+    pub dt: f64,
+    /// Duration (s).
+    pub duration: f64,
+    /// Final position error (m) below which the run counts as completed.
+    pub position_tolerance: f64,
+    /// Final orientation error (rad) below which the run counts as completed.
+    pub orientation_tolerance: f64,
+    /// Expectations.
+    pub expect: Expect,
+}
+
+impl Scene {
+    /// A scene built in code: `robot` with its colliders at `q0`, following `trajectory`,
+    /// with default parameters, RK4 at 2 ms for the trajectory's duration plus 0.5 s, the
+    /// default tolerances, no obstacles and no expectations. Set the fields to change them.
+    pub fn new(
+        name: impl Into<String>,
+        robot: Robot,
+        geometry: RobotGeometry,
+        q0: Vec<f64>,
+        trajectory: Trajectory,
+    ) -> Self {
+        let duration = trajectory.duration() + 0.5;
+        Scene {
+            name: name.into(),
+            description: String::new(),
+            path: PathBuf::new(),
+            robot,
+            geometry,
+            q0,
+            obstacles: Vec::new(),
+            trajectory,
+            params: Params::default(),
+            integrator: Integrator::default(),
+            dt: 0.002,
+            duration,
+            position_tolerance: 1e-3,
+            orientation_tolerance: 1e-2,
+            expect: Expect::default(),
+        }
+    }
+}
