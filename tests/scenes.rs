@@ -210,6 +210,30 @@ fn bad_scenes_name_the_file_the_key_and_the_reason() {
             vec!["avoidance.attach.link", "no link named `elbow`"],
         ),
         (
+            "attach_unknown_key",
+            "influence_distance = 0.15",
+            "influence_distance = 0.15\nattach = { link = \"link3\", point = [0, 0, 0], size = 1 }",
+            vec!["unknown field `size`"],
+        ),
+        (
+            "attach_not_witness",
+            "influence_distance = 0.15",
+            "influence_distance = 0.15\nattach = \"nearest\"",
+            vec!["`nearest` is not \"witness\""],
+        ),
+        (
+            "negative_track_gain",
+            "influence_distance = 0.15",
+            "influence_distance = 0.15\ntrack_gain = -1.0",
+            vec!["avoidance.track_gain", "≥ 0"],
+        ),
+        (
+            "bad_expected_status",
+            "[sim]",
+            "[expect]\nstatus = \"done\"\n[sim]",
+            vec!["unknown variant `done`"],
+        ),
+        (
             "inf",
             "duration = 1.0\n",
             "duration = inf\n",

@@ -21,23 +21,76 @@ pub enum Law {
     Track,
 }
 
-/// Where a collision chain attaches on its link.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+/// Where a collision chain attaches on its link. In scenes: `attach = "witness"` or
+/// `attach = { link = "link3", point = [x, y, z] }`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", untagged)]
 pub enum Attachment {
     /// At the witness point of the nearest pair (default).
+    #[default]
     Witness,
     /// At a fixed point of one link (the seed's elbow); only that link's pairs get chains.
     Fixed {
-        /// The link.
-        link: LinkId,
+        /// The link, by name (resolved once, by [`Attachment::resolve`]).
+        link: String,
         /// The point in the link's frame.
-        point: Vector3<f64>,
+        point: [f64; 3],
     },
 }
 
-/// Parameters of the avoidance.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+impl<'de> Deserialize<'de> for Attachment {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Fixed {
+            link: String,
+            point: [f64; 3],
+        }
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Attachment;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"witness\" or { link = \"<link>\", point = [x, y, z] }")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Attachment, E> {
+                match v {
+                    "witness" => Ok(Attachment::Witness),
+                    other => Err(E::custom(format!(
+                        "`{other}` is not \"witness\" or {{ link, point }}"
+                    ))),
+                }
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<Attachment, A::Error> {
+                let f = Fixed::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(Attachment::Fixed {
+                    link: f.link,
+                    point: f.point,
+                })
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl Attachment {
+    /// The link and point of a fixed attachment, resolved against `robot`: `Ok(None)` for
+    /// the witness point; an error naming the link when it is unknown or no joint moves it.
+    pub fn resolve(&self, robot: &Robot) -> Result<Option<(LinkId, Vector3<f64>)>, String> {
+        match self {
+            Attachment::Witness => Ok(None),
+            Attachment::Fixed { link, point } => {
+                let id = robot.link_id(link).map_err(|e| e.to_string())?;
+                if robot.link(id).body == 0 {
+                    return Err(format!("no joint moves link `{link}`"));
+                }
+                Ok(Some((id, Vector3::from(*point))))
+            }
+        }
+    }
+}
+
+/// Parameters of the avoidance (the `[avoidance]` section of a scene).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Avoidance {
     /// The `ż_c` law.
@@ -60,6 +113,8 @@ pub struct Avoidance {
     /// link; adjacent links near one obstacle give nearly equal rows and a badly
     /// conditioned K N_sa).
     pub chains_per_obstacle: usize,
+    /// Pairs farther apart than this are not measured (m), at least `influence_distance`.
+    pub report_distance: f64,
 }
 
 impl Default for Avoidance {
@@ -74,18 +129,68 @@ impl Default for Avoidance {
             attach: Attachment::Witness,
             max_chains: None,
             chains_per_obstacle: 1,
+            report_distance: 1.0,
         }
     }
 }
 
 impl Avoidance {
+    /// Checks the numbers: `Err((key, reason))` for the first one that cannot be used.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let non_negative = |key: &'static str, v: f64| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err((key, format!("must be a finite number ≥ 0, got {v}")))
+            }
+        };
+        let positive = |key: &'static str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err((key, format!("must be positive, got {v}")))
+            }
+        };
+        non_negative("safety_distance", self.safety_distance)?;
+        if self.influence_distance.is_nan()
+            || self.influence_distance <= self.safety_distance
+            || !self.influence_distance.is_finite()
+        {
+            return Err((
+                "influence_distance",
+                format!(
+                    "must be greater than safety_distance ({} ≤ {})",
+                    self.influence_distance, self.safety_distance
+                ),
+            ));
+        }
+        positive("approach_speed", self.approach_speed)?;
+        non_negative("track_gain", self.track_gain)?;
+        non_negative("track_distance", self.track_distance)?;
+        positive("report_distance", self.report_distance)?;
+        if self.report_distance < self.influence_distance {
+            return Err(("report_distance", "must be at least influence_distance".into()));
+        }
+        if self.chains_per_obstacle == 0 {
+            return Err(("chains_per_obstacle", "must be at least 1".into()));
+        }
+        if let Attachment::Fixed { point, .. } = &self.attach
+            && point.iter().any(|v| !v.is_finite())
+        {
+            return Err(("attach.point", "must be finite".into()));
+        }
+        Ok(())
+    }
+
     /// The indices into `proximities` of the pairs that get a collision chain: within the
     /// influence distance, on a link some joint moves, nearest first, at most
     /// `chains_per_obstacle` per obstacle and `min(redundancy, max_chains)` in all; with a
-    /// fixed attachment only that link's pairs. `per_obstacle` is scratch space.
+    /// fixed attachment (`fixed`, resolved) only that link's pairs. `per_obstacle` is scratch
+    /// space.
     pub fn select(
         &self,
         robot: &Robot,
+        fixed: Option<LinkId>,
         proximities: &[Pair],
         redundancy: usize,
         per_obstacle: &mut Vec<(usize, usize)>,
@@ -94,10 +199,7 @@ impl Avoidance {
         out.clear();
         out.extend((0..proximities.len()).filter(|&i| {
             let p = &proximities[i];
-            let on_link = match self.attach {
-                Attachment::Witness => true,
-                Attachment::Fixed { link, .. } => p.link == link,
-            };
+            let on_link = fixed.is_none_or(|link| p.link == link);
             on_link && p.distance < self.influence_distance && robot.link(p.link).body > 0
         }));
         // Unstable sort (no allocation) with the index as tie-break: the order of a stable one.

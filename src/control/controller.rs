@@ -23,7 +23,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::control::avoidance::{Attachment, Avoidance};
+use crate::control::avoidance::Avoidance;
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
 use crate::control::task::{Target, task_rates};
@@ -61,10 +61,8 @@ pub struct Params {
     pub policy: Policy,
     /// Gain of the clearance gradient (`gradient_projection` only).
     pub gradient_gain: f64,
-    /// Pair selection and the `ż_c` law.
+    /// Pair selection, the `ż_c` law and the report distance.
     pub avoidance: Avoidance,
-    /// Pairs farther apart than this are not measured (m).
-    pub report_distance: f64,
 }
 
 impl Default for Params {
@@ -76,7 +74,6 @@ impl Default for Params {
             policy: Policy::default(),
             gradient_gain: 1.0,
             avoidance: Avoidance::default(),
-            report_distance: 1.0,
         }
     }
 }
@@ -260,6 +257,8 @@ pub struct Controller {
     params: Params,
     redundancy: usize,
     p6r: Option<p6r::Dims>,
+    /// The fixed attachment, resolved (None: the witness point).
+    attach: Option<(LinkId, Vector3<f64>)>,
     /// FK at the step's posture (kept for observers) and at the stages.
     data: Kinematics,
     stage_data: Kinematics,
@@ -303,11 +302,36 @@ impl Controller {
                 ),
             });
         }
+        if let Err((key, reason)) = params.avoidance.validate() {
+            return Err(ControlError::BadParameter {
+                key: match key {
+                    "safety_distance" => "avoidance.safety_distance",
+                    "influence_distance" => "avoidance.influence_distance",
+                    "approach_speed" => "avoidance.approach_speed",
+                    "track_gain" => "avoidance.track_gain",
+                    "track_distance" => "avoidance.track_distance",
+                    "report_distance" => "avoidance.report_distance",
+                    "chains_per_obstacle" => "avoidance.chains_per_obstacle",
+                    _ => "avoidance.attach",
+                },
+                reason,
+            });
+        }
+        let attach =
+            params
+                .avoidance
+                .attach
+                .resolve(&robot)
+                .map_err(|reason| ControlError::BadParameter {
+                    key: "avoidance.attach.link",
+                    reason,
+                })?;
         let links = robot.links.len();
         let data = robot.workspace();
         let mut c = Controller {
             redundancy: n - params.mask.count(),
             p6r: p6r::detect(&robot),
+            attach,
             stage_data: data.clone(),
             data,
             distances: Distances::new(&shapes, 64),
@@ -418,7 +442,7 @@ impl Controller {
             &self.data,
             &self.shapes,
             obstacles,
-            self.params.report_distance,
+            self.params.avoidance.report_distance,
             &mut self.report.pairs,
         )?;
         self.select_chains(obstacles);
@@ -477,6 +501,7 @@ impl Controller {
         if avoiding {
             self.params.avoidance.select(
                 &self.robot,
+                self.attach.map(|(l, _)| l),
                 &report.pairs,
                 self.redundancy,
                 &mut self.per_obstacle,
@@ -487,9 +512,9 @@ impl Controller {
         }
         for &i in &self.selected {
             let p = report.pairs[i];
-            let (link, local) = match self.params.avoidance.attach {
-                Attachment::Fixed { link, point } => (link, point),
-                Attachment::Witness => (
+            let (link, local) = match self.attach {
+                Some(fixed) => fixed,
+                None => (
                     p.link,
                     self.robot
                         .link_pose(&self.data, p.link)

@@ -10,7 +10,7 @@ use thiserror::Error;
 
 pub use crate::sim::{Expect, Scene, ScriptedObstacle};
 
-use crate::control::avoidance::{Attachment, Avoidance, Law};
+use crate::control::avoidance::Avoidance;
 use crate::control::controller::{Method, Params};
 use crate::control::task::{Circle, Line, TimeScaling, Trajectory};
 use crate::davies::solver::Policy;
@@ -73,7 +73,7 @@ struct RawScene {
     obstacles: Vec<RawObstacle>,
     task: RawTask,
     #[serde(default)]
-    avoidance: RawAvoidance,
+    avoidance: Avoidance,
     #[serde(default)]
     solver: RawSolver,
     sim: RawSim,
@@ -166,47 +166,6 @@ struct RawTask {
 
 fn default_gain() -> f64 {
     10.0
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(untagged)]
-enum RawAttach {
-    Named(String),
-    Fixed { link: String, point: [f64; 3] },
-}
-
-/// `[avoidance]`; absent keys take the values of [`Avoidance::default`].
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct RawAvoidance {
-    law: Law,
-    safety_distance: f64,
-    influence_distance: f64,
-    approach_speed: f64,
-    track_gain: f64,
-    track_distance: f64,
-    attach: Option<RawAttach>,
-    max_chains: Option<usize>,
-    chains_per_obstacle: usize,
-    report_distance: f64,
-}
-
-impl Default for RawAvoidance {
-    fn default() -> Self {
-        let a = Avoidance::default();
-        RawAvoidance {
-            law: a.law,
-            safety_distance: a.safety_distance,
-            influence_distance: a.influence_distance,
-            approach_speed: a.approach_speed,
-            track_gain: a.track_gain,
-            track_distance: a.track_distance,
-            attach: None,
-            max_chains: a.max_chains,
-            chains_per_obstacle: a.chains_per_obstacle,
-            report_distance: 1.0,
-        }
-    }
 }
 
 /// `[solver]`; absent keys take the values of its `Default`.
@@ -526,63 +485,14 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     }
 
     // [avoidance]
-    let a = &raw.avoidance;
-    if a.safety_distance < 0.0 {
-        return Err(ctx.err(
-            "avoidance.safety_distance",
-            format!("must not be negative, got {}", a.safety_distance),
-        ));
-    }
-    if a.influence_distance <= a.safety_distance {
-        return Err(ctx.err(
-            "avoidance.influence_distance",
-            format!(
-                "must be greater than safety_distance ({} ≤ {})",
-                a.influence_distance, a.safety_distance
-            ),
-        ));
-    }
-    ctx.positive("avoidance.approach_speed", a.approach_speed)?;
-    ctx.positive("avoidance.report_distance", a.report_distance)?;
-    if a.report_distance < a.influence_distance {
-        return Err(ctx.err("avoidance.report_distance", "must be at least influence_distance"));
-    }
-    let attach = match &a.attach {
-        None => Attachment::Witness,
-        Some(RawAttach::Named(n)) if n == "witness" => Attachment::Witness,
-        Some(RawAttach::Named(n)) => {
-            return Err(ctx.err(
-                "avoidance.attach",
-                format!("`{n}` is not `witness` or {{ link, point }}"),
-            ));
-        }
-        Some(RawAttach::Fixed { link, point }) => {
-            let id = robot
-                .link_id(link)
-                .map_err(|e| ctx.err("avoidance.attach.link", e.to_string()))?;
-            if robot.link(id).body == 0 {
-                return Err(ctx.err("avoidance.attach.link", format!("no joint moves link `{link}`")));
-            }
-            Attachment::Fixed {
-                link: id,
-                point: Vector3::from(*point),
-            }
-        }
-    };
-    let avoidance = Avoidance {
-        law: a.law,
-        safety_distance: a.safety_distance,
-        influence_distance: a.influence_distance,
-        approach_speed: a.approach_speed,
-        track_gain: a.track_gain,
-        track_distance: a.track_distance,
-        attach,
-        max_chains: a.max_chains,
-        chains_per_obstacle: a.chains_per_obstacle,
-    };
-    if a.chains_per_obstacle == 0 {
-        return Err(ctx.err("avoidance.chains_per_obstacle", "must be at least 1"));
-    }
+    let avoidance = raw.avoidance.clone();
+    avoidance
+        .validate()
+        .map_err(|(key, reason)| ctx.err(format!("avoidance.{key}"), reason))?;
+    avoidance
+        .attach
+        .resolve(&robot)
+        .map_err(|reason| ctx.err("avoidance.attach.link", reason))?;
 
     // [solver]
     let s = &raw.solver;
@@ -616,15 +526,6 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     ctx.positive("sim.orientation_tolerance", raw.sim.orientation_tolerance)?;
 
     // [expect]
-    if let Some(st) = &raw.expect.status
-        && !["completed", "singular_stop", "target_unreachable"].contains(&st.as_str())
-    {
-        return Err(ctx.err(
-            "expect.status",
-            format!("`{st}` is not one of completed, singular_stop, target_unreachable"),
-        ));
-    }
-
     Ok(Scene {
         name: raw.name.clone().unwrap_or_else(|| {
             path.file_stem()
@@ -645,7 +546,6 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             policy,
             gradient_gain: s.gradient_gain,
             avoidance,
-            report_distance: a.report_distance,
         },
         integrator: s.integrator,
         dt,

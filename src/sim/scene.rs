@@ -11,6 +11,7 @@ use crate::control::Params;
 use crate::control::task::Trajectory;
 use crate::kinematics::Robot;
 use crate::sim::integrate::Integrator;
+use crate::sim::summary::RunStatus;
 use crate::spatial::screw::{self, Pose, Screw};
 use crate::world::{Obstacle, RobotGeometry};
 
@@ -29,7 +30,7 @@ pub struct Expect {
     /// `true`: the run must end with status `completed`; `false`: it must not.
     pub completes: Option<bool>,
     /// The exact final status (`completed`, `singular_stop`, `target_unreachable`).
-    pub status: Option<String>,
+    pub status: Option<RunStatus>,
 }
 
 /// An obstacle with its scripted motion.

@@ -11,7 +11,7 @@ use crate::sim::StepView;
 use crate::world::Obstacle;
 
 /// How a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RunStatus {
     /// The whole duration ran and the end-effector ended within the tolerances.
@@ -290,9 +290,9 @@ pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
     if let Some(st) = &e.status {
         push(
             "status",
-            st.clone(),
+            st.as_str().to_string(),
             s.status.as_str().to_string(),
-            st == s.status.as_str(),
+            *st == s.status,
         );
     }
     out

@@ -1,0 +1,129 @@
+//! The controller as a user calls it from their own loop: bad parameters and inputs are
+//! refused by name, and an obstacle's velocity given by the caller reaches the chain as
+//! feed-forward.
+
+mod common;
+
+use assur::control::task::Target;
+use assur::davies::virtual_chain::TaskMask;
+use assur::io::urdf;
+use assur::spatial::screw::Pose;
+use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
+use assur::{ControlError, Controller, Params};
+use common::crate_path;
+use nalgebra::{Translation3, Vector3};
+
+const Q: [f64; 7] = [0.0, 0.3, 1.2, -1.6, 0.1, 0.9, 0.0];
+
+fn build(params: Params) -> Result<Controller, ControlError> {
+    let robot = urdf::load(crate_path("urdf/p6r.urdf"), &Default::default()).unwrap();
+    let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
+    Controller::new(robot, shapes, params)
+}
+
+fn key_of(e: ControlError) -> &'static str {
+    match e {
+        ControlError::BadParameter { key, .. } => key,
+        other => panic!("expected a bad parameter, got {other}"),
+    }
+}
+
+#[test]
+fn bad_parameters_are_refused_by_name() {
+    let mut p = Params::default();
+    p.avoidance.influence_distance = p.avoidance.safety_distance;
+    assert_eq!(key_of(build(p).unwrap_err()), "avoidance.influence_distance");
+    let mut p = Params::default();
+    p.avoidance.attach = assur::control::avoidance::Attachment::Fixed {
+        link: "elbow".into(),
+        point: [0.0; 3],
+    };
+    let e = build(p).unwrap_err();
+    assert!(e.to_string().contains("no link named `elbow`"), "{e}");
+    let p = Params {
+        mask: TaskMask([true, true, true, true, true, false]),
+        ..Params::default()
+    };
+    assert_eq!(key_of(build(p).unwrap_err()), "mask");
+}
+
+#[test]
+fn bad_postures_and_targets_are_typed_errors() {
+    let mut c = build(Params::default()).unwrap();
+    let k = c.robot().forward(&Q).unwrap();
+    let target = Target {
+        pose: c.robot().tip_pose(&k),
+        rates: [0.0; 6],
+    };
+    let e = c.step(0.0, &Q[..6], &target, &[]).unwrap_err();
+    assert!(matches!(e, ControlError::Kinematics(_)), "{e}");
+    let mut q = Q;
+    q[3] = f64::NAN;
+    let e = c.step(0.0, &q, &target, &[]).unwrap_err();
+    assert!(e.to_string().contains("j4"), "{e}");
+    let bad = Target {
+        rates: [0.0, f64::INFINITY, 0.0, 0.0, 0.0, 0.0],
+        ..target
+    };
+    assert!(matches!(
+        c.step(0.0, &Q, &bad, &[]),
+        Err(ControlError::NonFinite("target rates"))
+    ));
+}
+
+#[test]
+fn the_obstacle_velocity_given_by_the_caller_is_fed_forward() {
+    let mut c = build(Params::default()).unwrap();
+    let k = c.robot().forward(&Q).unwrap();
+    let target = Target {
+        pose: c.robot().tip_pose(&k),
+        rates: [0.0; 6],
+    };
+    // A ball 0.1 m from the elbow, inside the influence distance.
+    let elbow = c
+        .robot()
+        .link_pose(&k, c.robot().link_id("link3").unwrap())
+        .translation
+        .vector;
+    let centre = elbow + Vector3::new(0.0, -0.25, 0.0);
+    let mut ball = Obstacle::new(
+        "ball",
+        Geometry::Sphere { radius: 0.1 },
+        Pose::from_parts(Translation3::from(centre), Default::default()),
+    )
+    .unwrap();
+    let still = c.step(0.0, &Q, &target, std::slice::from_ref(&ball)).unwrap();
+    assert_eq!(still.report.chains.len(), 1, "{:?}", still.report.pairs);
+    let n = still.report.chains[0].normal;
+    // The ball approaches the elbow along the normal at 0.2 m/s.
+    let v = n * 0.2;
+    ball.set_velocity(&v, &Vector3::zeros());
+    let moving = c.step(0.0, &Q, &target, std::slice::from_ref(&ball)).unwrap();
+    let chain = moving.report.chains[0];
+    let qdot = moving.qdot.to_vec();
+    // Velocity limits scale the whole rate vector.
+    let scale = moving.report.velocity_scale.map_or(1.0, |(_, s)| s);
+    assert_eq!(moving.status, assur::davies::solver::Status::Regular);
+    assert!((chain.obstacle_rate - 0.2).abs() < 1e-12);
+    // Held target: the free motion does not move the elbow, so relative to the ball it
+    // approaches at 0.2 m/s, faster than the damper allows; the attachment is commanded
+    // the allowed approach plus the ball's own normal velocity, and the rates realise it.
+    let expected = c.params().avoidance.z_rate(chain.distance, -0.2) + 0.2;
+    assert!(
+        (chain.z_rate - expected).abs() < 1e-12,
+        "{} vs {expected}",
+        chain.z_rate
+    );
+    assert!(chain.z_rate > 0.1);
+    let k = c.robot().forward(&Q).unwrap();
+    let pv = c
+        .robot()
+        .point_velocity(&k, chain.link, &chain.local, &qdot)
+        .unwrap();
+    let realised = pv.dot(&n);
+    assert!(
+        (realised - chain.z_rate * scale).abs() < 1e-9,
+        "{realised} vs {} × {scale}",
+        chain.z_rate
+    );
+}
