@@ -10,6 +10,8 @@
 //!   `sim::run`, reported per step (target ≤ 8 µs), and the same logged to memory;
 //! * `obstacles/iiwa_4` and `obstacles/iiwa_256`: one iiwa tick among its scene's obstacles
 //!   plus far ones (target: 256 ≤ 3 × 4);
+//! * `kernel/p6r_rates_only` (the same without the σ estimates: what an RK4 stage pays) and
+//!   `kernel/p6r_rows_only` (FK + rows), to split the kernel's time;
 //! * the general graph path and the exact monitor, for reference.
 //!
 //! `cargo bench --bench step`.
@@ -48,17 +50,34 @@ fn kernel(c: &mut Criterion) {
     let mut k = robot.workspace();
     let mut kernel = Kernel::new(robot.dof());
     let policy = Policy::default();
+    // FK and the written-out rows of the seed's system (pose task + the elbow chain).
+    let mut fill = |kernel: &mut Kernel| {
+        robot.update(black_box(&Q), &mut k).unwrap();
+        kernel.reset(7);
+        extended::task_rows(&robot, &k, &TaskMask::POSE, TaskRows::Screw, &TASK, kernel);
+        let p = robot.point_on_link(&k, link, &local);
+        extended::normal_row(&robot, &k, link, &p, &normal, kernel.row_mut(6));
+        kernel.rhs_mut()[6] = 0.02;
+    };
     let mut g = c.benchmark_group("kernel");
     g.bench_function("p6r_assur", |b| {
         b.iter(|| {
-            robot.update(black_box(&Q), &mut k).unwrap();
-            kernel.reset(7);
-            extended::task_rows(&robot, &k, &TaskMask::POSE, TaskRows::Screw, &TASK, &mut kernel);
-            let p = robot.point_on_link(&k, link, &local);
-            extended::normal_row(&robot, &k, link, &p, &normal, kernel.row_mut(6));
-            kernel.rhs_mut()[6] = 0.02;
+            fill(&mut kernel);
             let s = kernel.solve(&policy).unwrap();
             black_box((s.monitor.det, s.monitor.sigma_min, kernel.x()[0]))
+        })
+    });
+    g.bench_function("p6r_rates_only", |b| {
+        b.iter(|| {
+            fill(&mut kernel);
+            let s = kernel.solve_rates(&policy).unwrap();
+            black_box((s.monitor.det, kernel.x()[0]))
+        })
+    });
+    g.bench_function("p6r_rows_only", |b| {
+        b.iter(|| {
+            fill(&mut kernel);
+            black_box(kernel.row(3)[2])
         })
     });
     let chain = k::Chain::<f64>::from_urdf_file(&path).unwrap();

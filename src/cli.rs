@@ -365,6 +365,13 @@ fn analyze(chain: &ChainArgs, q: &str, plane: &str, attach: Option<&str>, json: 
         let s: Vec<String> = w.iter().map(|x| format!("{x:9.5}")).collect();
         println!("reciprocal      [{}]", s.join(" "));
     }
+    for (name, m) in [("K N_sa", &a.kn_sa), ("K N_p", &a.kn_p)] {
+        println!("{name} ({} × {}):", m.nrows(), m.ncols());
+        for r in rows(m) {
+            let s: Vec<String> = r.iter().map(|x| format!("{x:9.5}")).collect();
+            println!("  [{}]", s.join(" "));
+        }
+    }
     Ok(())
 }
 

@@ -148,7 +148,9 @@ fn p6r_link_distances_to_a_plane_have_witnesses_and_normals() {
     let plane = Obstacle::new("floor", Geometry::Plane, plane_pose).unwrap();
     let k = robot.forward(&[0.0, 0.3, 0.8, -0.6, 0.1, 0.9, 0.0]).unwrap();
     let mut out = Vec::new();
-    world::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 10.0, &mut out).unwrap();
+    world::Distances::new(&geom, 1)
+        .measure(&robot, &k, &geom, std::slice::from_ref(&plane), 10.0, &mut out)
+        .unwrap();
     assert_eq!(out.len(), geom.links().len());
     for p in &out {
         assert!((p.normal - n.into_inner()).norm() < 1e-9);
@@ -162,7 +164,9 @@ fn p6r_link_distances_to_a_plane_have_witnesses_and_normals() {
     }
     assert!(out.iter().all(|p| p.distance > 0.5), "{out:?}");
     // A cutoff below every distance leaves nothing.
-    world::proximities(&robot, &k, &geom, std::slice::from_ref(&plane), 1e-3, &mut out).unwrap();
+    world::Distances::new(&geom, 1)
+        .measure(&robot, &k, &geom, std::slice::from_ref(&plane), 1e-3, &mut out)
+        .unwrap();
     assert!(out.is_empty());
 }
 

@@ -182,7 +182,7 @@ impl Avoidance {
         Ok(())
     }
 
-    /// The indices into `proximities` of the pairs that get a collision chain: within the
+    /// The indices into `pairs` of those that get a collision chain: within the
     /// influence distance, on a link some joint moves, nearest first, at most
     /// `chains_per_obstacle` per obstacle and `min(redundancy, max_chains)` in all; with a
     /// fixed attachment (`fixed`, resolved) only that link's pairs. `per_obstacle` is scratch
@@ -191,27 +191,22 @@ impl Avoidance {
         &self,
         robot: &Robot,
         fixed: Option<LinkId>,
-        proximities: &[Pair],
+        pairs: &[Pair],
         redundancy: usize,
         per_obstacle: &mut Vec<(usize, usize)>,
         out: &mut Vec<usize>,
     ) {
         out.clear();
-        out.extend((0..proximities.len()).filter(|&i| {
-            let p = &proximities[i];
+        out.extend((0..pairs.len()).filter(|&i| {
+            let p = &pairs[i];
             let on_link = fixed.is_none_or(|link| p.link == link);
             on_link && p.distance < self.influence_distance && robot.link(p.link).body > 0
         }));
         // Unstable sort (no allocation) with the index as tie-break: the order of a stable one.
-        out.sort_unstable_by(|&a, &b| {
-            proximities[a]
-                .distance
-                .total_cmp(&proximities[b].distance)
-                .then(a.cmp(&b))
-        });
+        out.sort_unstable_by(|&a, &b| pairs[a].distance.total_cmp(&pairs[b].distance).then(a.cmp(&b)));
         per_obstacle.clear();
         out.retain(|&i| {
-            let o = proximities[i].obstacle;
+            let o = pairs[i].obstacle;
             match per_obstacle.iter_mut().find(|(k, _)| *k == o) {
                 Some((_, n)) if *n >= self.chains_per_obstacle => false,
                 Some((_, n)) => {

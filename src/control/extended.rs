@@ -25,7 +25,6 @@ use nalgebra::Vector3;
 use crate::control::kernel::Kernel;
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{Kinematics, LinkId, Robot};
-use crate::spatial::screw::{self, Screw};
 
 /// How the task rows are written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,19 +55,25 @@ pub fn task_rows(
     debug_assert!(supports(mask));
     let n = robot.dof();
     let p = robot.tip_pose(k).translation.vector;
-    let tip_body = robot.link(robot.tip).body;
-    let pose = mask.count() == 6;
-    for j in 0..tip_body.min(n) {
-        let s: Screw = k.screws.column(j).into_owned();
-        let vp = screw::point_velocity(&s, &p);
-        let w = screw::angular(&s);
+    let tip_body = robot.link(robot.tip).body.min(n);
+    let rows = mask.count();
+    let pose = rows == 6;
+    let a = kernel.matrix_mut();
+    for (j, s) in k.screws.column_iter().take(tip_body).enumerate() {
+        let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
         let column = match (pose, layout) {
             (true, TaskRows::Screw) => [s[0], s[1], s[2], s[3], s[4], s[5]],
-            (true, TaskRows::PointVelocity) => [vp.x, vp.y, vp.z, w.x, w.y, w.z],
-            (false, _) => [vp.x, vp.y, vp.z, 0.0, 0.0, 0.0],
+            (true, TaskRows::PointVelocity) => {
+                let vp = v + w.cross(&p);
+                [vp.x, vp.y, vp.z, w.x, w.y, w.z]
+            }
+            (false, _) => {
+                let vp = v + w.cross(&p);
+                [vp.x, vp.y, vp.z, 0.0, 0.0, 0.0]
+            }
         };
-        for (r, v) in column.iter().take(mask.count()).enumerate() {
-            kernel.row_mut(r)[j] = *v;
+        for (r, value) in column.iter().take(rows).enumerate() {
+            a[r * n + j] = *value;
         }
     }
     let v = Vector3::new(task[0], task[1], task[2]);
@@ -95,11 +100,13 @@ pub fn normal_row(
     normal: &Vector3<f64>,
     out: &mut [f64],
 ) {
+    // The reciprocal screw W = [p × n; n] acting on each joint screw [ω; v]: (p × n)·ω + n·v.
+    let tau = p.cross(normal);
     let body = robot.link(link).body;
     for (j, o) in out.iter_mut().enumerate() {
         *o = if j < body {
-            let s: Screw = k.screws.column(j).into_owned();
-            normal.dot(&screw::point_velocity(&s, p))
+            let s = k.screws.column(j);
+            tau.x * s[0] + tau.y * s[1] + tau.z * s[2] + normal.x * s[3] + normal.y * s[4] + normal.z * s[5]
         } else {
             0.0
         };

@@ -138,6 +138,11 @@ impl Kernel {
         &mut self.a[r * self.n..(r + 1) * self.n]
     }
 
+    /// The whole system matrix, row-major (`rows × columns`), to be written.
+    pub fn matrix_mut(&mut self) -> &mut [f64] {
+        &mut self.a[..self.rows * self.n]
+    }
+
     /// Row `r` of the system.
     pub fn row(&self, r: usize) -> &[f64] {
         &self.a[r * self.n..(r + 1) * self.n]
@@ -334,23 +339,27 @@ impl Kernel {
         }
     }
 
-    /// `t1 ← A⁻ᵀ t1` from the LU (`Aᵀ = Uᵀ Lᵀ P`).
+    /// `t1 ← A⁻ᵀ t1` from the LU (`Aᵀ = Uᵀ Lᵀ P`), column-oriented so that each pass reads
+    /// rows of the factor.
     fn lu_apply_transposed(&mut self) {
         let n = self.n;
         let (f, x) = (&self.f[..n * n], &mut self.t1[..n]);
-        for i in 0..n {
-            let mut s = x[i];
-            for j in 0..i {
-                s -= f[j * n + i] * x[j];
+        // Uᵀ w = x: w_j = x_j / U_jj, then x_i −= U_ji w_j for i > j.
+        for j in 0..n {
+            let row = &f[j * n..(j + 1) * n];
+            let wj = x[j] / row[j];
+            x[j] = wj;
+            for (xi, u) in x[j + 1..].iter_mut().zip(&row[j + 1..]) {
+                *xi -= u * wj;
             }
-            x[i] = s / f[i * n + i];
         }
-        for i in (0..n).rev() {
-            let mut s = x[i];
-            for j in i + 1..n {
-                s -= f[j * n + i] * x[j];
+        // Lᵀ u = w (unit diagonal): x_i −= L_ji u_j for i < j, from the last row up.
+        for j in (0..n).rev() {
+            let row = &f[j * n..j * n + j];
+            let uj = x[j];
+            for (xi, l) in x[..j].iter_mut().zip(row) {
+                *xi -= l * uj;
             }
-            x[i] = s;
         }
         for k in (0..n).rev() {
             x.swap(k, self.piv[k]);
@@ -406,13 +415,15 @@ impl Kernel {
                 }
             }
             (false, true) => {
+                // Lᵀ y = x, column-oriented: rows of L.
                 let (f, x) = (&self.f, &mut self.t1[..m]);
                 for r in (0..m).rev() {
-                    let mut s = x[r];
-                    for j in r + 1..m {
-                        s -= f[j * n + r] * x[j];
+                    let row = &f[r * n..r * n + r + 1];
+                    let yr = x[r] / row[r];
+                    x[r] = yr;
+                    for (xi, l) in x[..r].iter_mut().zip(&row[..r]) {
+                        *xi -= l * yr;
                     }
-                    x[r] = s / f[r * n + r];
                 }
             }
         }

@@ -8,7 +8,8 @@ use serde::Serialize;
 
 use crate::davies::virtual_chain::{CollisionChain, plane_frame};
 use crate::io::urdf::{self, LoadOptions, UrdfError};
-use crate::kinematics::{LinkId, Robot};
+use crate::kinematics::{JointKind, LinkId, Robot};
+use crate::spatial::screw::{self, Screw};
 
 /// The P6R's dimensions (m).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -200,8 +201,26 @@ pub fn urdf_text(dims: &Dims) -> String {
     format!(r#"<?xml version="1.0"?><robot name="p6r">{links}{joints}</robot>"#)
 }
 
-/// Recognises a P6R: seven joints named `j1`…`j7` whose zero-posture screws equal those of
-/// [`robot`] for the dimensions read off the joint positions. Returns those dimensions.
+/// The zero-posture screws of the P6R's joints in the base frame (Table 1): the rail along
+/// −y, $2 about −y at the rail, $3 and $4 about z at joints 3 and 4, the wrist $5 (x), $6 (z),
+/// $7 (x) at the wrist centre.
+pub fn table1_screws(dims: &Dims) -> [Screw; 7] {
+    let (x, y, z) = (Vector3::x_axis(), -Vector3::y_axis(), Vector3::z_axis());
+    let wrist = Vector3::new(dims.a2 + dims.a3 + dims.a4, 0.0, -dims.d4);
+    [
+        screw::prismatic(&y),
+        screw::revolute(&y, &Vector3::zeros()),
+        screw::revolute(&z, &Vector3::new(dims.a2, 0.0, 0.0)),
+        screw::revolute(&z, &Vector3::new(dims.a2 + dims.a3, 0.0, 0.0)),
+        screw::revolute(&x, &wrist),
+        screw::revolute(&z, &wrist),
+        screw::revolute(&x, &wrist),
+    ]
+}
+
+/// Recognises a P6R: seven joints named `j1`…`j7` (a prismatic one, then revolute ones)
+/// whose zero-posture screws equal [`table1_screws`] for the dimensions read off the joint
+/// positions. Returns those dimensions. Allocation-free.
 pub fn detect(robot: &Robot) -> Option<Dims> {
     let names = ["j1", "j2", "j3", "j4", "j5", "j6", "j7"];
     if robot.dof() != 7 || robot.joints.iter().zip(names).any(|(j, n)| j.name != n) {
@@ -214,12 +233,17 @@ pub fn detect(robot: &Robot) -> Option<Dims> {
         a4: p(4).x - p(3).x,
         d4: -p(4).z,
     };
-    let reference = self::robot(&dims).ok()?;
-    let same = robot
+    let kinds_match = robot
         .joints
         .iter()
-        .zip(&reference.joints)
-        .all(|(a, b)| a.kind == b.kind && (a.screw - b.screw).amax() < 1e-9);
+        .enumerate()
+        .all(|(i, j)| (j.kind == JointKind::Prismatic) == (i == 0));
+    let same = kinds_match
+        && robot
+            .joints
+            .iter()
+            .zip(table1_screws(&dims))
+            .all(|(a, b)| (a.screw - b).amax() < 1e-9);
     same.then_some(dims)
 }
 
@@ -252,4 +276,43 @@ pub fn elbow_chain(
         local_point,
         frame: plane_frame(theta_x, theta_y),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn other_robots_are_not_taken_for_a_p6r() {
+        let mut r = robot(&Dims::REFERENCE).unwrap();
+        r.joints[4].screw[0] = 0.0;
+        r.joints[4].screw[1] = 1.0;
+        assert!(detect(&r).is_none());
+    }
+
+    #[test]
+    fn table1_screws_are_those_of_the_parameterised_urdf() {
+        for dims in [
+            Dims::REFERENCE,
+            Dims {
+                a2: 0.4,
+                a3: 0.7,
+                a4: 0.2,
+                d4: 0.05,
+            },
+        ] {
+            let r = robot(&dims).unwrap();
+            for (j, s) in r.joints.iter().zip(table1_screws(&dims)) {
+                assert!((j.screw - s).amax() < 1e-12, "{}: {} vs {}", j.name, j.screw, s);
+            }
+            let d = detect(&r).unwrap();
+            assert!(
+                (d.a2 - dims.a2).abs()
+                    + (d.a3 - dims.a3).abs()
+                    + (d.a4 - dims.a4).abs()
+                    + (d.d4 - dims.d4).abs()
+                    < 1e-12
+            );
+        }
+    }
 }

@@ -166,18 +166,6 @@ impl Distances {
     }
 }
 
-/// The pairs of [`Distances::measure`] with fresh buffers (for tools and tests).
-pub fn proximities(
-    robot: &Robot,
-    k: &Kinematics,
-    geometry: &RobotGeometry,
-    obstacles: &[Obstacle],
-    cutoff: f64,
-    out: &mut Vec<Pair>,
-) -> Result<(), GeometryError> {
-    Distances::new(geometry, obstacles.len()).measure(robot, k, geometry, obstacles, cutoff, out)
-}
-
 /// Signed distance between two obstacle-style shapes at poses (for tests and tools).
 pub fn shape_distance(a: &Obstacle, b: &Obstacle) -> Option<f64> {
     query::contact(
