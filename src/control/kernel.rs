@@ -459,38 +459,39 @@ impl Kernel {
     /// does not converge.
     fn estimate(&mut self, monitor: &mut Monitor) {
         let (m, n) = (self.rows, self.n);
+        // Each pass gives two successive estimates of ‖S⁻¹‖ from the unit v: ‖S⁻ᵀ v‖ and
+        // ‖S⁻¹ S⁻ᵀ v‖ / ‖S⁻ᵀ v‖ (never smaller, never above ‖S⁻¹‖); they agree when v is the
+        // singular vector, which is the convergence test.
         let mut v = std::mem::take(&mut self.warm_min[m]);
-        let mut prev = f64::NAN;
         let mut inv_norm = f64::NAN;
         for _ in 0..MAX_ITERATIONS {
             self.t1[..m].copy_from_slice(&v);
             self.s_apply(true);
-            let est = norm(&self.t1[..m]);
+            let first = norm(&self.t1[..m]);
             self.s_apply(false);
             let z = norm(&self.t1[..m]);
             if z.is_nan() || z <= 0.0 || z.is_infinite() {
                 break;
             }
             v.iter_mut().zip(&self.t1[..m]).for_each(|(a, b)| *a = b / z);
-            if (est - prev).abs() <= CONVERGED * est {
-                inv_norm = est;
+            let second = z / first;
+            if (second - first).abs() <= CONVERGED * second {
+                inv_norm = second;
                 break;
             }
-            prev = est;
         }
         self.warm_min[m] = v;
+        // The same two estimates of σ_max from `A Aᵀ`: ‖Aᵀ v‖ and ‖A Aᵀ v‖ / ‖Aᵀ v‖.
         let mut v = std::mem::take(&mut self.warm_max[m]);
-        let mut prev = f64::NAN;
         let mut sigma_max = f64::NAN;
         for _ in 0..MAX_ITERATIONS {
-            // u = Aᵀ v (n), σ ≈ ‖u‖; v ← A u, normalised.
             self.t2.fill(0.0);
             for (r, vr) in v.iter().enumerate() {
                 for (u, a) in self.t2.iter_mut().zip(&self.a[r * n..(r + 1) * n]) {
                     *u += a * vr;
                 }
             }
-            let est = norm(&self.t2);
+            let first = norm(&self.t2);
             for (r, vr) in v.iter_mut().enumerate() {
                 *vr = dot(&self.a[r * n..(r + 1) * n], &self.t2);
             }
@@ -499,11 +500,11 @@ impl Kernel {
                 break;
             }
             v.iter_mut().for_each(|a| *a /= w);
-            if (est - prev).abs() <= CONVERGED * est {
-                sigma_max = est;
+            let second = w / first;
+            if (second - first).abs() <= CONVERGED * second {
+                sigma_max = second;
                 break;
             }
-            prev = est;
         }
         self.warm_max[m] = v;
         if inv_norm.is_finite() && sigma_max.is_finite() {
