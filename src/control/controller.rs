@@ -26,7 +26,7 @@ use thiserror::Error;
 use crate::control::avoidance::Avoidance;
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
-use crate::control::task::{Target, task_rates};
+use crate::control::task::{Target, task_rates_from_error};
 use crate::davies::p6r::{self, Families};
 use crate::davies::solver::{Monitor, Policy, Status};
 use crate::davies::virtual_chain::TaskMask;
@@ -246,6 +246,8 @@ pub struct Command<'a> {
 /// The rates of one evaluation.
 struct Evaluated {
     solved: Solved,
+    /// The pose error `[ω; v]` at the evaluated posture.
+    error: screw::Screw,
     velocity_scale: Option<(usize, f64)>,
 }
 
@@ -460,7 +462,7 @@ impl Controller {
             &mut self.qdot,
             true,
         )?;
-        self.finish_step(target, ev);
+        self.finish_step(ev);
         Ok(Command {
             qdot: &self.qdot,
             status: self.status,
@@ -564,8 +566,8 @@ impl Controller {
     }
 
     /// Tracking errors, the singularity events and the velocity-limit event of the step.
-    fn finish_step(&mut self, target: &Target, ev: Evaluated) {
-        let err = screw::pose_error(&self.robot.tip_pose(&self.data), &target.pose);
+    fn finish_step(&mut self, ev: Evaluated) {
+        let err = ev.error;
         self.report.position_error = screw::linear(&err).norm();
         self.report.orientation_error = if self.params.mask == TaskMask::POSITION {
             0.0
@@ -634,7 +636,8 @@ fn evaluate(
     out: &mut [f64],
     at_step: bool,
 ) -> Result<Evaluated, ControlError> {
-    let rates = task_rates(target, &robot.tip_pose(k), params.gain);
+    let error = screw::pose_error(&robot.tip_pose(k), &target.pose);
+    let rates = task_rates_from_error(target, &error, params.gain);
     free.reset(params.mask.count());
     rows::task_rows(robot, k, &params.mask, TaskRows::PointVelocity, &rates, free);
     // The monitor is computed for the system that decides the step's rates, at the step only.
@@ -711,6 +714,7 @@ fn evaluate(
     }
     Ok(Evaluated {
         solved,
+        error,
         velocity_scale,
     })
 }

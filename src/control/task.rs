@@ -7,7 +7,7 @@
 
 use nalgebra::{Rotation3, Translation3, Vector3};
 
-use crate::spatial::screw::{self, Pose};
+use crate::spatial::screw::{self, Pose, Screw};
 
 /// Smooth time scaling `s(τ)` on `[0, 1]` with its derivative.
 #[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -193,9 +193,13 @@ impl Trajectory {
 /// Commanded task rates `[v; ω]`: feed-forward plus `gain` times the pose error (log map,
 /// [`screw::pose_error`]).
 pub fn task_rates(sample: &Target, current: &Pose, gain: f64) -> [f64; 6] {
-    let e = screw::pose_error(current, &sample.pose);
-    let ev: Vector3<f64> = screw::linear(&e);
-    let ew: Vector3<f64> = screw::angular(&e);
+    task_rates_from_error(sample, &screw::pose_error(current, &sample.pose), gain)
+}
+
+/// [`task_rates`] for a pose error already computed (`[ω; v]`, as [`screw::pose_error`]).
+pub fn task_rates_from_error(sample: &Target, e: &Screw, gain: f64) -> [f64; 6] {
+    let ev: Vector3<f64> = screw::linear(e);
+    let ew: Vector3<f64> = screw::angular(e);
     let r = &sample.rates;
     [
         r[0] + gain * ev.x,

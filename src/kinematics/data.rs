@@ -48,11 +48,14 @@ impl Robot {
         for (i, j) in self.joints.iter().enumerate() {
             let before = k.prefix[i];
             k.screws.set_column(i, &screw::transform_twist(&before, &j.screw));
-            let d = match j.kind {
-                JointKind::Revolute => screw::displacement(&j.axis, &j.point, q[i], 0.0),
-                JointKind::Prismatic => screw::displacement(&j.axis, &j.point, 0.0, q[i]),
+            k.prefix[i + 1] = match j.kind {
+                JointKind::Revolute => before * screw::displacement(&j.axis, &j.point, q[i], 0.0),
+                // A pure translation along the axis (Eq. 3 with θ = 0): no rotation to compose.
+                JointKind::Prismatic => Pose::from_parts(
+                    (before.translation.vector + before.rotation * (j.axis.into_inner() * q[i])).into(),
+                    before.rotation,
+                ),
             };
-            k.prefix[i + 1] = before * d;
         }
     }
 

@@ -1,9 +1,6 @@
-//! Geometry with parry3d-f64: link colliders from URDF `<collision>` elements, obstacles,
-//! and signed link–obstacle distances with witness points, the quantity that drives `z_c`.
-//!
-//! This is the only module that sees parry's glam types; the conversions live in
-//! [`to_parry`] and [`from_parry`]. Distances are signed (negative in penetration); the
-//! normal points from the obstacle to the link.
+//! parry3d-f64 shapes: link colliders from URDF `<collision>` elements and obstacles, both
+//! from the one [`Geometry`] type through [`parry_shape`], with the pose conversions to
+//! parry ([`to_parry`], [`from_parry`]) and mesh loading (STL, OBJ).
 
 use std::path::{Path, PathBuf};
 
