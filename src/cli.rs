@@ -540,6 +540,9 @@ fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
                 .filter(|p| p.extension().is_some_and(|e| e == "toml"))
                 .collect();
             v.sort();
+            if v.is_empty() {
+                bail!("{}: the folder holds no scene files (*.toml)", p.display());
+            }
             out.extend(v);
         } else if p.is_file() {
             out.push(p.clone());

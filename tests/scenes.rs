@@ -272,6 +272,37 @@ fn check_prints_a_table_and_fails_on_a_failed_expectation() {
 }
 
 #[test]
+fn check_of_a_folder_without_scenes_is_an_error() {
+    let dir = std::env::temp_dir().join(format!("assur_empty_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = common::assur(&["check", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains("no scene files"), "{err}");
+}
+
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_the_run_quietly() {
+    use std::io::Read;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_assur"))
+        .args(["check", "scenes"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the reading end at once, as `| head -0` would.
+    drop(child.stdout.take());
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    assert!(!err.contains("panicked"), "{err}");
+    assert_ne!(status.code(), Some(101), "{err}");
+}
+
+#[test]
 fn run_json_holds_the_summary_fields() {
     let p = write_scene("json", GOOD);
     let j = p.with_extension("json");
