@@ -209,26 +209,36 @@ fn stl_meshes_load_as_hulls_and_trimeshes() {
 }
 
 #[test]
-fn obj_meshes_load_like_stl() {
-    let path = crate_path("tests/fixtures/demo_pkg/meshes/tetra.obj");
-    let m = Obstacle::new(
-        "tetra",
-        Geometry::Mesh {
-            uri: String::new(),
-            path: Some(path),
-            scale: Vector3::repeat(2.0),
-            mode: Some(MeshMode::ConvexHull),
-        },
-        Pose::identity(),
-    )
-    .unwrap();
-    // Scaled by 2: the slanted face x + y + z = 0.2; a sphere centred on the diagonal.
-    let c = Vector3::new(0.3, 0.3, 0.3);
-    let s = Obstacle::new("s", Geometry::Sphere { radius: 0.02 }, pose(c, Vector3::zeros())).unwrap();
-    let expected = (c.sum() - 0.2) / 3f64.sqrt() - 0.02;
-    let d = world::shape_distance(&m, &s).unwrap();
-    // OBJ and STL readers store coordinates as f32: 0.1 carries a 1.5e-9 rounding.
-    assert!((d - expected).abs() < 1e-7, "{d} vs {expected}");
+fn obj_and_collada_meshes_load_like_stl() {
+    for file in ["tetra.obj", "tetra.dae", "tetra.stl"] {
+        let path = crate_path(&format!("tests/fixtures/demo_pkg/meshes/{file}"));
+        for mode in [MeshMode::ConvexHull, MeshMode::TriMesh] {
+            let m = Obstacle::new(
+                "tetra",
+                Geometry::Mesh {
+                    uri: String::new(),
+                    path: Some(path.clone()),
+                    scale: Vector3::repeat(2.0),
+                    mode: Some(mode),
+                },
+                Pose::identity(),
+            )
+            .unwrap();
+            // Scaled by 2: the slanted face x + y + z = 0.2; a sphere centred on the diagonal.
+            let c = Vector3::new(0.3, 0.3, 0.3);
+            let s = Obstacle::new("s", Geometry::Sphere { radius: 0.02 }, pose(c, Vector3::zeros())).unwrap();
+            let expected = (c.sum() - 0.2) / 3f64.sqrt() - 0.02;
+            let d = world::shape_distance(&m, &s).unwrap();
+            // The mesh readers store coordinates as f32: 0.1 carries a 1.5e-9 rounding.
+            assert!((d - expected).abs() < 1e-7, "{file} {mode:?}: {d} vs {expected}");
+        }
+    }
+    let unsupported = world::load_mesh(std::path::Path::new("part.ply"), &Vector3::repeat(1.0));
+    let e = unsupported.unwrap_err().to_string();
+    assert!(
+        e.contains("part.ply") && e.contains("unsupported mesh format `ply`"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -131,7 +131,7 @@ pub enum Geometry {
         /// Radius.
         radius: f64,
     },
-    /// Triangle mesh from a file (STL or OBJ).
+    /// Triangle mesh from a file (STL, OBJ or COLLADA).
     Mesh {
         /// The URI as written in the URDF (empty for a scene's mesh).
         #[serde(default, skip_deserializing)]

@@ -1,6 +1,6 @@
 //! parry3d-f64 shapes: link colliders from URDF `<collision>` elements and obstacles, both
 //! from the one [`Geometry`] type through [`parry_shape`], with the pose conversions to
-//! parry ([`to_parry`], [`from_parry`]) and mesh loading (STL, OBJ).
+//! parry ([`to_parry`], [`from_parry`]) and mesh loading (STL, OBJ, COLLADA).
 
 use std::path::{Path, PathBuf};
 
@@ -70,7 +70,8 @@ pub fn from_parry(v: PVec) -> Vector3<f64> {
 /// A triangle mesh: vertices (scaled, in the file's frame) and triangles.
 pub type TriangleMesh = (Vec<[f64; 3]>, Vec<[u32; 3]>);
 
-/// Loads an STL or OBJ file as vertices and triangles, scaled.
+/// Loads an STL, OBJ or COLLADA (`.dae`) file as vertices and triangles, scaled, with
+/// mesh-loader (every mesh of the file merged into one).
 pub fn load_mesh(path: &Path, scale: &Vector3<f64>) -> Result<TriangleMesh, GeometryError> {
     let bad = |reason: String| GeometryError::BadMesh {
         path: path.to_path_buf(),
@@ -81,53 +82,21 @@ pub fn load_mesh(path: &Path, scale: &Vector3<f64>) -> Result<TriangleMesh, Geom
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    let (raw, idx): (Vec<[f64; 3]>, Vec<[u32; 3]>) = match ext.as_str() {
-        "stl" => {
-            let mut f = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
-            let m = stl_io::read_stl(&mut f).map_err(|e| bad(e.to_string()))?;
-            (
-                m.vertices
-                    .iter()
-                    .map(|v| [v[0] as f64, v[1] as f64, v[2] as f64])
-                    .collect(),
-                m.faces
-                    .iter()
-                    .map(|t| [t.vertices[0] as u32, t.vertices[1] as u32, t.vertices[2] as u32])
-                    .collect(),
-            )
-        }
-        "obj" => {
-            let opts = tobj::LoadOptions {
-                triangulate: true,
-                single_index: true,
-                ..Default::default()
-            };
-            let (models, _) = tobj::load_obj(path, &opts).map_err(|e| bad(e.to_string()))?;
-            let mut verts = Vec::new();
-            let mut idx = Vec::new();
-            for m in models {
-                let base = verts.len() as u32;
-                verts.extend(
-                    m.mesh
-                        .positions
-                        .chunks_exact(3)
-                        .map(|c| [c[0] as f64, c[1] as f64, c[2] as f64]),
-                );
-                idx.extend(
-                    m.mesh
-                        .indices
-                        .chunks_exact(3)
-                        .map(|c| [base + c[0], base + c[1], base + c[2]]),
-                );
-            }
-            (verts, idx)
-        }
-        other => {
-            return Err(bad(format!(
-                "unsupported mesh format `{other}` (STL and OBJ are supported)"
-            )));
-        }
-    };
+    if !["stl", "obj", "dae"].contains(&ext.as_str()) {
+        return Err(bad(format!(
+            "unsupported mesh format `{ext}` (STL, OBJ and COLLADA .dae are supported)"
+        )));
+    }
+    let scene = mesh_loader::Loader::default()
+        .merge_meshes(true)
+        .load(path)
+        .map_err(|e| bad(e.to_string()))?;
+    let (mut raw, mut idx): (Vec<[f64; 3]>, Vec<[u32; 3]>) = (Vec::new(), Vec::new());
+    for m in &scene.meshes {
+        let base = raw.len() as u32;
+        raw.extend(m.vertices.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]));
+        idx.extend(m.faces.iter().map(|f| [base + f[0], base + f[1], base + f[2]]));
+    }
     if raw.is_empty() || idx.is_empty() {
         return Err(bad("the mesh has no triangles".into()));
     }
