@@ -210,6 +210,12 @@ fn bad_scenes_name_the_file_the_key_and_the_reason() {
             vec!["avoidance.attach.link", "no link named `elbow`"],
         ),
         (
+            "default_outside_limits",
+            "urdf/p6r.urdf\"",
+            "tests/fixtures/p6r_rail_offset.urdf\"",
+            vec!["robot.initial.j1", "default 0 is outside the joint limits"],
+        ),
+        (
             "attach_unknown_key",
             "influence_distance = 0.15",
             "influence_distance = 0.15\nattach = { link = \"link3\", point = [0, 0, 0], size = 1 }",

@@ -333,6 +333,21 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         }
         q0[id.0] = *v;
     }
+    // A joint left out starts at 0, which must be within its limits too.
+    if let Some((j, _)) = robot
+        .joints
+        .iter()
+        .zip(&q0)
+        .find(|(j, q)| !raw.robot.initial.contains_key(&j.name) && !j.limits.contains(**q))
+    {
+        return Err(ctx.err(
+            format!("robot.initial.{}", j.name),
+            format!(
+                "not given, and its default 0 is outside the joint limits [{}, {}]: give a value",
+                j.limits.lower, j.limits.upper
+            ),
+        ));
+    }
 
     // [[obstacles]]
     let mut obstacles = Vec::new();
