@@ -54,8 +54,11 @@ struct Seen {
 
 /// Runs `ticks` control ticks of `scene` (RK4 stages included) outside `sim::run`, counting
 /// the allocations of the ticks alone.
-fn tick_scene(file: &str, ticks: usize, damp: bool) -> Seen {
+fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool) -> Seen {
     let mut s = scene::load(crate_path(file)).unwrap();
+    if authority {
+        s.params.avoidance.selection = assur::control::avoidance::Selection::Authority;
+    }
     if damp && let Policy::Stop { threshold } = s.params.policy {
         s.params.policy = Policy::Damp {
             threshold,
@@ -103,15 +106,18 @@ fn tick_scene(file: &str, ticks: usize, damp: bool) -> Seen {
 #[test]
 fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
     let runs = [
-        ("scenes/p6r_plane.toml", 1500, false),
-        ("scenes/p6r_singular_stop.toml", 1200, true),
-        ("scenes/iiwa_boxes_spheres.toml", 800, false),
-        ("scenes/iiwa_position_two_chains.toml", 800, false),
-        ("scenes/p6r_moving_plane.toml", 800, false),
+        ("scenes/p6r_plane.toml", 1500, false, false),
+        ("scenes/p6r_singular_stop.toml", 1200, true, false),
+        ("scenes/iiwa_boxes_spheres.toml", 800, false, false),
+        ("scenes/iiwa_position_two_chains.toml", 800, false, false),
+        ("scenes/p6r_moving_plane.toml", 800, false, false),
+        // Selection by authority (its projections and Gram–Schmidt basis) allocates nothing.
+        ("scenes/p6r_plane.toml", 1500, false, true),
+        ("scenes/iiwa_position_two_chains.toml", 800, false, true),
     ];
     let mut total = Seen::default();
-    for (file, ticks, damp) in runs {
-        let seen = tick_scene(file, ticks, damp);
+    for (file, ticks, damp, authority) in runs {
+        let seen = tick_scene(file, ticks, damp, authority);
         assert_eq!(seen.allocations, 0, "{file}: {seen:?}");
         total.ticks += seen.ticks;
         total.with_chains += seen.with_chains;

@@ -360,3 +360,52 @@ fn joint_limits_hold_and_are_reported() {
     assert_eq!(w.1, summary.limit_events);
     assert!(w.0 <= 0.02 + 1e-15, "rail at {} beyond its limit", w.0);
 }
+
+/// The seed's scene with the plane 2 cm closer: nearest-first gives the chain to link7, which
+/// the pose task fixes (its row lies in the task rows' span), so K N_sa turns singular and
+/// the solver damps for over a second; selection by authority keeps the chain where the
+/// self-motion can act and the system regular, with exact tracking.
+#[test]
+fn authority_selection_keeps_the_extended_jacobian_regular() {
+    use assur::control::avoidance::Selection;
+    use assur::control::controller::MIN_AUTHORITY;
+    let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    s.obstacles[0].obstacle.pose.translation.vector.y -= 0.02;
+    let nearest = sim::run(&s, None).unwrap();
+    assert!(
+        nearest.min_sigma < 1e-9,
+        "nearest first: σ_min {}",
+        nearest.min_sigma
+    );
+    assert!(
+        nearest.time_in_status.damped > 0.5,
+        "{:?}",
+        nearest.time_in_status
+    );
+
+    struct Authorities(f64, usize);
+    impl sim::Observer for Authorities {
+        fn step(&mut self, _: &scene::Scene, v: &sim::StepView<'_>) {
+            for c in &v.report.chains {
+                self.0 = self.0.min(c.authority.unwrap_or(f64::NAN));
+                self.1 += 1;
+            }
+        }
+    }
+    s.params.avoidance.selection = Selection::Authority;
+    let mut seen = Authorities(f64::INFINITY, 0);
+    let by_authority = sim::run(&s, Some(&mut seen)).unwrap();
+    assert!(seen.1 > 100, "chains were active in {} steps", seen.1);
+    assert!(
+        seen.0 >= MIN_AUTHORITY,
+        "smallest authority of a chain {}",
+        seen.0
+    );
+    assert!(by_authority.min_sigma > 0.05, "σ_min {}", by_authority.min_sigma);
+    assert_eq!(by_authority.time_in_status.damped, 0.0);
+    assert!(
+        by_authority.max_position_error < 1e-9,
+        "{}",
+        by_authority.max_position_error
+    );
+}

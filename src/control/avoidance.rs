@@ -21,6 +21,20 @@ pub enum Law {
     Track,
 }
 
+/// Which pairs get the collision chains.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Selection {
+    /// Nearest first (the default of this version).
+    #[default]
+    Nearest,
+    /// Nearest first among the pairs whose row self-motion can act on (authority at least
+    /// [`crate::control::controller::MIN_AUTHORITY`], DESIGN §4); a pair without authority
+    /// gets no chain, so K N_sa stays regular. Its distance is then the task's: until the
+    /// prioritised solve exists nothing protects it.
+    Authority,
+}
+
 /// Where a collision chain attaches on its link. In scenes: `attach = "witness"` or
 /// `attach = { link = "link3", point = [x, y, z] }`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -115,6 +129,8 @@ pub struct Avoidance {
     pub chains_per_obstacle: usize,
     /// Pairs farther apart than this are not measured (m), at least `influence_distance`.
     pub report_distance: f64,
+    /// Which pairs get the chains.
+    pub selection: Selection,
 }
 
 impl Default for Avoidance {
@@ -130,6 +146,7 @@ impl Default for Avoidance {
             max_chains: None,
             chains_per_obstacle: 1,
             report_distance: 1.0,
+            selection: Selection::Nearest,
         }
     }
 }
@@ -182,11 +199,13 @@ impl Avoidance {
         Ok(())
     }
 
-    /// The indices into `pairs` of those that get a collision chain: within the
-    /// influence distance, on a link some joint moves, nearest first, at most
-    /// `chains_per_obstacle` per obstacle and `min(redundancy, max_chains)` in all; with a
-    /// fixed attachment (`fixed`, resolved) only that link's pairs. `per_obstacle` is scratch
-    /// space.
+    /// The indices into `pairs` of those that get a collision chain: within the influence
+    /// distance, on a link some joint moves, nearest first, at most `chains_per_obstacle` per
+    /// obstacle and `min(redundancy, max_chains)` in all, and only those that `accept`
+    /// (called in that order, on the candidates the caps leave: the controller's authority
+    /// test); with a fixed attachment (`fixed`, resolved) only that link's pairs.
+    /// `per_obstacle` is scratch space.
+    #[allow(clippy::too_many_arguments)]
     pub fn select(
         &self,
         robot: &Robot,
@@ -195,6 +214,7 @@ impl Avoidance {
         redundancy: usize,
         per_obstacle: &mut Vec<(usize, usize)>,
         out: &mut Vec<usize>,
+        mut accept: impl FnMut(usize) -> bool,
     ) {
         out.clear();
         out.extend((0..pairs.len()).filter(|&i| {
@@ -205,21 +225,27 @@ impl Avoidance {
         // Unstable sort (no allocation) with the index as tie-break: the order of a stable one.
         out.sort_unstable_by(|&a, &b| pairs[a].distance.total_cmp(&pairs[b].distance).then(a.cmp(&b)));
         per_obstacle.clear();
+        let limit = redundancy.min(self.max_chains.unwrap_or(usize::MAX));
+        let mut kept = 0;
         out.retain(|&i| {
-            let o = pairs[i].obstacle;
-            match per_obstacle.iter_mut().find(|(k, _)| *k == o) {
-                Some((_, n)) if *n >= self.chains_per_obstacle => false,
-                Some((_, n)) => {
-                    *n += 1;
-                    true
-                }
-                None => {
-                    per_obstacle.push((o, 1));
-                    true
-                }
+            if kept >= limit {
+                return false;
             }
+            let o = pairs[i].obstacle;
+            let count = match per_obstacle.iter().position(|(k, _)| *k == o) {
+                Some(at) => at,
+                None => {
+                    per_obstacle.push((o, 0));
+                    per_obstacle.len() - 1
+                }
+            };
+            if per_obstacle[count].1 >= self.chains_per_obstacle || !accept(i) {
+                return false;
+            }
+            per_obstacle[count].1 += 1;
+            kept += 1;
+            true
         });
-        out.truncate(redundancy.min(self.max_chains.unwrap_or(usize::MAX)));
     }
 
     /// The commanded distance rate `ż_c` for a pair at distance `d` whose free motion

@@ -23,7 +23,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::control::avoidance::Avoidance;
+use crate::control::avoidance::{Avoidance, Selection};
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
 use crate::control::task::{Target, task_rates_from_error};
@@ -33,6 +33,10 @@ use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{JointId, Kinematics, KinematicsError, LinkId, Robot};
 use crate::spatial::screw;
 use crate::world::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
+
+/// The authority below which a pair gets no collision chain (DESIGN §4: none below about
+/// 0.05): relative, so scale-free.
+pub const MIN_AUTHORITY: f64 = 0.05;
 
 /// Which redundancy resolution the controller runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -121,6 +125,10 @@ pub struct Chain {
     /// Commanded rate of the attachment along the normal at the step (m/s): `ż_c` plus the
     /// obstacle's normal velocity.
     pub z_rate: f64,
+    /// The chain's authority in `[0, 1]` under [`Selection::Authority`]: the share of its row
+    /// that self-motion can move (not spanned by the task rows and the chains chosen before
+    /// it); `None` when not measured (nearest-first selection, or singular task rows).
+    pub authority: Option<f64>,
 }
 
 /// Something worth a line in the log; links, joints and obstacles by id (the obstacle as
@@ -273,6 +281,9 @@ pub struct Controller {
     previous: Vec<(LinkId, usize)>,
     per_obstacle: Vec<(usize, usize)>,
     selected: Vec<usize>,
+    /// Authority of each selected pair, and the unit null-space parts of their rows.
+    authority: Vec<Option<f64>>,
+    basis: Vec<f64>,
     was_regular: bool,
     step_time: f64,
     monitor: Monitor,
@@ -345,6 +356,8 @@ impl Controller {
             previous: Vec::with_capacity(n),
             per_obstacle: Vec::with_capacity(n),
             selected: Vec::new(),
+            authority: Vec::with_capacity(n + 1),
+            basis: vec![0.0; (n + 1) * n],
             was_regular: true,
             step_time: 0.0,
             monitor: Monitor {
@@ -374,6 +387,8 @@ impl Controller {
             .pairs
             .reserve(pairs.saturating_sub(self.report.pairs.len()));
         self.selected.reserve(pairs.saturating_sub(self.selected.len()));
+        self.per_obstacle
+            .reserve(count.saturating_sub(self.per_obstacle.len()));
         self.distances.reserve(count);
     }
 
@@ -499,20 +514,79 @@ impl Controller {
     fn select_chains(&mut self, obstacles: &[Obstacle]) {
         let report = &mut self.report;
         report.chains.clear();
-        let avoiding = self.params.method != Method::Pseudoinverse;
-        if avoiding {
-            self.params.avoidance.select(
-                &self.robot,
-                self.attach.map(|(l, _)| l),
-                &report.pairs,
-                self.redundancy,
-                &mut self.per_obstacle,
-                &mut self.selected,
-            );
-        } else {
-            self.selected.clear();
+        self.authority.clear();
+        match self.params.method {
+            Method::Pseudoinverse => self.selected.clear(),
+            Method::GradientProjection | Method::Annihilator
+                if self.params.avoidance.selection == Selection::Nearest =>
+            {
+                self.params.avoidance.select(
+                    &self.robot,
+                    self.attach.map(|(l, _)| l),
+                    &report.pairs,
+                    self.redundancy,
+                    &mut self.per_obstacle,
+                    &mut self.selected,
+                    |_| true,
+                )
+            }
+            Method::GradientProjection | Method::Annihilator => {
+                // Authority: the part of a pair's row nᵀJ_p that neither the task rows nor the
+                // rows already chosen span, relative to the row's norm (DESIGN §4). A pair
+                // without it gets no chain: its distance is fixed by the task, and its row
+                // would make K N_sa singular.
+                let (robot, data, attach) = (&self.robot, &self.data, self.attach);
+                let (free, basis, authority) = (&mut self.free, &mut self.basis, &mut self.authority);
+                let mask = self.params.mask;
+                let mut factored = None;
+                let pairs = &report.pairs;
+                self.params.avoidance.select(
+                    robot,
+                    attach.map(|(l, _)| l),
+                    pairs,
+                    self.redundancy,
+                    &mut self.per_obstacle,
+                    &mut self.selected,
+                    |i| {
+                        let ok = *factored.get_or_insert_with(|| {
+                            free.reset(mask.count());
+                            rows::task_rows(robot, data, &mask, TaskRows::PointVelocity, &[0.0; 6], free);
+                            free.factor()
+                        });
+                        let p = &pairs[i];
+                        let point = match attach {
+                            Some((link, local)) => robot.point_on_link(data, link, &local),
+                            None => p.point_on_link,
+                        };
+                        let n = robot.dof();
+                        let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
+                        rows::normal_row(robot, data, p.link, &point, &p.normal, row);
+                        let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        if !ok {
+                            // Task rows singular: no null space to measure in; nearest first.
+                            authority.push(None);
+                            return true;
+                        }
+                        free.project_out_row_space(row);
+                        let (done, row) = basis.split_at_mut(authority.len() * n);
+                        let row = &mut row[..n];
+                        for b in done.chunks_exact(n) {
+                            let d: f64 = b.iter().zip(row.iter()).map(|(x, y)| x * y).sum();
+                            row.iter_mut().zip(b).for_each(|(r, x)| *r -= d * x);
+                        }
+                        let left = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        let a = if norm > 0.0 { left / norm } else { 0.0 };
+                        if a < MIN_AUTHORITY {
+                            return false;
+                        }
+                        row.iter_mut().for_each(|v| *v /= left);
+                        authority.push(Some(a));
+                        true
+                    },
+                );
+            }
         }
-        for &i in &self.selected {
+        for (ci, &i) in self.selected.iter().enumerate() {
             let p = report.pairs[i];
             let (link, local) = match self.attach {
                 Some(fixed) => fixed,
@@ -537,6 +611,7 @@ impl Controller {
                 distance: p.distance,
                 obstacle_rate,
                 z_rate: 0.0,
+                authority: self.authority.get(ci).copied().flatten(),
             });
         }
         for c in &report.chains {

@@ -158,6 +158,14 @@ impl Kernel {
         &self.x
     }
 
+    /// Factors the system (LU or LQ) without solving, for [`Kernel::project_out_row_space`];
+    /// `false` when a pivot vanishes.
+    pub fn factor(&mut self) -> bool {
+        let det = if self.rows == self.n { self.lu() } else { self.lq() };
+        self.factored = det != 0.0 && det.is_finite();
+        self.factored
+    }
+
     /// Solves the system under `policy` with the singularity monitor. A non-finite entry is
     /// reported as `Err` with the row (or `rows` for the right-hand side).
     pub fn solve(&mut self, policy: &Policy) -> Result<Solved, usize> {
