@@ -124,6 +124,7 @@ fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
         total.without_chains += seen.without_chains;
         total.damped += seen.damped;
     }
+    println!("allocation-free ticks: {total:?}");
     assert!(
         total.with_chains > 100 && total.without_chains > 100 && total.damped > 10,
         "the runs must cover chains active, inactive and damped: {total:?}"
