@@ -333,9 +333,17 @@ impl Kernel {
     /// `t1 ← A⁻¹ t1` from the LU.
     fn lu_apply(&mut self) {
         let n = self.n;
-        let (f, x) = (&self.f[..n * n], &mut self.t1[..n]);
+        let (f, piv, x) = (&self.f[..n * n], &self.piv[..n], &mut self.t1[..n]);
+        let done = match n {
+            6 => lu_apply_fixed::<6>(f, piv, x, false),
+            7 => lu_apply_fixed::<7>(f, piv, x, false),
+            _ => false,
+        };
+        if done {
+            return;
+        }
         for k in 0..n {
-            x.swap(k, self.piv[k]);
+            x.swap(k, piv[k]);
         }
         for i in 1..n {
             let s = dot(&f[i * n..i * n + i], &x[..i]);
@@ -352,6 +360,14 @@ impl Kernel {
     fn lu_apply_transposed(&mut self) {
         let n = self.n;
         let (f, x) = (&self.f[..n * n], &mut self.t1[..n]);
+        let done = match n {
+            6 => lu_apply_fixed::<6>(f, &self.piv[..n], x, true),
+            7 => lu_apply_fixed::<7>(f, &self.piv[..n], x, true),
+            _ => false,
+        };
+        if done {
+            return;
+        }
         // Uᵀ w = x: w_j = x_j / U_jj, then x_i −= U_ji w_j for i > j.
         for j in 0..n {
             let row = &f[j * n..(j + 1) * n];
@@ -642,4 +658,56 @@ fn lq_apply(f: &[f64], tau: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]
             *xi -= s * vi;
         }
     }
+}
+
+/// [`Kernel`]'s LU solves for a size known at compile time (the common 6 and 7 joints), so
+/// that the loops unroll: `x ← A⁻¹ x`, or `x ← A⁻ᵀ x` when `transposed`. Returns `false`
+/// (and does nothing) if the slices do not have the size `N`.
+fn lu_apply_fixed<const N: usize>(f: &[f64], piv: &[usize], x: &mut [f64], transposed: bool) -> bool {
+    let (rows, rest) = f.as_chunks::<N>();
+    let (Ok(u), true, Ok(x), Ok(piv)) = (
+        <&[[f64; N]; N]>::try_from(rows),
+        rest.is_empty(),
+        <&mut [f64; N]>::try_from(x),
+        <&[usize; N]>::try_from(piv),
+    ) else {
+        return false;
+    };
+    if !transposed {
+        for k in 0..N {
+            x.swap(k, piv[k].min(N - 1));
+        }
+        for i in 1..N {
+            let mut s = x[i];
+            for j in 0..i {
+                s -= u[i][j] * x[j];
+            }
+            x[i] = s;
+        }
+        for i in (0..N).rev() {
+            let mut s = x[i];
+            for j in i + 1..N {
+                s -= u[i][j] * x[j];
+            }
+            x[i] = s / u[i][i];
+        }
+    } else {
+        for j in 0..N {
+            let wj = x[j] / u[j][j];
+            x[j] = wj;
+            for i in j + 1..N {
+                x[i] -= u[j][i] * wj;
+            }
+        }
+        for j in (0..N).rev() {
+            let uj = x[j];
+            for i in 0..j {
+                x[i] -= u[j][i] * uj;
+            }
+        }
+        for k in (0..N).rev() {
+            x.swap(k, piv[k].min(N - 1));
+        }
+    }
+    true
 }
