@@ -342,8 +342,8 @@ impl Kernel {
         if done {
             return;
         }
-        for k in 0..n {
-            x.swap(k, piv[k]);
+        for (k, &p) in piv.iter().enumerate() {
+            x.swap(k, p);
         }
         for i in 1..n {
             let s = dot(&f[i * n..i * n + i], &x[..i]);
@@ -674,8 +674,8 @@ fn lu_apply_fixed<const N: usize>(f: &[f64], piv: &[usize], x: &mut [f64], trans
         return false;
     };
     if !transposed {
-        for k in 0..N {
-            x.swap(k, piv[k].min(N - 1));
+        for (k, &p) in piv.iter().enumerate() {
+            x.swap(k, p.min(N - 1));
         }
         for i in 1..N {
             let mut s = x[i];
