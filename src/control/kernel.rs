@@ -509,16 +509,25 @@ impl Kernel {
         let mut v = std::mem::take(&mut self.warm_max[m]);
         let mut sigma_max = f64::NAN;
         for _ in 0..MAX_ITERATIONS {
-            self.t2.fill(0.0);
-            for (r, vr) in v.iter().enumerate() {
-                for (u, a) in self.t2.iter_mut().zip(&self.a[r * n..(r + 1) * n]) {
-                    *u += a * vr;
+            let a = &self.a[..m * n];
+            let unrolled = match (m, n) {
+                (7, 7) => power_pass_fixed::<7, 7>(a, &mut v, &mut self.t2),
+                (6, 7) => power_pass_fixed::<6, 7>(a, &mut v, &mut self.t2),
+                (6, 6) => power_pass_fixed::<6, 6>(a, &mut v, &mut self.t2),
+                _ => false,
+            };
+            if !unrolled {
+                self.t2.fill(0.0);
+                for (r, vr) in v.iter().enumerate() {
+                    for (u, x) in self.t2.iter_mut().zip(&a[r * n..(r + 1) * n]) {
+                        *u += x * vr;
+                    }
+                }
+                for (r, vr) in v.iter_mut().enumerate() {
+                    *vr = dot(&a[r * n..(r + 1) * n], &self.t2);
                 }
             }
             let first = norm(&self.t2);
-            for (r, vr) in v.iter_mut().enumerate() {
-                *vr = dot(&self.a[r * n..(r + 1) * n], &self.t2);
-            }
             let w = norm(&v);
             if w.is_nan() || w <= 0.0 || w.is_infinite() {
                 break;
@@ -708,6 +717,30 @@ fn lu_apply_fixed<const N: usize>(f: &[f64], piv: &[usize], x: &mut [f64], trans
         for k in (0..N).rev() {
             x.swap(k, piv[k].min(N - 1));
         }
+    }
+    true
+}
+
+/// One power-iteration pass for a size known at compile time: `u = Aᵀ v` into `u`, then
+/// `v ← A u` (not normalised). `false` (nothing done) if the slices do not have the sizes.
+fn power_pass_fixed<const M: usize, const N: usize>(a: &[f64], v: &mut [f64], u: &mut [f64]) -> bool {
+    let (rows, rest) = a.as_chunks::<N>();
+    let (Ok(a), true, Ok(v), Ok(u)) = (
+        <&[[f64; N]; M]>::try_from(rows),
+        rest.is_empty(),
+        <&mut [f64; M]>::try_from(v),
+        <&mut [f64; N]>::try_from(u),
+    ) else {
+        return false;
+    };
+    *u = [0.0; N];
+    for (row, vr) in a.iter().zip(v.iter()) {
+        for (uj, x) in u.iter_mut().zip(row) {
+            *uj += x * vr;
+        }
+    }
+    for (vr, row) in v.iter_mut().zip(a) {
+        *vr = row.iter().zip(u.iter()).map(|(x, y)| x * y).sum();
     }
     true
 }
