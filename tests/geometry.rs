@@ -170,21 +170,26 @@ fn p6r_link_distances_to_a_plane_have_witnesses_and_normals() {
     assert!(out.is_empty());
 }
 
+/// A mesh obstacle at the origin.
+fn mesh_obstacle(
+    path: std::path::PathBuf,
+    scale: f64,
+    mode: MeshMode,
+) -> Result<Obstacle, world::GeometryError> {
+    let g = Geometry::Mesh {
+        uri: String::new(),
+        path: Some(path),
+        scale: Vector3::repeat(scale),
+        mode: Some(mode),
+    };
+    Obstacle::new("mesh", g, Pose::identity())
+}
+
 #[test]
 fn stl_meshes_load_as_hulls_and_trimeshes() {
     let path = crate_path("tests/fixtures/demo_pkg/meshes/tetra.stl");
     for mode in [MeshMode::ConvexHull, MeshMode::TriMesh] {
-        let m = Obstacle::new(
-            "tetra",
-            Geometry::Mesh {
-                uri: String::new(),
-                path: Some(path.clone()),
-                scale: Vector3::repeat(1.0),
-                mode: Some(mode),
-            },
-            Pose::identity(),
-        )
-        .unwrap();
+        let m = mesh_obstacle(path.clone(), 1.0, mode).unwrap();
         let s = Obstacle::new(
             "s",
             Geometry::Sphere { radius: 0.05 },
@@ -195,16 +200,7 @@ fn stl_meshes_load_as_hulls_and_trimeshes() {
         let d = world::shape_distance(&m, &s).unwrap();
         assert!((d - 0.25).abs() < 1e-9, "{mode:?}: {d}");
     }
-    let missing = Obstacle::new(
-        "x",
-        Geometry::Mesh {
-            uri: String::new(),
-            path: Some("nope.stl".into()),
-            scale: Vector3::repeat(1.0),
-            mode: Some(MeshMode::ConvexHull),
-        },
-        Pose::identity(),
-    );
+    let missing = mesh_obstacle("nope.stl".into(), 1.0, MeshMode::ConvexHull);
     assert!(matches!(missing, Err(world::GeometryError::BadMesh { .. })));
 }
 
@@ -213,17 +209,7 @@ fn obj_and_collada_meshes_load_like_stl() {
     for file in ["tetra.obj", "tetra.dae", "tetra.stl"] {
         let path = crate_path(&format!("tests/fixtures/demo_pkg/meshes/{file}"));
         for mode in [MeshMode::ConvexHull, MeshMode::TriMesh] {
-            let m = Obstacle::new(
-                "tetra",
-                Geometry::Mesh {
-                    uri: String::new(),
-                    path: Some(path.clone()),
-                    scale: Vector3::repeat(2.0),
-                    mode: Some(mode),
-                },
-                Pose::identity(),
-            )
-            .unwrap();
+            let m = mesh_obstacle(path.clone(), 2.0, mode).unwrap();
             // Scaled by 2: the slanted face x + y + z = 0.2; a sphere centred on the diagonal.
             let c = Vector3::new(0.3, 0.3, 0.3);
             let s = Obstacle::new("s", Geometry::Sphere { radius: 0.02 }, pose(c, Vector3::zeros())).unwrap();
