@@ -152,7 +152,8 @@ impl Default for Avoidance {
 }
 
 impl Avoidance {
-    /// Checks the numbers: `Err((key, reason))` for the first one that cannot be used.
+    /// Checks the numbers: `Err((key, reason))` for the first one that cannot be used, the key
+    /// as in a scene (`avoidance.safety_distance`).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let non_negative = |key: &'static str, v: f64| {
             if v >= 0.0 && v.is_finite() {
@@ -168,33 +169,36 @@ impl Avoidance {
                 Err((key, format!("must be positive, got {v}")))
             }
         };
-        non_negative("safety_distance", self.safety_distance)?;
+        non_negative("avoidance.safety_distance", self.safety_distance)?;
         if self.influence_distance.is_nan()
             || self.influence_distance <= self.safety_distance
             || !self.influence_distance.is_finite()
         {
             return Err((
-                "influence_distance",
+                "avoidance.influence_distance",
                 format!(
                     "must be greater than safety_distance ({} ≤ {})",
                     self.influence_distance, self.safety_distance
                 ),
             ));
         }
-        positive("approach_speed", self.approach_speed)?;
-        non_negative("track_gain", self.track_gain)?;
-        non_negative("track_distance", self.track_distance)?;
-        positive("report_distance", self.report_distance)?;
+        positive("avoidance.approach_speed", self.approach_speed)?;
+        non_negative("avoidance.track_gain", self.track_gain)?;
+        non_negative("avoidance.track_distance", self.track_distance)?;
+        positive("avoidance.report_distance", self.report_distance)?;
         if self.report_distance < self.influence_distance {
-            return Err(("report_distance", "must be at least influence_distance".into()));
+            return Err((
+                "avoidance.report_distance",
+                "must be at least influence_distance".into(),
+            ));
         }
         if self.chains_per_obstacle == 0 {
-            return Err(("chains_per_obstacle", "must be at least 1".into()));
+            return Err(("avoidance.chains_per_obstacle", "must be at least 1".into()));
         }
         if let Attachment::Fixed { point, .. } = &self.attach
             && point.iter().any(|v| !v.is_finite())
         {
-            return Err(("attach.point", "must be finite".into()));
+            return Err(("avoidance.attach.point", "must be finite".into()));
         }
         Ok(())
     }

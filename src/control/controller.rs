@@ -316,19 +316,7 @@ impl Controller {
             });
         }
         if let Err((key, reason)) = params.avoidance.validate() {
-            return Err(ControlError::BadParameter {
-                key: match key {
-                    "safety_distance" => "avoidance.safety_distance",
-                    "influence_distance" => "avoidance.influence_distance",
-                    "approach_speed" => "avoidance.approach_speed",
-                    "track_gain" => "avoidance.track_gain",
-                    "track_distance" => "avoidance.track_distance",
-                    "report_distance" => "avoidance.report_distance",
-                    "chains_per_obstacle" => "avoidance.chains_per_obstacle",
-                    _ => "avoidance.attach",
-                },
-                reason,
-            });
+            return Err(ControlError::BadParameter { key, reason });
         }
         let attach =
             params

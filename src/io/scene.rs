@@ -503,7 +503,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     let avoidance = raw.avoidance.clone();
     avoidance
         .validate()
-        .map_err(|(key, reason)| ctx.err(format!("avoidance.{key}"), reason))?;
+        .map_err(|(key, reason)| ctx.err(key, reason))?;
     avoidance
         .attach
         .resolve(&robot)
