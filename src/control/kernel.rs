@@ -215,11 +215,7 @@ impl Kernel {
         };
         let regular = self.factored && self.bound_clears(threshold);
         if !regular {
-            let (lo, hi) = self.exact_sigma();
-            monitor.sigma_min = lo;
-            monitor.sigma_max = hi;
-            monitor.condition = if lo > 0.0 { hi / lo } else { f64::MAX };
-            monitor.exact = true;
+            let lo = self.exact_into(&mut monitor);
             self.set_reference(lo * (1.0 - BOUND_MARGIN));
         } else if report {
             self.estimate(&mut monitor);
@@ -545,11 +541,7 @@ impl Kernel {
             monitor.sigma_max = sigma_max;
             monitor.condition = sigma_max * inv_norm;
         } else {
-            let (lo, hi) = self.exact_sigma();
-            monitor.sigma_min = lo;
-            monitor.sigma_max = hi;
-            monitor.condition = if lo > 0.0 { hi / lo } else { f64::MAX };
-            monitor.exact = true;
+            self.exact_into(monitor);
         }
     }
 
@@ -615,6 +607,16 @@ impl Kernel {
         for c in 0..n {
             self.x[c] = (0..m).map(|r| self.a[r * n + c] * y[r]).sum();
         }
+    }
+
+    /// The monitor's σ values from [`Kernel::exact_sigma`], marked exact; returns σ_min.
+    fn exact_into(&self, monitor: &mut Monitor) -> f64 {
+        let (lo, hi) = self.exact_sigma();
+        monitor.sigma_min = lo;
+        monitor.sigma_max = hi;
+        monitor.condition = if lo > 0.0 { hi / lo } else { f64::MAX };
+        monitor.exact = true;
+        lo
     }
 
     /// The extreme singular values of `S` by a fixed-size SVD (no heap): S is placed in the

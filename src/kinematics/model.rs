@@ -292,16 +292,12 @@ impl Robot {
         }
     }
 
-    /// Clamps `q` into the position limits, returning the ids of the joints that were clamped.
-    pub fn clamp_to_limits(&self, q: &mut [f64]) -> Vec<JointId> {
-        let mut hit = Vec::new();
-        for (i, j) in self.joints.iter().enumerate() {
-            let c = q[i].clamp(j.limits.lower, j.limits.upper);
-            if c != q[i] {
-                q[i] = c;
-                hit.push(JointId(i));
-            }
+    /// Clamps `q` into the position limits; `held[i]` says whether joint `i` was clamped.
+    pub fn clamp_to_limits(&self, q: &mut [f64], held: &mut [bool]) {
+        for ((j, qi), h) in self.joints.iter().zip(q.iter_mut()).zip(held.iter_mut()) {
+            let c = qi.clamp(j.limits.lower, j.limits.upper);
+            *h = c != *qi;
+            *qi = c;
         }
-        hit
     }
 }

@@ -83,7 +83,7 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
     let (mut q, mut q_next, mut qdot) = (scene.q0.clone(), scene.q0.clone(), vec![0.0; n]);
     let mut stages = Stages::new(n);
     let mut events = Vec::with_capacity(4 * n + 16);
-    let mut held = vec![false; n];
+    let (mut held, mut held_before) = (vec![false; n], vec![false; n]);
     let stop_policy = matches!(scene.params.policy, Policy::Stop { .. });
     let steps = step_count(scene);
     if let Some(o) = observer.as_deref_mut() {
@@ -117,17 +117,15 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
                 |ts, qs, out| controller.stage(ts, qs, &scene.trajectory.sample(ts), out),
             )?;
             // Position limits: held, and reported when a joint first reaches one.
-            for (i, (joint, was)) in robot.joints.iter().zip(held.iter_mut()).enumerate() {
-                let clamped = q_next[i].clamp(joint.limits.lower, joint.limits.upper);
-                let hit = clamped != q_next[i];
-                q_next[i] = clamped;
-                if hit && !*was {
+            held_before.copy_from_slice(&held);
+            robot.clamp_to_limits(&mut q_next, &mut held);
+            for (i, (&now, &before)) in held.iter().zip(&held_before).enumerate() {
+                if now && !before {
                     events.push(Event::LimitReached {
                         joint: JointId(i),
-                        value: clamped,
+                        value: q_next[i],
                     });
                 }
-                *was = hit;
             }
         }
         let view = StepView {

@@ -12,7 +12,9 @@ use crate::control::task::Trajectory;
 use crate::kinematics::Robot;
 use crate::sim::integrate::Integrator;
 use crate::sim::summary::RunStatus;
-use crate::spatial::screw::{self, Pose, Screw};
+use nalgebra::Vector3;
+
+use crate::spatial::screw::{self, Pose};
 use crate::world::{Obstacle, RobotGeometry};
 
 /// What a scene expects of its run; absent keys are not checked.
@@ -64,28 +66,27 @@ impl ScriptedObstacle {
         self.keys.last().map(|k| k.1).unwrap_or(self.obstacle.pose)
     }
 
-    /// The twist at time `t`: the keyframe segment's constant rates (zero when fixed, before
-    /// the first and after the last keyframe), `[ω; v]` with `v` the velocity of the point at
-    /// the base origin.
-    pub fn twist_at(&self, t: f64) -> Screw {
+    /// The velocity of the obstacle frame's origin and the angular velocity at time `t`: the
+    /// keyframe segment's constant rates (zero when fixed, before the first and after the last
+    /// keyframe).
+    pub fn velocity_at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
         for w in self.keys.windows(2) {
             let ((t0, p0), (t1, p1)) = (w[0], w[1]);
             if t >= t0 && t < t1 {
                 let dt = t1 - t0;
                 let omega = screw::log_rotation(&(p1.rotation * p0.rotation.inverse())) / dt;
-                let v = (p1.translation.vector - p0.translation.vector) / dt;
-                let origin = self.pose_at(t).translation.vector;
-                return screw::stack(&omega, &(v - omega.cross(&origin)));
+                return ((p1.translation.vector - p0.translation.vector) / dt, omega);
             }
         }
-        Screw::zeros()
+        (Vector3::zeros(), Vector3::zeros())
     }
 
     /// Moves `obstacle` (a copy of [`ScriptedObstacle::obstacle`]) to its pose and twist at
     /// time `t`.
     pub fn update(&self, t: f64, obstacle: &mut Obstacle) {
         obstacle.pose = self.pose_at(t);
-        obstacle.twist = self.twist_at(t);
+        let (v, omega) = self.velocity_at(t);
+        obstacle.set_velocity(&v, &omega);
     }
 }
 
