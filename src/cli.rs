@@ -1,6 +1,7 @@
 //! Command-line front end: argument parsing, human and JSON output, exit codes.
 //!
-//! Exit codes: 0 success, 2 bad input (one line on stderr naming what is wrong).
+//! Exit codes: 0 success, 1 a run failed an expectation or collided (`run`, `check`), 2 bad
+//! input (one line on stderr naming what is wrong).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -76,7 +77,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run a scene: the arm along its task, avoiding obstacles; prints the run summary.
+    /// Run a scene: the arm along its task, avoiding obstacles; prints the run summary. Exit
+    /// code 1 if an expectation fails or a link went inside an obstacle (unless expected).
     Run {
         /// The scene file (TOML).
         scene: PathBuf,
@@ -93,7 +95,8 @@ enum Command {
         log: LogArgs,
     },
     /// Run every scene (files, or folders of *.toml) and print a table of expectations; exit
-    /// code 1 if any expectation fails, 2 if a scene cannot be loaded.
+    /// code 1 if any expectation fails or a run collided unexpectedly, 2 if a scene cannot be
+    /// loaded.
     Check {
         /// Scene files or folders.
         #[arg(required = true)]
@@ -387,6 +390,33 @@ impl sim::Observer for Progress {
     }
 }
 
+/// Prints the run's warnings on stderr: a start below the safety distance or inside an
+/// obstacle, and every collision (at most 20 lines, then a count).
+struct Warnings(usize);
+
+impl sim::Observer for Warnings {
+    fn step(&mut self, scene: &Scene, v: &sim::StepView<'_>) {
+        for e in v.events {
+            let show = match e {
+                assur::Event::SafetyEntered { .. } => v.step == 0,
+                assur::Event::Collision { .. } => true,
+                _ => false,
+            };
+            if show {
+                self.0 += 1;
+                if self.0 <= 20 {
+                    let obstacles: Vec<_> = v.obstacles.to_vec();
+                    eprintln!(
+                        "warning: t = {:.3} s: {}",
+                        v.t,
+                        e.describe(&scene.robot, &obstacles)
+                    );
+                }
+            }
+        }
+    }
+}
+
 fn print_summary(s: &Summary) {
     println!("scene `{}` ({:?}): {}", s.scene, s.method, s.status.as_str());
     match (&s.min_clearance, &s.min_clearance_at) {
@@ -401,9 +431,20 @@ fn print_summary(s: &Summary) {
         s.max_position_error, s.max_orientation_error, s.final_position_error, s.final_orientation_error
     );
     println!("  min |det|, min σ    {:.4e}, {:.4e}", s.min_abs_det, s.min_sigma);
+    if let Some(c) = &s.collision {
+        println!(
+            "  COLLISION           {} inside {} at t = {:.3} s, {:.4} m deep at worst",
+            c.link, c.obstacle, c.t, c.depth
+        );
+    }
     println!(
         "  time in status      regular {:.3} s, damped {:.3} s, singular {:.3} s",
         s.time_in_status.regular, s.time_in_status.damped, s.time_in_status.singular
+    );
+    let r = &s.time_in_regime;
+    println!(
+        "  time in regime      tracking {:.3} s, avoiding {:.3} s, task relaxed {:.3} s, damped {:.3} s, collision {:.3} s",
+        r.tracking, r.avoiding, r.task_relaxed, r.damped, r.collision
     );
     println!(
         "  steps               {} ({} with avoidance), {} limit events, {} velocity-limited, {:.3} s wall",
@@ -469,13 +510,15 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::R
     Ok(Some(assur::io::log::RerunLogger::new(rec, args.log_every)))
 }
 
+/// Exit code of `run`: 0 when every expectation held and no link went inside an obstacle
+/// (unless the scene expects `status = "collision"`), else 1.
 fn run_scene(
     path: &std::path::Path,
     json: Option<&std::path::Path>,
     quiet: bool,
     method: Option<Method>,
     log: &LogArgs,
-) -> Result<()> {
+) -> Result<i32> {
     let mut scene = scene::load(path)?;
     if let Some(m) = method {
         scene.params.method = m;
@@ -499,6 +542,10 @@ fn run_scene(
         );
     }
     let mut observers = Observers(Vec::new());
+    let mut warnings = Warnings(0);
+    if !quiet {
+        observers.0.push(&mut warnings);
+    }
     if show {
         observers.0.push(&mut progress);
     }
@@ -508,6 +555,9 @@ fn run_scene(
     }
     let summary = sim::run(&scene, Some(&mut observers))?;
     drop(observers);
+    if warnings.0 > 20 {
+        eprintln!("warning: {} more warnings", warnings.0 - 20);
+    }
     progress.0.finish_and_clear();
     #[cfg(feature = "rerun")]
     if let Some(l) = logger {
@@ -527,7 +577,15 @@ fn run_scene(
             std::fs::write(j, text + "\n").with_context(|| format!("cannot write {}", j.display()))?;
         }
     }
-    Ok(())
+    Ok(i32::from(!run_passed(&scene, &summary)))
+}
+
+/// Whether a run counts as passed: every expectation held, and no collision unless the
+/// scene expects one.
+fn run_passed(scene: &Scene, s: &Summary) -> bool {
+    let collided =
+        s.status == sim::RunStatus::Collision && scene.expect.status != Some(sim::RunStatus::Collision);
+    s.passed() && !collided
 }
 
 fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
@@ -553,7 +611,8 @@ fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// Exit code of `check`: 0 all pass, 1 an expectation failed, 2 a scene could not run.
+/// Exit code of `check`: 0 all pass, 1 an expectation failed or a run collided unexpectedly,
+/// 2 a scene could not run.
 fn check(paths: &[PathBuf]) -> Result<i32> {
     let files = collect_scenes(paths)?;
     let keys = [
@@ -579,13 +638,13 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
             .unwrap_or_default();
         let result = scene::load(f)
             .map_err(anyhow::Error::from)
-            .and_then(|s| Ok(sim::run(&s, None)?));
+            .and_then(|s| Ok((sim::run(&s, None)?, s)));
         match result {
             Err(e) => {
                 table.add_row([name, format!("error: {e}")]);
                 code = 2;
             }
-            Ok(s) => {
+            Ok((s, scene)) => {
                 let cell = |k: &str| {
                     s.expect
                         .iter()
@@ -598,7 +657,7 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
                         .into_iter()
                         .chain(keys.map(cell)),
                 );
-                if !s.passed() && code == 0 {
+                if !run_passed(&scene, &s) && code == 0 {
                     code = 1;
                 }
             }
@@ -633,7 +692,7 @@ fn run(cli: Cli) -> Result<i32> {
             quiet,
             method,
             log,
-        } => run_scene(&scene, json.as_deref(), quiet, method, &log).map(|_| 0),
+        } => run_scene(&scene, json.as_deref(), quiet, method, &log),
         Command::Check { paths } => check(&paths),
     }
 }

@@ -29,4 +29,4 @@ pub mod sim;
 pub mod spatial;
 pub mod world;
 
-pub use control::{Chain, Command, ControlError, Controller, Event, Method, Params, Report};
+pub use control::{Chain, Command, ControlError, Controller, Event, Method, Params, Regime, Report};

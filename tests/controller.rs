@@ -92,23 +92,39 @@ fn the_obstacle_velocity_given_by_the_caller_is_fed_forward() {
         Pose::from_parts(Translation3::from(centre), Default::default()),
     )
     .unwrap();
+    let robot = c.robot().clone();
     let still = c.step(0.0, &Q, &target, std::slice::from_ref(&ball)).unwrap();
-    assert_eq!(still.report.chains.len(), 1, "{:?}", still.report.pairs);
-    let n = still.report.chains[0].normal;
+    // Held target, ball at rest: nothing approaches, so the cap does not bind and no chain
+    // is taken (DESIGN §4); the pair is within reach and guarded.
+    assert!(still.report.chains.is_empty(), "{:?}", still.report.chains);
+    let pair = still
+        .report
+        .pairs
+        .iter()
+        .filter(|p| robot.link(p.link).body > 0)
+        .min_by(|a, b| a.distance.total_cmp(&b.distance))
+        .copied()
+        .unwrap();
+    assert!(still.report.guards.iter().any(|g| g.contact.link == pair.link));
+    assert_eq!(still.regime, assur::Regime::Tracking);
+    let n = pair.normal;
     // The ball approaches the elbow along the normal at 0.2 m/s.
     let v = n * 0.2;
     ball.set_velocity(&v, &Vector3::zeros());
     let moving = c.step(0.0, &Q, &target, std::slice::from_ref(&ball)).unwrap();
+    assert_eq!(moving.report.chains.len(), 1, "{:?}", moving.report.pairs);
+    assert_eq!(moving.regime, assur::Regime::Avoiding);
     let chain = moving.report.chains[0];
+    assert_eq!(chain.contact.link, pair.link);
     let qdot = moving.qdot.to_vec();
     // Velocity limits scale the whole rate vector.
     let scale = moving.report.velocity_scale.map_or(1.0, |(_, s)| s);
     assert_eq!(moving.status, assur::davies::solver::Status::Regular);
-    assert!((chain.obstacle_rate - 0.2).abs() < 1e-12);
+    assert!((chain.contact.obstacle_rate - 0.2).abs() < 1e-12);
     // Held target: the free motion does not move the elbow, so relative to the ball it
     // approaches at 0.2 m/s, faster than the damper allows; the attachment is commanded
     // the allowed approach plus the ball's own normal velocity, and the rates realise it.
-    let expected = c.params().avoidance.z_rate(chain.distance, -0.2) + 0.2;
+    let expected = c.params().avoidance.z_rate(chain.contact.distance, -0.2) + 0.2;
     assert!(
         (chain.z_rate - expected).abs() < 1e-12,
         "{} vs {expected}",
@@ -118,7 +134,7 @@ fn the_obstacle_velocity_given_by_the_caller_is_fed_forward() {
     let k = c.robot().forward(&Q).unwrap();
     let pv = c
         .robot()
-        .point_velocity(&k, chain.link, &chain.local, &qdot)
+        .point_velocity(&k, chain.contact.link, &chain.contact.local, &qdot)
         .unwrap();
     let realised = pv.dot(&n);
     assert!(

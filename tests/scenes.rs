@@ -96,9 +96,14 @@ fn damper_keeps_every_suite_scene_above_the_safety_distance() {
 
 #[test]
 fn iiwa_position_only_task_carries_two_chains_at_once() {
-    let s = scene::load(crate_path("scenes/iiwa_position_two_chains.toml")).unwrap();
+    // Nearest first: a chain for every pair within the influence distance, two at once here.
+    // (By authority, the default, a pair holds a chain only while its cap binds: one at a time
+    // on this path, the other pair guarded.)
+    let mut s = scene::load(crate_path("scenes/iiwa_position_two_chains.toml")).unwrap();
+    s.params.avoidance.selection = assur::control::avoidance::Selection::Nearest;
     let summary = sim::run(&s, None).unwrap();
     assert_eq!(summary.max_active_chains, 2);
+    assert!(summary.min_clearance.unwrap() >= 0.04);
 }
 
 const GOOD: &str = r#"
@@ -363,14 +368,16 @@ fn joint_limits_hold_and_are_reported() {
 
 /// The seed's scene with the plane 2 cm closer: nearest-first gives the chain to link7, which
 /// the pose task fixes (its row lies in the task rows' span), so K N_sa turns singular and
-/// the solver damps for over a second; selection by authority keeps the chain where the
-/// self-motion can act and the system regular, with exact tracking.
+/// the solver damps for over a second; selection by authority (the default) keeps the chain
+/// where the self-motion can act and the system regular, and link7's guard holds it at the
+/// safety distance by relaxing the task.
 #[test]
 fn authority_selection_keeps_the_extended_jacobian_regular() {
     use assur::control::avoidance::Selection;
     use assur::control::controller::MIN_AUTHORITY;
     let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
     s.obstacles[0].obstacle.pose.translation.vector.y -= 0.02;
+    s.params.avoidance.selection = Selection::Nearest;
     let nearest = sim::run(&s, None).unwrap();
     assert!(
         nearest.min_sigma < 1e-9,
@@ -403,9 +410,13 @@ fn authority_selection_keeps_the_extended_jacobian_regular() {
     );
     assert!(by_authority.min_sigma > 0.05, "σ_min {}", by_authority.min_sigma);
     assert_eq!(by_authority.time_in_status.damped, 0.0);
+    let clearance = by_authority.min_clearance.unwrap();
+    assert!(clearance >= 0.05, "clearance {clearance}");
+    // The line would take link7 to about 0.04 m: the task yields, visibly, and says so.
     assert!(
-        by_authority.max_position_error < 1e-9,
+        by_authority.max_position_error > 1e-3,
         "{}",
         by_authority.max_position_error
     );
+    assert_eq!(by_authority.status, RunStatus::TaskRelaxed);
 }

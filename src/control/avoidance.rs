@@ -25,13 +25,14 @@ pub enum Law {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Selection {
-    /// Nearest first (the default of this version).
-    #[default]
+    /// Nearest first, whatever the row (the seed's rule): a pair on a link the task fixes
+    /// makes K N_sa singular and the solver damps.
     Nearest,
     /// Nearest first among the pairs whose row self-motion can act on (authority at least
     /// [`crate::control::controller::MIN_AUTHORITY`], DESIGN §4); a pair without authority
-    /// gets no chain, so K N_sa stays regular. Its distance is then the task's: until the
-    /// prioritised solve exists nothing protects it.
+    /// gets no chain, so K N_sa stays regular, and its guard (the prioritised solve) keeps
+    /// it at the safety distance by relaxing the task.
+    #[default]
     Authority,
 }
 
@@ -131,6 +132,9 @@ pub struct Avoidance {
     pub report_distance: f64,
     /// Which pairs get the chains.
     pub selection: Selection,
+    /// Horizon τ of the last-resort guards (s): a pair without a chain may approach its
+    /// safety distance at most at `(d − d_s)/τ` (a few control periods).
+    pub guard_horizon: f64,
 }
 
 impl Default for Avoidance {
@@ -146,7 +150,8 @@ impl Default for Avoidance {
             max_chains: None,
             chains_per_obstacle: 1,
             report_distance: 1.0,
-            selection: Selection::Nearest,
+            selection: Selection::Authority,
+            guard_horizon: 0.02,
         }
     }
 }
@@ -186,6 +191,7 @@ impl Avoidance {
         non_negative("avoidance.track_gain", self.track_gain)?;
         non_negative("avoidance.track_distance", self.track_distance)?;
         positive("avoidance.report_distance", self.report_distance)?;
+        positive("avoidance.guard_horizon", self.guard_horizon)?;
         if self.report_distance < self.influence_distance {
             return Err((
                 "avoidance.report_distance",
@@ -203,18 +209,19 @@ impl Avoidance {
         Ok(())
     }
 
-    /// The indices into `pairs` of those that get a collision chain: within the influence
-    /// distance, on a link some joint moves, nearest first, at most `chains_per_obstacle` per
-    /// obstacle and `min(redundancy, max_chains)` in all, and only those that `accept`
-    /// (called in that order, on the candidates the caps leave: the controller's authority
-    /// test); with a fixed attachment (`fixed`, resolved) only that link's pairs.
-    /// `per_obstacle` is scratch space.
+    /// The indices into `pairs` of those that get a collision chain: the candidates (finite
+    /// `urgency`, lower is more urgent) on a link some joint moves, most urgent first, at most
+    /// `chains_per_obstacle` per obstacle and `min(redundancy, max_chains)` in all, and only
+    /// those that `accept` (called in that order, on the candidates the caps leave: the
+    /// controller's authority test); with a fixed attachment (`fixed`, resolved) only that
+    /// link's pairs. `per_obstacle` is scratch space.
     #[allow(clippy::too_many_arguments)]
     pub fn select(
         &self,
         robot: &Robot,
         fixed: Option<LinkId>,
         pairs: &[Pair],
+        urgency: &[f64],
         redundancy: usize,
         per_obstacle: &mut Vec<(usize, usize)>,
         out: &mut Vec<usize>,
@@ -224,10 +231,10 @@ impl Avoidance {
         out.extend((0..pairs.len()).filter(|&i| {
             let p = &pairs[i];
             let on_link = fixed.is_none_or(|link| p.link == link);
-            on_link && p.distance < self.influence_distance && robot.link(p.link).body > 0
+            on_link && urgency[i].is_finite() && robot.link(p.link).body > 0
         }));
         // Unstable sort (no allocation) with the index as tie-break: the order of a stable one.
-        out.sort_unstable_by(|&a, &b| pairs[a].distance.total_cmp(&pairs[b].distance).then(a.cmp(&b)));
+        out.sort_unstable_by(|&a, &b| urgency[a].total_cmp(&urgency[b]).then(a.cmp(&b)));
         per_obstacle.clear();
         let limit = redundancy.min(self.max_chains.unwrap_or(usize::MAX));
         let mut kept = 0;
@@ -252,15 +259,56 @@ impl Avoidance {
         });
     }
 
+    /// How urgently a pair at `d` whose free motion changes its distance at `d_dot_free`
+    /// needs a chain (lower first; infinite: no chain). Nearest-first selection (or
+    /// `nearest`, for the baselines): `d` within the influence distance. Otherwise (DESIGN §4)
+    /// the damper's pairs within reach only while the cap binds (`ḋ_free < cap(d)`: the chain
+    /// changes the motion), ranked by the gap to `d_s` their free motion would leave after the
+    /// damper's time constant `(d_i − d_s)/ξ`; the `hold` and `track` laws' pairs within the
+    /// influence distance.
+    pub fn urgency(&self, d: f64, d_dot_free: f64, nearest: bool) -> f64 {
+        let within = |limit: f64, key: f64| if d < limit { key } else { f64::INFINITY };
+        match (self.selection, self.law) {
+            _ if nearest => within(self.influence_distance, d),
+            (Selection::Nearest, _) | (_, Law::Hold | Law::Track) => within(self.influence_distance, d),
+            (Selection::Authority, Law::Damper) => {
+                if d_dot_free >= self.cap(d) {
+                    return f64::INFINITY;
+                }
+                let horizon = (self.influence_distance - self.safety_distance) / self.approach_speed;
+                within(self.reach(), d - self.safety_distance + d_dot_free * horizon)
+            }
+        }
+    }
+
+    /// Pairs nearer than this are within reach (m): guarded, and candidates for a chain
+    /// (DESIGN §4: about twice the influence distance).
+    pub fn reach(&self) -> f64 {
+        2.0 * self.influence_distance
+    }
+
+    /// The damper's cap line `−ξ (d − d_s)/(d_i − d_s)`: the approach rate allowed at `d`
+    /// (negative), a push away below `d_s` (positive).
+    pub fn cap(&self, d: f64) -> f64 {
+        -self.approach_speed * (d - self.safety_distance) / (self.influence_distance - self.safety_distance)
+    }
+
+    /// The last-resort bound on the distance rate of a guarded pair at `d`:
+    /// `min(−(d − d_g)/τ, cap(d))` — the approach that reaches `d_g` no sooner than τ, and
+    /// below `d_s` the cap's gentle push away (DESIGN §4). `d_g = d_s + 10⁻⁴ (d_i − d_s)`
+    /// (10 µm by default): the integrator's stages extrapolate the distance along a frozen
+    /// normal, which near a curved feature overshoots by a fraction of a micrometre; the
+    /// margin keeps a held pair at or above `d_s`.
+    pub fn guard_bound(&self, d: f64) -> f64 {
+        let target = self.safety_distance + 1e-4 * (self.influence_distance - self.safety_distance);
+        (-(d - target) / self.guard_horizon).min(self.cap(d))
+    }
+
     /// The commanded distance rate `ż_c` for a pair at distance `d` whose free motion
     /// (the solution without this pair) changes the distance at `d_dot_free`.
     pub fn z_rate(&self, d: f64, d_dot_free: f64) -> f64 {
         match self.law {
-            Law::Damper => {
-                let limit = -self.approach_speed * (d - self.safety_distance)
-                    / (self.influence_distance - self.safety_distance);
-                d_dot_free.max(limit)
-            }
+            Law::Damper => d_dot_free.max(self.cap(d)),
             Law::Hold => 0.0,
             Law::Track => self.track_gain * (self.track_distance - d),
         }

@@ -8,7 +8,10 @@
 //!   selection    pairs that get a 3P3R collision chain (DESIGN §4), up to the redundancy
 //!   law          ż_c per chain from the free motion (Eq. 22 with z_c primary)
 //!   solve        K N_sa q̇ = −K N_p q̇_p (Eq. 18), det and σ_min, policy damp / stop
-//!   command      q̇ (borrowed), status, monitor, the step's report
+//!   guards       every other pair within reach and every position limit as an inequality;
+//!                when one binds, the prioritised solve (control::priority): self-motion
+//!                first, else the task yields
+//!   command      q̇ (borrowed), status, regime, monitor, the step's report
 //! ```
 //!
 //! [`Controller::stage`] evaluates the rates at another posture and time with the chains of
@@ -26,13 +29,15 @@ use thiserror::Error;
 use crate::control::avoidance::{Avoidance, Selection};
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
+use crate::control::priority::{Outcome, Prioritised};
+pub use crate::control::report::{Chain, Contact, Event, Guard, Regime, Report};
 use crate::control::task::{Target, task_rates_from_error};
 use crate::davies::p6r::{self, Families};
 use crate::davies::solver::{Monitor, Policy, Status};
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{JointId, Kinematics, KinematicsError, LinkId, Robot};
 use crate::spatial::screw;
-use crate::world::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
+use crate::world::{Distances, GeometryError, Obstacle, RobotGeometry};
 
 /// The authority below which a pair gets no collision chain (DESIGN §4: none below about
 /// 0.05): relative, so scale-free.
@@ -104,140 +109,6 @@ pub enum ControlError {
     NonFinite(&'static str),
 }
 
-/// A pair that holds a collision chain this step: the chain's attachment, its normal (the
-/// direction of `z_c`) and what is frozen for the integrator's stages.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Chain {
-    /// Index of the measured pair in [`Report::pairs`].
-    pub pair: usize,
-    /// The link carrying the attachment.
-    pub link: LinkId,
-    /// The attachment in the link frame.
-    pub local: Vector3<f64>,
-    /// The attachment in the base frame at the step's posture.
-    pub attachment: Vector3<f64>,
-    /// Unit normal from the obstacle to the link.
-    pub normal: Vector3<f64>,
-    /// Signed distance at the step (m).
-    pub distance: f64,
-    /// The obstacle's own velocity along the normal at its witness point (m/s).
-    pub obstacle_rate: f64,
-    /// Commanded rate of the attachment along the normal at the step (m/s): `ż_c` plus the
-    /// obstacle's normal velocity.
-    pub z_rate: f64,
-    /// The chain's authority in `[0, 1]` under [`Selection::Authority`]: the share of its row
-    /// that self-motion can move (not spanned by the task rows and the chains chosen before
-    /// it); `None` when not measured (nearest-first selection, or singular task rows).
-    pub authority: Option<f64>,
-}
-
-/// Something worth a line in the log; links, joints and obstacles by id (the obstacle as
-/// its index in the slice given to the step).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-#[serde(tag = "event", rename_all = "snake_case")]
-pub enum Event {
-    /// A pair got a collision chain.
-    PairActivated {
-        /// The link.
-        link: LinkId,
-        /// The obstacle.
-        obstacle: usize,
-        /// Its distance (m).
-        distance: f64,
-    },
-    /// A pair lost its collision chain.
-    PairReleased {
-        /// The link.
-        link: LinkId,
-        /// The obstacle.
-        obstacle: usize,
-    },
-    /// Joint rates were scaled down to respect a velocity limit.
-    VelocityLimited {
-        /// The binding joint.
-        joint: JointId,
-        /// The scale applied (< 1).
-        scale: f64,
-    },
-    /// The solver left the regular regime (damped or singular).
-    SingularityEntered {
-        /// Damped or singular.
-        status: Status,
-        /// σ_min at that step.
-        sigma_min: f64,
-        /// For the P6R: the singular families whose factor is small.
-        families: Families,
-    },
-    /// The solver is regular again.
-    SingularityLeft,
-    /// A joint reached a position limit and was held there (reported by the integrator).
-    LimitReached {
-        /// The joint.
-        joint: JointId,
-        /// The limit value.
-        value: f64,
-    },
-    /// The `stop` policy ended the run (reported by the loop).
-    Stopped,
-}
-
-impl Event {
-    /// One line naming the links, joints and obstacles (`obstacles`: those given to the step).
-    pub fn describe(&self, robot: &Robot, obstacles: &[Obstacle]) -> String {
-        let link = |l: &LinkId| robot.links.get(l.0).map_or("?", |l| l.name.as_str());
-        let joint = |j: &JointId| robot.joints.get(j.0).map_or("?", |j| j.name.as_str());
-        let obstacle = |o: &usize| obstacles.get(*o).map_or("?", |o| o.name.as_str());
-        match self {
-            Event::PairActivated {
-                link: l,
-                obstacle: o,
-                distance,
-            } => format!("pair activated: {} ↔ {} at {distance:.4} m", link(l), obstacle(o)),
-            Event::PairReleased { link: l, obstacle: o } => {
-                format!("pair released: {} ↔ {}", link(l), obstacle(o))
-            }
-            Event::LimitReached { joint: j, value } => {
-                format!("limit reached: {} held at {value:.4}", joint(j))
-            }
-            Event::VelocityLimited { joint: j, scale } => {
-                format!("velocity limit: {} binds, rates scaled by {scale:.3}", joint(j))
-            }
-            Event::SingularityEntered {
-                status,
-                sigma_min,
-                families,
-            } => {
-                let name = match status {
-                    Status::Regular => "regular",
-                    Status::Damped { .. } => "damped",
-                    Status::Singular => "singular",
-                };
-                let list: Vec<_> = families.iter().collect();
-                format!("singular family entered ({name}): σ_min = {sigma_min:.3e}, families {list:?}")
-            }
-            Event::SingularityLeft => "singularity left: solver regular again".to_string(),
-            Event::Stopped => "stop: singular posture, run halted".to_string(),
-        }
-    }
-}
-
-/// What one tick measured and decided, for observers (borrowed from the controller).
-#[derive(Clone, Debug, Default)]
-pub struct Report {
-    /// Every (link, obstacle) pair within the report distance, nearest collider of the link.
-    pub pairs: Vec<Pair>,
-    /// The pairs holding a collision chain.
-    pub chains: Vec<Chain>,
-    /// Events of this tick.
-    pub events: Vec<Event>,
-    /// End-effector position error (m).
-    pub position_error: f64,
-    /// End-effector orientation error (rad; 0 for position-only tasks).
-    pub orientation_error: f64,
-    /// The joint whose velocity limit scaled the rates, and the scale.
-    pub velocity_scale: Option<(JointId, f64)>,
-}
-
 /// The result of a tick.
 #[derive(Debug)]
 pub struct Command<'a> {
@@ -245,6 +116,8 @@ pub struct Command<'a> {
     pub qdot: &'a [f64],
     /// How the solve went.
     pub status: Status,
+    /// Which regime the step is in: tracking, avoiding, task relaxed, damped, collision.
+    pub regime: Regime,
     /// The singularity monitor of the solved system.
     pub monitor: Monitor,
     /// What the tick measured.
@@ -257,6 +130,23 @@ struct Evaluated {
     /// The pose error `[ω; v]` at the evaluated posture.
     error: screw::Screw,
     velocity_scale: Option<(usize, f64)>,
+    /// How the prioritised solve went (`Exact` when nothing bound).
+    outcome: Outcome,
+    /// The task rates' norm, for the relaxation test.
+    rates_norm: f64,
+    /// Position-limit guards that bind.
+    limits_binding: usize,
+}
+
+/// The solver buffers of one evaluation.
+#[derive(Debug)]
+struct Solvers {
+    free: Kernel,
+    full: Kernel,
+    prio: Prioritised,
+    gradient: Vec<f64>,
+    /// The joints' velocity limits.
+    velocity_limits: Vec<f64>,
 }
 
 /// The controller (see the module docs).
@@ -273,21 +163,26 @@ pub struct Controller {
     data: Kinematics,
     stage_data: Kinematics,
     distances: Distances,
-    free: Kernel,
-    full: Kernel,
+    solvers: Solvers,
     qdot: Vec<f64>,
-    gradient: Vec<f64>,
     report: Report,
     previous: Vec<(LinkId, usize)>,
+    /// Pairs below the safety distance at the last step, and whether inside.
+    below: Vec<(LinkId, usize, bool)>,
+    below_now: Vec<(LinkId, usize, bool)>,
     per_obstacle: Vec<(usize, usize)>,
+    /// How urgently each pair needs a chain (infinite: not a candidate).
+    urgency: Vec<f64>,
     selected: Vec<usize>,
     /// Authority of each selected pair, and the unit null-space parts of their rows.
     authority: Vec<Option<f64>>,
     basis: Vec<f64>,
     was_regular: bool,
+    was_relaxed: bool,
     step_time: f64,
     monitor: Monitor,
     status: Status,
+    regime: Regime,
 }
 
 impl Controller {
@@ -336,17 +231,25 @@ impl Controller {
             stage_data: data.clone(),
             data,
             distances: Distances::new(&shapes, 64),
-            free: Kernel::new(n),
-            full: Kernel::new(n),
+            solvers: Solvers {
+                free: Kernel::new(n),
+                full: Kernel::new(n),
+                prio: Prioritised::new(n, 3 * n),
+                gradient: vec![0.0; n],
+                velocity_limits: robot.joints.iter().map(|j| j.limits.velocity).collect(),
+            },
             qdot: vec![0.0; n],
-            gradient: vec![0.0; n],
             report: Report::default(),
             previous: Vec::with_capacity(n),
+            below: Vec::new(),
+            below_now: Vec::new(),
             per_obstacle: Vec::with_capacity(n),
+            urgency: Vec::new(),
             selected: Vec::new(),
             authority: Vec::with_capacity(n + 1),
             basis: vec![0.0; (n + 1) * n],
             was_regular: true,
+            was_relaxed: false,
             step_time: 0.0,
             monitor: Monitor {
                 det: 1.0,
@@ -356,6 +259,7 @@ impl Controller {
                 exact: true,
             },
             status: Status::Regular,
+            regime: Regime::Tracking,
             robot,
             shapes,
             params,
@@ -371,12 +275,19 @@ impl Controller {
     pub fn reserve_obstacles(&mut self, count: usize) {
         let links = self.robot.links.len();
         let pairs = count * links;
-        self.report
-            .pairs
-            .reserve(pairs.saturating_sub(self.report.pairs.len()));
+        let n = self.robot.dof();
+        let r = &mut self.report;
+        r.pairs.reserve(pairs.saturating_sub(r.pairs.len()));
+        r.guards.reserve(pairs.saturating_sub(r.guards.len()));
+        r.events
+            .reserve((2 * pairs + 4 * n + 8).saturating_sub(r.events.len()));
         self.selected.reserve(pairs.saturating_sub(self.selected.len()));
+        self.urgency.reserve(pairs.saturating_sub(self.urgency.len()));
+        self.below.reserve(pairs.saturating_sub(self.below.len()));
+        self.below_now.reserve(pairs.saturating_sub(self.below_now.len()));
         self.per_obstacle
             .reserve(count.saturating_sub(self.per_obstacle.len()));
+        self.solvers.prio.reserve(pairs + 3 * n);
         self.distances.reserve(count);
     }
 
@@ -450,18 +361,23 @@ impl Controller {
             self.params.avoidance.report_distance,
             &mut self.report.pairs,
         )?;
+        let free = free_solve(
+            &self.robot,
+            &self.params,
+            &self.data,
+            target,
+            &mut self.solvers.free,
+        )?;
         self.select_chains(obstacles);
+        self.collect_guards(obstacles);
         let ev = evaluate(
             &self.robot,
             &self.params,
             &self.data,
-            &mut self.report.chains,
-            t,
-            t,
-            target,
-            &mut self.free,
-            &mut self.full,
-            &mut self.gradient,
+            &mut self.report,
+            0.0,
+            free,
+            &mut self.solvers,
             &mut self.qdot,
             true,
         )?;
@@ -469,141 +385,132 @@ impl Controller {
         Ok(Command {
             qdot: &self.qdot,
             status: self.status,
+            regime: self.regime,
             monitor: self.monitor,
             report: &self.report,
         })
     }
 
-    /// The rates at time `t` and posture `q` with the chains of the last [`Controller::step`]
-    /// frozen, written into `out` (for an integrator's intermediate stages).
+    /// The rates at time `t` and posture `q` with the chains and guards of the last
+    /// [`Controller::step`] frozen, written into `out` (for an integrator's intermediate
+    /// stages).
     pub fn stage(&mut self, t: f64, q: &[f64], target: &Target, out: &mut [f64]) -> Result<(), ControlError> {
         check_target(target)?;
         self.robot.check_vector("out", out)?;
         self.robot.update(q, &mut self.stage_data)?;
+        let free = free_solve(
+            &self.robot,
+            &self.params,
+            &self.stage_data,
+            target,
+            &mut self.solvers.free,
+        )?;
         evaluate(
             &self.robot,
             &self.params,
             &self.stage_data,
-            &mut self.report.chains,
-            t,
-            self.step_time,
-            target,
-            &mut self.free,
-            &mut self.full,
-            &mut self.gradient,
+            &mut self.report,
+            t - self.step_time,
+            free,
+            &mut self.solvers,
             out,
             false,
         )?;
         Ok(())
     }
 
-    /// Pair selection (DESIGN §4 as of this version: nearest first, a capped number per
-    /// obstacle, up to the redundancy), the chains' frozen data and the activation events.
-    fn select_chains(&mut self, obstacles: &[Obstacle]) {
-        let report = &mut self.report;
-        report.chains.clear();
-        self.authority.clear();
-        match self.params.method {
-            Method::Pseudoinverse => self.selected.clear(),
-            Method::GradientProjection | Method::Annihilator
-                if self.params.avoidance.selection == Selection::Nearest =>
-            {
-                self.params.avoidance.select(
-                    &self.robot,
-                    self.attach.map(|(l, _)| l),
-                    &report.pairs,
-                    self.redundancy,
-                    &mut self.per_obstacle,
-                    &mut self.selected,
-                    |_| true,
-                )
-            }
-            Method::GradientProjection | Method::Annihilator => {
-                // Authority: the part of a pair's row nᵀJ_p that neither the task rows nor the
-                // rows already chosen span, relative to the row's norm (DESIGN §4). A pair
-                // without it gets no chain: its distance is fixed by the task, and its row
-                // would make K N_sa singular.
-                let (robot, data, attach) = (&self.robot, &self.data, self.attach);
-                let (free, basis, authority) = (&mut self.free, &mut self.basis, &mut self.authority);
-                let mask = self.params.mask;
-                let mut factored = None;
-                let pairs = &report.pairs;
-                self.params.avoidance.select(
-                    robot,
-                    attach.map(|(l, _)| l),
-                    pairs,
-                    self.redundancy,
-                    &mut self.per_obstacle,
-                    &mut self.selected,
-                    |i| {
-                        let ok = *factored.get_or_insert_with(|| {
-                            free.reset(mask.count());
-                            rows::task_rows(robot, data, &mask, TaskRows::PointVelocity, &[0.0; 6], free);
-                            free.factor()
-                        });
-                        let p = &pairs[i];
-                        let point = match attach {
-                            Some((link, local)) => robot.point_on_link(data, link, &local),
-                            None => p.point_on_link,
-                        };
-                        let n = robot.dof();
-                        let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
-                        rows::normal_row(robot, data, p.link, &point, &p.normal, row);
-                        let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
-                        if !ok {
-                            // Task rows singular: no null space to measure in; nearest first.
-                            authority.push(None);
-                            return true;
-                        }
-                        free.project_out_row_space(row);
-                        let (done, row) = basis.split_at_mut(authority.len() * n);
-                        let row = &mut row[..n];
-                        for b in done.chunks_exact(n) {
-                            let d: f64 = b.iter().zip(row.iter()).map(|(x, y)| x * y).sum();
-                            row.iter_mut().zip(b).for_each(|(r, x)| *r -= d * x);
-                        }
-                        let left = row.iter().map(|v| v * v).sum::<f64>().sqrt();
-                        let a = if norm > 0.0 { left / norm } else { 0.0 };
-                        if a < MIN_AUTHORITY {
-                            return false;
-                        }
-                        row.iter_mut().for_each(|v| *v /= left);
-                        authority.push(Some(a));
-                        true
-                    },
-                );
-            }
+    /// The contact of pair `i` frozen at the step, attached per the parameters.
+    fn contact(&self, i: usize, obstacles: &[Obstacle]) -> Contact {
+        let p = self.report.pairs[i];
+        let (link, local) = match self.attach {
+            Some(fixed) if fixed.0 == p.link => fixed,
+            _ => (
+                p.link,
+                self.robot
+                    .link_pose(&self.data, p.link)
+                    .inverse_transform_point(&p.point_on_link.into())
+                    .coords,
+            ),
+        };
+        let attachment = self.robot.point_on_link(&self.data, link, &local);
+        let obstacle_rate = p
+            .normal
+            .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
+        Contact {
+            pair: i,
+            link,
+            local,
+            attachment,
+            normal: p.normal,
+            distance: p.distance,
+            obstacle_rate,
         }
-        for (ci, &i) in self.selected.iter().enumerate() {
-            let p = report.pairs[i];
-            let (link, local) = match self.attach {
-                Some(fixed) => fixed,
-                None => (
-                    p.link,
-                    self.robot
-                        .link_pose(&self.data, p.link)
-                        .inverse_transform_point(&p.point_on_link.into())
-                        .coords,
-                ),
+    }
+
+    /// Pair selection (DESIGN §4): the candidates and their urgency from the free motion
+    /// (solved in `solvers.free`), most urgent first, a capped number per obstacle, up to the
+    /// redundancy; under [`Selection::Authority`] only pairs whose row self-motion can move.
+    /// Then the chains' frozen data and the activation events.
+    fn select_chains(&mut self, obstacles: &[Obstacle]) {
+        self.report.chains.clear();
+        self.authority.clear();
+        self.urgency.clear();
+        let a = &self.params.avoidance;
+        for p in &self.report.pairs {
+            let moving = self.robot.link(p.link).body > 0;
+            let attached = self.attach.is_none_or(|(link, _)| link == p.link);
+            if !(moving && attached && p.distance < a.reach()) {
+                self.urgency.push(f64::INFINITY);
+                continue;
+            }
+            let point = match self.attach {
+                Some((link, local)) => self.robot.point_on_link(&self.data, link, &local),
+                None => p.point_on_link,
             };
-            let attachment = self.robot.point_on_link(&self.data, link, &local);
+            let row = &mut self.solvers.gradient;
+            rows::normal_row(&self.robot, &self.data, p.link, &point, &p.normal, row);
             let obstacle_rate = p
                 .normal
                 .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
-            report.chains.push(Chain {
-                pair: i,
-                link,
-                local,
-                attachment,
-                normal: p.normal,
-                distance: p.distance,
-                obstacle_rate,
+            let d_dot_free = dot(row, self.solvers.free.x()) - obstacle_rate;
+            let nearest = self.params.method == Method::GradientProjection;
+            self.urgency.push(a.urgency(p.distance, d_dot_free, nearest));
+        }
+        match self.params.method {
+            Method::Pseudoinverse => self.selected.clear(),
+            Method::GradientProjection => a.select(
+                &self.robot,
+                self.attach.map(|(l, _)| l),
+                &self.report.pairs,
+                &self.urgency,
+                self.redundancy,
+                &mut self.per_obstacle,
+                &mut self.selected,
+                |_| true,
+            ),
+            Method::Annihilator if a.selection == Selection::Nearest => a.select(
+                &self.robot,
+                self.attach.map(|(l, _)| l),
+                &self.report.pairs,
+                &self.urgency,
+                self.redundancy,
+                &mut self.per_obstacle,
+                &mut self.selected,
+                |_| true,
+            ),
+            Method::Annihilator => self.select_by_authority(),
+        }
+        for ci in 0..self.selected.len() {
+            let contact = self.contact(self.selected[ci], obstacles);
+            self.report.chains.push(Chain {
+                contact,
                 z_rate: 0.0,
                 authority: self.authority.get(ci).copied().flatten(),
             });
         }
+        let report = &mut self.report;
         for c in &report.chains {
-            let p = &report.pairs[c.pair];
+            let p = &report.pairs[c.contact.pair];
             if !self.previous.contains(&(p.link, p.obstacle)) {
                 report.events.push(Event::PairActivated {
                     link: p.link,
@@ -614,7 +521,7 @@ impl Controller {
         }
         for &(link, obstacle) in &self.previous {
             let still = report.chains.iter().any(|c| {
-                let p = &report.pairs[c.pair];
+                let p = &report.pairs[c.contact.pair];
                 (p.link, p.obstacle) == (link, obstacle)
             });
             if !still {
@@ -623,12 +530,87 @@ impl Controller {
         }
         self.previous.clear();
         for c in &report.chains {
-            let p = &report.pairs[c.pair];
+            let p = &report.pairs[c.contact.pair];
             self.previous.push((p.link, p.obstacle));
         }
     }
 
-    /// Tracking errors, the singularity events and the velocity-limit event of the step.
+    /// Authority: the part of a pair's row nᵀJ_p that neither the task rows nor the rows
+    /// already chosen span, relative to the row's norm (DESIGN §4). A pair without it gets no
+    /// chain: its distance is fixed by the task, and its row would make K N_sa singular.
+    fn select_by_authority(&mut self) {
+        let (robot, data, attach) = (&self.robot, &self.data, self.attach);
+        let free = &mut self.solvers.free;
+        let (basis, authority) = (&mut self.basis, &mut self.authority);
+        let pairs = &self.report.pairs;
+        self.params.avoidance.select(
+            robot,
+            attach.map(|(l, _)| l),
+            pairs,
+            &self.urgency,
+            self.redundancy,
+            &mut self.per_obstacle,
+            &mut self.selected,
+            |i| {
+                let p = &pairs[i];
+                let point = match attach {
+                    Some((link, local)) => robot.point_on_link(data, link, &local),
+                    None => p.point_on_link,
+                };
+                let n = robot.dof();
+                let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
+                rows::normal_row(robot, data, p.link, &point, &p.normal, row);
+                let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if !free.project_out_row_space(row) {
+                    // Task rows singular: no null space to measure in; most urgent first.
+                    authority.push(None);
+                    return true;
+                }
+                let (done, row) = basis.split_at_mut(authority.len() * n);
+                let row = &mut row[..n];
+                for b in done.chunks_exact(n) {
+                    let d = dot(b, row);
+                    row.iter_mut().zip(b).for_each(|(r, x)| *r -= d * x);
+                }
+                let left = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let a = if norm > 0.0 { left / norm } else { 0.0 };
+                if a < MIN_AUTHORITY {
+                    return false;
+                }
+                row.iter_mut().for_each(|v| *v /= left);
+                authority.push(Some(a));
+                true
+            },
+        );
+    }
+
+    /// Every pair within reach on a moving link that holds no chain gets a guard (the
+    /// annihilator method only: the baselines are left unguarded, to compare against).
+    fn collect_guards(&mut self, obstacles: &[Obstacle]) {
+        self.report.guards.clear();
+        if self.params.method != Method::Annihilator {
+            return;
+        }
+        let reach = self.params.avoidance.reach();
+        for i in 0..self.report.pairs.len() {
+            let p = &self.report.pairs[i];
+            if p.distance >= reach
+                || self.robot.link(p.link).body == 0
+                || self.report.chains.iter().any(|c| c.contact.pair == i)
+            {
+                continue;
+            }
+            let contact = self.contact(i, obstacles);
+            self.report.guards.push(Guard {
+                contact,
+                bound: self.params.avoidance.guard_bound(contact.distance) + contact.obstacle_rate,
+                binding: false,
+            });
+        }
+    }
+
+    /// Tracking errors, the regime, and the step's singularity, safety, relaxation and
+    /// velocity-limit events.
     fn finish_step(&mut self, ev: Evaluated) {
         let err = ev.error;
         self.report.position_error = screw::linear(&err).norm();
@@ -637,6 +619,7 @@ impl Controller {
         } else {
             screw::angular(&err).norm()
         };
+        self.report.limits_binding = ev.limits_binding;
         self.status = ev.solved.status;
         self.monitor = ev.solved.monitor;
         let regular = self.status == Status::Regular;
@@ -645,7 +628,7 @@ impl Controller {
                 (Some(d), Some(c)) => {
                     let q7: [f64; 7] = std::array::from_fn(|i| self.data.q[i]);
                     let f = p6r::factors(&d, &q7, 0.0, 0.0);
-                    let u_dot_y4 = c.normal.dot(&p6r::y4(&q7));
+                    let u_dot_y4 = c.contact.normal.dot(&p6r::y4(&q7));
                     p6r::families(&p6r::Factors { u_dot_y4, ..f }, 0.05)
                 }
                 _ => Families::default(),
@@ -659,11 +642,80 @@ impl Controller {
             self.report.events.push(Event::SingularityLeft);
         }
         self.was_regular = regular;
+        // Safety and collision, edge-triggered per pair (a start below d_s is reported too).
+        let d_s = self.params.avoidance.safety_distance;
+        self.below_now.clear();
+        let mut inside = false;
+        for p in self
+            .report
+            .pairs
+            .iter()
+            .filter(|p| self.robot.link(p.link).body > 0)
+        {
+            if p.distance >= d_s {
+                continue;
+            }
+            let now_inside = p.distance < 0.0;
+            inside |= now_inside;
+            let before = self
+                .below
+                .iter()
+                .find(|b| (b.0, b.1) == (p.link, p.obstacle))
+                .map(|b| b.2);
+            if before.is_none() {
+                self.report.events.push(Event::SafetyEntered {
+                    link: p.link,
+                    obstacle: p.obstacle,
+                    distance: p.distance,
+                });
+            }
+            if now_inside && before != Some(true) {
+                self.report.events.push(Event::Collision {
+                    link: p.link,
+                    obstacle: p.obstacle,
+                    depth: -p.distance,
+                });
+            }
+            self.below_now.push((p.link, p.obstacle, now_inside));
+        }
+        std::mem::swap(&mut self.below, &mut self.below_now);
+        let relaxed = match ev.outcome {
+            Outcome::Relaxed { residual, .. } if residual > relaxed_threshold(ev.rates_norm) => {
+                Some(residual)
+            }
+            _ => None,
+        };
+        match (relaxed, self.was_relaxed) {
+            (Some(residual), false) => self.report.events.push(Event::TaskRelaxed { residual }),
+            (None, true) => self.report.events.push(Event::TaskRestored),
+            _ => {}
+        }
+        self.was_relaxed = relaxed.is_some();
+        let avoiding = !self.report.chains.is_empty()
+            || ev.limits_binding > 0
+            || self.report.guards.iter().any(|g| g.binding);
+        self.regime = if inside {
+            Regime::Collision
+        } else if !regular {
+            Regime::Damped
+        } else if let Some(residual) = relaxed {
+            Regime::TaskRelaxed { residual }
+        } else if avoiding {
+            Regime::Avoiding
+        } else {
+            Regime::Tracking
+        };
         self.report.velocity_scale = ev.velocity_scale.map(|(i, s)| (JointId(i), s));
         if let Some((joint, scale)) = self.report.velocity_scale {
             self.report.events.push(Event::VelocityLimited { joint, scale });
         }
     }
+}
+
+/// The task-rate residual above which a step counts as relaxed: far above the round-off and
+/// the regularisation of the prioritised solve, far below a visible error.
+fn relaxed_threshold(rates_norm: f64) -> f64 {
+    1e-6 + 1e-4 * rates_norm
 }
 
 fn check_target(target: &Target) -> Result<(), ControlError> {
@@ -682,37 +734,62 @@ fn check_target(target: &Target) -> Result<(), ControlError> {
     Ok(())
 }
 
-/// The rates at the posture held in `k` and time `t`, the chains frozen at time `t0`,
-/// written into `out` with velocity limits applied. `at_step` records the chains' `ż_c`.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The task alone at the posture in `k`: its pose error, its rates (feed-forward plus
+/// feedback) and the minimum-norm solution in `free`, the free motion of every pair.
+struct Free {
+    error: screw::Screw,
+    rates: [f64; 6],
+    solved: Solved,
+}
+
+fn free_solve(
+    robot: &Robot,
+    params: &Params,
+    k: &Kinematics,
+    target: &Target,
+    free: &mut Kernel,
+) -> Result<Free, ControlError> {
+    let error = screw::pose_error(&robot.tip_pose(k), &target.pose);
+    let rates = task_rates_from_error(target, &error, params.gain);
+    free.reset(params.mask.count());
+    rows::task_rows(robot, k, &params.mask, TaskRows::PointVelocity, &rates, free);
+    let solved = free
+        .solve_rates(&params.policy)
+        .map_err(|_| ControlError::NonFinite("task rows"))?;
+    Ok(Free { error, rates, solved })
+}
+
+/// The rates at the posture in `k` (free motion solved in `s.free`), the chains and guards
+/// frozen `dt` before, written into `out` with velocity limits applied. `at_step` records
+/// the chains' `ż_c`, which guards bind and the monitor of the deciding system.
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     robot: &Robot,
     params: &Params,
     k: &Kinematics,
-    chains: &mut [Chain],
-    t: f64,
-    t0: f64,
-    target: &Target,
-    free: &mut Kernel,
-    full: &mut Kernel,
-    gradient: &mut [f64],
+    report: &mut Report,
+    dt: f64,
+    free_part: Free,
+    s: &mut Solvers,
     out: &mut [f64],
     at_step: bool,
 ) -> Result<Evaluated, ControlError> {
-    let error = screw::pose_error(&robot.tip_pose(k), &target.pose);
-    let rates = task_rates_from_error(target, &error, params.gain);
-    free.reset(params.mask.count());
-    rows::task_rows(robot, k, &params.mask, TaskRows::PointVelocity, &rates, free);
+    let Free {
+        error,
+        rates,
+        solved: mut solved_free,
+    } = free_part;
+    let (free, full) = (&mut s.free, &mut s.full);
+    let chains = &mut report.chains;
     // The monitor is computed for the system that decides the step's rates, at the step only.
-    let free_reported = at_step && (params.method != Method::Annihilator || chains.is_empty());
-    let solve = |kernel: &mut Kernel, report: bool| {
-        if report {
-            kernel.solve(&params.policy)
-        } else {
-            kernel.solve_rates(&params.policy)
-        }
-    };
-    let solved_free = solve(free, free_reported).map_err(|_| ControlError::NonFinite("task rows"))?;
+    if at_step && (params.method != Method::Annihilator || chains.is_empty()) {
+        free.complete_monitor(&mut solved_free);
+    }
+    let a = &params.avoidance;
     let solved = match params.method {
         Method::Pseudoinverse => {
             out.copy_from_slice(free.x());
@@ -721,16 +798,14 @@ fn evaluate(
         Method::GradientProjection => {
             out.copy_from_slice(free.x());
             if let Some(c) = chains.first() {
-                let a = &params.avoidance;
-                let pt = robot.point_on_link(k, c.link, &c.local);
-                let d = c.distance + c.normal.dot(&(pt - c.attachment)) - c.obstacle_rate * (t - t0);
+                let (pt, d) = c.contact.at(robot, k, dt);
                 let activation =
                     ((a.influence_distance - d) / (a.influence_distance - a.safety_distance)).max(0.0);
-                rows::normal_row(robot, k, c.link, &pt, &c.normal, gradient);
-                if free.project_out_row_space(gradient) {
+                rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, &mut s.gradient);
+                if free.project_out_row_space(&mut s.gradient) {
                     let g = params.gradient_gain * activation;
                     out.iter_mut()
-                        .zip(gradient.iter())
+                        .zip(s.gradient.iter())
                         .for_each(|(o, gi)| *o += gi * g);
                 }
             }
@@ -745,25 +820,33 @@ fn evaluate(
             full.reset(task_rows + chains.len());
             rows::task_rows(robot, k, &params.mask, TaskRows::Screw, &rates, full);
             for (ci, c) in chains.iter_mut().enumerate() {
-                let pt = robot.point_on_link(k, c.link, &c.local);
-                let d = c.distance + c.normal.dot(&(pt - c.attachment)) - c.obstacle_rate * (t - t0);
+                let (pt, d) = c.contact.at(robot, k, dt);
                 let r = task_rows + ci;
-                rows::normal_row(robot, k, c.link, &pt, &c.normal, full.row_mut(r));
-                let d_dot_free: f64 =
-                    full.row(r).iter().zip(free.x()).map(|(a, b)| a * b).sum::<f64>() - c.obstacle_rate;
+                rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
+                let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
                 // The chain commands the attachment's normal velocity: ż_c plus the obstacle's
                 // own normal velocity.
-                let z_rate = params.avoidance.z_rate(d, d_dot_free) + c.obstacle_rate;
+                let z_rate = a.z_rate(d, d_dot_free) + c.contact.obstacle_rate;
                 full.rhs_mut()[r] = z_rate;
                 if at_step {
                     c.z_rate = z_rate;
                 }
             }
-            let solved = solve(full, at_step).map_err(|_| ControlError::NonFinite("chain rows"))?;
+            let solved = if at_step {
+                full.solve(&params.policy)
+            } else {
+                full.solve_rates(&params.policy)
+            }
+            .map_err(|_| ControlError::NonFinite("chain rows"))?;
             out.copy_from_slice(full.x());
             solved
         }
     };
+    let mut outcome = Outcome::Exact;
+    let mut limits_binding = 0;
+    if params.method == Method::Annihilator {
+        (outcome, limits_binding) = guard(robot, params, k, report, dt, s, out, solved.status, at_step);
+    }
     // Velocity limits: scale the whole rate vector so the task direction is kept.
     let mut velocity_scale = None;
     for (i, joint) in robot.joints.iter().enumerate() {
@@ -779,5 +862,79 @@ fn evaluate(
         solved,
         error,
         velocity_scale,
+        outcome,
+        rates_norm: rates.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        limits_binding,
     })
+}
+
+/// The last-resort constraints of DESIGN §4 on the exact rates in `out`: the chains (the
+/// damper's as `nᵀJ_p q̇ ≥ cap(d) + n·v_obs`, the others as equalities), every guard, and
+/// the position limits (`q̇ ≥ −(q − q_lo)/τ`, `q̇ ≤ (q_hi − q)/τ`). When `out` meets them all it
+/// is left unchanged; else the prioritised solve replaces it. Returns how that went and how
+/// many limit rows bind.
+#[allow(clippy::too_many_arguments)]
+fn guard(
+    robot: &Robot,
+    params: &Params,
+    k: &Kinematics,
+    report: &mut Report,
+    dt: f64,
+    s: &mut Solvers,
+    out: &mut [f64],
+    status: Status,
+    at_step: bool,
+) -> (Outcome, usize) {
+    let (free, full, prio) = (&s.free, &s.full, &mut s.prio);
+    let limits = &s.velocity_limits;
+    let a = &params.avoidance;
+    let task_rows = params.mask.count();
+    prio.clear();
+    let damper = a.law == crate::control::avoidance::Law::Damper;
+    for (ci, c) in report.chains.iter().enumerate() {
+        let (_, d) = c.contact.at(robot, k, dt);
+        let (bound, equality) = if damper {
+            (a.cap(d) + c.contact.obstacle_rate, false)
+        } else {
+            (full.rhs()[task_rows + ci], true)
+        };
+        prio.push(bound, equality)
+            .copy_from_slice(full.row(task_rows + ci));
+    }
+    for g in &report.guards {
+        let (pt, d) = g.contact.at(robot, k, dt);
+        let row = prio.push(a.guard_bound(d) + g.contact.obstacle_rate, false);
+        rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
+    }
+    let limit_rows = prio.len();
+    for (i, j) in robot.joints.iter().enumerate() {
+        let (lo, hi) = (j.limits.lower, j.limits.upper);
+        if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+            continue;
+        }
+        let q = k.q[i];
+        prio.push(-(q - lo) / a.guard_horizon, false)[i] = 1.0;
+        prio.push(-(hi - q) / a.guard_horizon, false)[i] = -1.0;
+    }
+    let outcome = match status {
+        Status::Regular => prio.solve(free.matrix(), free.rhs(), out, limits),
+        // Near a singular posture the task is only met in the least-squares sense, with the
+        // solver's damping.
+        Status::Damped { damping } => prio.solve_relaxed(free.matrix(), free.rhs(), out, damping),
+        // Stopped: no motion.
+        Status::Singular => Outcome::Exact,
+    };
+    if outcome != Outcome::Exact {
+        out.copy_from_slice(prio.x());
+    }
+    let x = prio.x();
+    let binding = |i: usize| outcome != Outcome::Exact && prio.violation(i, x) > -1e-7;
+    if at_step {
+        let first = report.chains.len();
+        for (gi, g) in report.guards.iter_mut().enumerate() {
+            g.binding = binding(first + gi);
+        }
+    }
+    let limits = (limit_rows..prio.len()).filter(|&i| binding(i)).count();
+    (outcome, limits)
 }

@@ -143,6 +143,16 @@ impl Kernel {
         &mut self.a[..self.rows * self.n]
     }
 
+    /// The whole system matrix, row-major (`rows × columns`).
+    pub fn matrix(&self) -> &[f64] {
+        &self.a[..self.rows * self.n]
+    }
+
+    /// The right-hand side.
+    pub fn rhs(&self) -> &[f64] {
+        &self.b[..self.rows]
+    }
+
     /// Row `r` of the system.
     pub fn row(&self, r: usize) -> &[f64] {
         &self.a[r * self.n..(r + 1) * self.n]
@@ -176,6 +186,14 @@ impl Kernel {
     /// policy needs them (near the threshold).
     pub fn solve_rates(&mut self, policy: &Policy) -> Result<Solved, usize> {
         self.solve_with(policy, false)
+    }
+
+    /// Completes the monitor of a solve made by [`Kernel::solve_rates`] (σ values left `NaN`
+    /// in the regular regime), as [`Kernel::solve`] would have reported it.
+    pub fn complete_monitor(&mut self, solved: &mut Solved) {
+        if solved.monitor.sigma_min.is_nan() && self.factored && self.rows > 0 {
+            self.estimate(&mut solved.monitor);
+        }
     }
 
     fn solve_with(&mut self, policy: &Policy, report: bool) -> Result<Solved, usize> {

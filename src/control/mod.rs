@@ -1,11 +1,15 @@
 //! Control: the [`Controller`] tick (kinematics → distances → selection → chains → solve →
-//! command), its dense [`kernel`], the written-out [`extended`] rows, the [`avoidance`] laws
-//! and selection, and the [`task`] trajectories that produce its targets.
+//! guards → command), its dense [`kernel`], the written-out [`extended`] rows, the
+//! [`avoidance`] laws and selection, the [`priority`] solve that puts safety before tracking,
+//! the step's [`report`], and the [`task`] trajectories that produce its targets.
 
 pub mod avoidance;
 pub mod controller;
 pub mod extended;
 pub mod kernel;
+pub mod priority;
+pub mod report;
 pub mod task;
 
-pub use controller::{Chain, Command, ControlError, Controller, Event, Method, Params, Report};
+pub use controller::{Command, ControlError, Controller, Method, Params};
+pub use report::{Chain, Contact, Event, Guard, Regime, Report};

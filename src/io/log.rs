@@ -17,6 +17,7 @@
 //! | `world/task/path`, `world/task/target` | the target path (static) and the target pose axes |
 //! | `metrics/clearance/<link>/<obstacle>` | signed distance of every (moving link, obstacle) pair |
 //! | `metrics/z_c_rate`, `metrics/active_chains` | ż_c of the nearest active chain (0 when none), chain count |
+//! | `metrics/binding_guards`, `metrics/task_residual` | guards that bind (DESIGN §4), the relaxed task's rate residual (0 when exact) |
 //! | `metrics/det`, `metrics/sigma_min` | det(K N_sa) and σ_min of the solved system |
 //! | `metrics/error/position`, `metrics/error/orientation` | tracking errors |
 //! | `joints/q/<joint>`, `joints/qdot/<joint>` | joint positions and rates |
@@ -412,14 +413,14 @@ impl RerunLogger {
         )?;
         rec.log(
             "world/avoidance/attachment",
-            &rerun::Points3D::new(report.chains.iter().map(|c| v3(&c.attachment)))
+            &rerun::Points3D::new(report.chains.iter().map(|c| v3(&c.contact.attachment)))
                 .with_radii([0.015])
                 .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
         )?;
         rec.log(
             "world/avoidance/z_c",
-            &rerun::Arrows3D::from_vectors(report.chains.iter().map(|c| v3(&(c.normal * 0.15))))
-                .with_origins(report.chains.iter().map(|c| v3(&c.attachment)))
+            &rerun::Arrows3D::from_vectors(report.chains.iter().map(|c| v3(&(c.contact.normal * 0.15))))
+                .with_origins(report.chains.iter().map(|c| v3(&c.contact.attachment)))
                 .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
         )?;
 
@@ -438,6 +439,17 @@ impl RerunLogger {
         let metrics = [
             ("metrics/z_c_rate", z),
             ("metrics/active_chains", report.chains.len() as f64),
+            (
+                "metrics/binding_guards",
+                report.guards.iter().filter(|g| g.binding).count() as f64,
+            ),
+            (
+                "metrics/task_residual",
+                match r.regime {
+                    crate::control::Regime::TaskRelaxed { residual } => residual,
+                    _ => 0.0,
+                },
+            ),
             ("metrics/det", r.monitor.det),
             ("metrics/sigma_min", r.monitor.sigma_min),
             ("metrics/error/position", report.position_error),
@@ -485,7 +497,12 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
             .with_origin("metrics/clearance")
             .into(),
         TimeSeriesView::new("z_c rate (m/s) and active chains")
-            .with_contents(["metrics/z_c_rate", "metrics/active_chains"])
+            .with_contents([
+                "metrics/z_c_rate",
+                "metrics/active_chains",
+                "metrics/binding_guards",
+                "metrics/task_residual",
+            ])
             .into(),
         TimeSeriesView::new("singularity monitor: det(K N_sa), σ_min")
             .with_contents(["metrics/det", "metrics/sigma_min"])
@@ -509,9 +526,13 @@ pub fn level(e: &Event) -> rerun::TextLogLevel {
     use rerun::TextLogLevel as L;
     match e {
         Event::PairActivated { .. } | Event::PairReleased { .. } | Event::SingularityLeft => L::INFO.into(),
-        Event::LimitReached { .. } | Event::SingularityEntered { .. } => L::WARN.into(),
+        Event::TaskRestored => L::INFO.into(),
+        Event::LimitReached { .. }
+        | Event::SingularityEntered { .. }
+        | Event::SafetyEntered { .. }
+        | Event::TaskRelaxed { .. } => L::WARN.into(),
         Event::VelocityLimited { .. } => L::DEBUG.into(),
-        Event::Stopped => L::ERROR.into(),
+        Event::Stopped | Event::Collision { .. } => L::ERROR.into(),
     }
 }
 

@@ -202,6 +202,8 @@ struct RawSim {
     position_tolerance: f64,
     #[serde(default = "d_rot_tol")]
     orientation_tolerance: f64,
+    #[serde(default = "d_clear_tol")]
+    clearance_tolerance: f64,
 }
 
 fn d_pos_tol() -> f64 {
@@ -209,6 +211,9 @@ fn d_pos_tol() -> f64 {
 }
 fn d_rot_tol() -> f64 {
     1e-2
+}
+fn d_clear_tol() -> f64 {
+    1e-3
 }
 
 /// Every float in the document must be finite; names the first one that is not.
@@ -539,6 +544,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     }
     ctx.positive("sim.position_tolerance", raw.sim.position_tolerance)?;
     ctx.positive("sim.orientation_tolerance", raw.sim.orientation_tolerance)?;
+    ctx.positive("sim.clearance_tolerance", raw.sim.clearance_tolerance)?;
 
     // [expect]
     Ok(Scene {
@@ -567,6 +573,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         duration,
         position_tolerance: raw.sim.position_tolerance,
         orientation_tolerance: raw.sim.orientation_tolerance,
+        clearance_tolerance: raw.sim.clearance_tolerance,
         expect: raw.expect,
     })
 }

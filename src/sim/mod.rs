@@ -12,13 +12,16 @@ pub mod summary;
 
 pub use scene::{Expect, Scene, ScriptedObstacle};
 
-use crate::control::controller::{ControlError, Controller, Event, Report};
+use crate::control::controller::{ControlError, Controller};
+use crate::control::report::{Event, Regime, Report};
 use crate::control::task::Target;
 use crate::davies::solver::{Monitor, Policy, Status};
 use crate::kinematics::{JointId, Kinematics};
 use crate::world::Obstacle;
 use integrate::Stages;
-pub use summary::{Accumulator, ClearanceAt, ExpectResult, RunStatus, StatusTime, Summary, judge};
+pub use summary::{
+    Accumulator, ClearanceAt, CollisionAt, ExpectResult, RegimeTime, RunStatus, StatusTime, Summary, judge,
+};
 
 /// Why a run could not proceed (bad numbers are caught when the scene loads; this is the
 /// controller refusing a posture or a geometry query failing).
@@ -42,6 +45,8 @@ pub struct StepView<'a> {
     pub qdot: &'a [f64],
     /// How the solve went.
     pub status: Status,
+    /// The step's regime (tracking, avoiding, task relaxed, damped, collision).
+    pub regime: Regime,
     /// Singularity monitor of the solved system.
     pub monitor: Monitor,
     /// What the controller measured: pairs, chains, tracking errors.
@@ -96,7 +101,7 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
         }
         let target = scene.trajectory.sample(t);
         let command = controller.step(t, &q, &target, &obstacles)?;
-        let (status, monitor) = (command.status, command.monitor);
+        let (status, regime, monitor) = (command.status, command.regime, command.monitor);
         qdot.copy_from_slice(command.qdot);
         events.clear();
         events.extend_from_slice(&command.report.events);
@@ -134,6 +139,7 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
             q: &q,
             qdot: &qdot,
             status,
+            regime,
             monitor,
             report: controller.report(),
             kinematics: controller.kinematics(),

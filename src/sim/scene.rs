@@ -31,7 +31,8 @@ pub struct Expect {
     pub no_singularity: Option<bool>,
     /// `true`: the run must end with status `completed`; `false`: it must not.
     pub completes: Option<bool>,
-    /// The exact final status (`completed`, `singular_stop`, `target_unreachable`).
+    /// The exact final status (`collision`, `safety_violated`, `task_relaxed`,
+    /// `singular_stop`, `target_unreachable`, `completed`).
     pub status: Option<RunStatus>,
 }
 
@@ -121,6 +122,8 @@ pub struct Scene {
     pub position_tolerance: f64,
     /// Final orientation error (rad) below which the run counts as completed.
     pub orientation_tolerance: f64,
+    /// How far below the safety distance (m) a run may come and still count as completed.
+    pub clearance_tolerance: f64,
     /// Expectations.
     pub expect: Expect,
 }
@@ -152,6 +155,7 @@ impl Scene {
             duration,
             position_tolerance: 1e-3,
             orientation_tolerance: 1e-2,
+            clearance_tolerance: 1e-3,
             expect: Expect::default(),
         }
     }

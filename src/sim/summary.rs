@@ -3,35 +3,75 @@
 
 use serde::Serialize;
 
-use crate::control::controller::{Event, Method};
+use crate::control::controller::Method;
+use crate::control::report::{Event, Regime};
 use crate::davies::solver::Status;
 use crate::kinematics::LinkId;
 use crate::sim::Scene;
 use crate::sim::StepView;
 use crate::world::Obstacle;
 
-/// How a run ended.
+/// How a run ended, the most severe first (DESIGN §4): `completed` only of a run that kept
+/// every moving link at the safety distance (less the scene's clearance tolerance) and
+/// tracked within the tolerances.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RunStatus {
-    /// The whole duration ran and the end-effector ended within the tolerances.
-    Completed,
+    /// A moving link went inside an obstacle (see [`Summary::collision`]).
+    Collision,
+    /// A moving link came below the safety distance by more than the clearance tolerance.
+    SafetyViolated,
+    /// The task yielded to the constraints beyond the tracking tolerances at some step.
+    TaskRelaxed,
     /// The `stop` policy halted the run at a singular posture.
     SingularStop,
     /// The duration ran but the end-effector did not reach the target (out of reach, held
     /// by limits or damping).
     TargetUnreachable,
+    /// The whole duration ran, clear of the obstacles and within the tolerances.
+    Completed,
 }
 
 impl RunStatus {
     /// The snake-case name used in scenes and JSON.
     pub fn as_str(&self) -> &'static str {
         match self {
+            RunStatus::Collision => "collision",
+            RunStatus::SafetyViolated => "safety_violated",
+            RunStatus::TaskRelaxed => "task_relaxed",
             RunStatus::Completed => "completed",
             RunStatus::SingularStop => "singular_stop",
             RunStatus::TargetUnreachable => "target_unreachable",
         }
     }
+}
+
+/// The first time a moving link was inside an obstacle, and the deepest it went.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CollisionAt {
+    /// Time of the first step inside (s).
+    pub t: f64,
+    /// Link name.
+    pub link: String,
+    /// Obstacle name.
+    pub obstacle: String,
+    /// Largest depth over the run (m, positive).
+    pub depth: f64,
+}
+
+/// Seconds spent in each regime of the controller.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct RegimeTime {
+    /// No constraint acted.
+    pub tracking: f64,
+    /// Chains or guards acted through self-motion, the task exact.
+    pub avoiding: f64,
+    /// The task yielded to the constraints.
+    pub task_relaxed: f64,
+    /// The solver damped.
+    pub damped: f64,
+    /// A link was inside an obstacle.
+    pub collision: f64,
 }
 
 /// One expectation and how it went.
@@ -101,6 +141,12 @@ pub struct Summary {
     pub min_sigma: f64,
     /// Time in each solver status.
     pub time_in_status: StatusTime,
+    /// Time in each regime of the controller.
+    pub time_in_regime: RegimeTime,
+    /// The first collision, if any.
+    pub collision: Option<CollisionAt>,
+    /// Largest task-rate residual of a relaxed step (0: the task was never relaxed).
+    pub max_task_residual: f64,
     /// Steps run.
     pub steps: usize,
     /// Steps with at least one active collision chain.
@@ -132,6 +178,11 @@ pub struct Accumulator {
     by_obstacle: Vec<f64>,
     /// Where the smallest clearance happened: link, obstacle, time.
     at: Option<(LinkId, usize, f64)>,
+    /// First collision: link, obstacle, time; and the deepest penetration.
+    hit: Option<(LinkId, usize, f64)>,
+    depth: f64,
+    /// Whether a relaxed step had a tracking error beyond the tolerances.
+    relaxed_beyond: bool,
     stopped: bool,
 }
 
@@ -153,6 +204,9 @@ impl Accumulator {
                 min_abs_det: f64::MAX,
                 min_sigma: f64::MAX,
                 time_in_status: StatusTime::default(),
+                time_in_regime: RegimeTime::default(),
+                collision: None,
+                max_task_residual: 0.0,
                 steps: 0,
                 steps_with_avoidance: 0,
                 max_active_chains: 0,
@@ -163,6 +217,9 @@ impl Accumulator {
             },
             by_obstacle: vec![f64::MAX; scene.obstacles.len()],
             at: None,
+            hit: None,
+            depth: 0.0,
+            relaxed_beyond: false,
             stopped: false,
         }
     }
@@ -177,6 +234,18 @@ impl Accumulator {
             if s.min_clearance.is_none_or(|m| c.distance < m) {
                 s.min_clearance = Some(c.distance);
                 self.at = Some((c.link, c.obstacle, v.t));
+            }
+            if c.distance < 0.0 {
+                self.hit.get_or_insert((c.link, c.obstacle, v.t));
+                self.depth = self.depth.max(-c.distance);
+            }
+        }
+        if let Regime::TaskRelaxed { residual } = v.regime {
+            s.max_task_residual = s.max_task_residual.max(residual);
+            if r.position_error > scene.position_tolerance
+                || r.orientation_error > scene.orientation_tolerance
+            {
+                self.relaxed_beyond = true;
             }
         }
         s.max_position_error = s.max_position_error.max(r.position_error);
@@ -207,6 +276,14 @@ impl Accumulator {
                 Status::Damped { .. } => s.time_in_status.damped += dt,
                 Status::Singular => s.time_in_status.singular += dt,
             }
+            let r = &mut s.time_in_regime;
+            match v.regime {
+                Regime::Tracking => r.tracking += dt,
+                Regime::Avoiding => r.avoiding += dt,
+                Regime::TaskRelaxed { .. } => r.task_relaxed += dt,
+                Regime::Damped => r.damped += dt,
+                Regime::Collision => r.collision += dt,
+            }
         }
     }
 
@@ -223,7 +300,20 @@ impl Accumulator {
             obstacle: obstacles[o].name.clone(),
             t,
         });
-        s.status = if self.stopped {
+        s.collision = self.hit.map(|(link, o, t)| CollisionAt {
+            t,
+            link: scene.robot.link(link).name.clone(),
+            obstacle: obstacles[o].name.clone(),
+            depth: self.depth,
+        });
+        let floor = scene.params.avoidance.safety_distance - scene.clearance_tolerance;
+        s.status = if s.collision.is_some() {
+            RunStatus::Collision
+        } else if s.min_clearance.is_some_and(|c| c < floor) {
+            RunStatus::SafetyViolated
+        } else if self.relaxed_beyond {
+            RunStatus::TaskRelaxed
+        } else if self.stopped {
             RunStatus::SingularStop
         } else if s.final_position_error <= scene.position_tolerance
             && s.final_orientation_error <= scene.orientation_tolerance

@@ -1,0 +1,492 @@
+//! The prioritised solve (DESIGN §4, "Priority"): safety before tracking.
+//!
+//! Given the task rows `J q̇ = v`, the exact solution of the tick `x₀` (the annihilator solve,
+//! Eq. 18) and constraint rows `aᵢ q̇ ≥ bᵢ` (collision and joint-limit guards, damper chains)
+//! or `aᵢ q̇ = bᵢ` (chains of the `hold` and `track` laws):
+//!
+//! 1. **Exact task** — `min ½‖q̇ − x₀‖²` subject to `J q̇ = v` and the constraints: the
+//!    constraints met by self-motion alone, the task untouched.
+//! 2. **Relaxed task**, when 1 has no solution (a constraint in the row space of the task, or
+//!    more binding constraints than redundancy) — `min ½‖J q̇ − v‖² + ½μ²‖q̇ − x₀‖²` subject to
+//!    the constraints: the task in the least-squares sense in what they leave (μ² = 10⁻⁶ of the
+//!    mean diagonal of `JᵀJ`, only to make the problem strictly convex).
+//!
+//! Both are strictly convex QPs, solved by a range-space active set: with the working set
+//! `W` (rows `A`), `H q̇ = f + Aᵀλ` and `(A H⁻¹ Aᵀ) λ = b_W − A H⁻¹ f`. An inequality whose
+//! multiplier turns negative leaves `W`, the most violated one enters, until none is
+//! violated. A constraint that would make `A H⁻¹ Aᵀ` singular (dependent on the working set)
+//! is set aside; if it stays violated the solve says it did not meet every constraint. When
+//! `x₀` already meets every constraint it is returned unchanged: the solve is then exactly
+//! the annihilator solve. Nothing allocates after [`Prioritised::reserve`].
+
+/// Relative pivot below which a working set counts as dependent, in the least-squares stage.
+const DEPENDENT: f64 = 1e-10;
+/// In the exact stage: a constraint whose row has less than this share outside the rows
+/// before it (its authority, squared: 1 %) is not met by self-motion, which would need rates
+/// 1/authority times larger than the task's; the task yields instead.
+const NO_AUTHORITY: f64 = 0.01 * 0.01;
+/// Violation tolerated (m/s or rad/s), relative to `1 + |b|`.
+const FEASIBLE: f64 = 1e-9;
+
+/// How the prioritised solve went.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outcome {
+    /// `x₀` met every constraint: returned unchanged.
+    Exact,
+    /// The constraints are met by self-motion; the task is exact.
+    SelfMotion,
+    /// The task yields: met in the least-squares sense; `residual` = ‖J q̇ − v‖.
+    Relaxed {
+        /// The task-rate residual.
+        residual: f64,
+        /// Whether every constraint is met (false: contradictory constraints).
+        met: bool,
+    },
+}
+
+/// Constraint rows and the buffers of the solve, for `n` joints.
+#[derive(Clone, Debug)]
+pub struct Prioritised {
+    n: usize,
+    rows: Vec<f64>,
+    bound: Vec<f64>,
+    equality: Vec<bool>,
+    /// Rows set aside in this solve (dependent on the working set).
+    aside: Vec<bool>,
+    /// Task rows (m × n) and rates, copied in for the solve.
+    task: Vec<f64>,
+    rates: Vec<f64>,
+    /// Cholesky factor of H (lower, row-major n × n); `None` stands for H = I.
+    l: Vec<f64>,
+    identity: bool,
+    f: Vec<f64>,
+    xu: Vec<f64>,
+    /// Working set: indices (task rows first as `usize::MAX - r`), their L⁻¹aᵢ, the Schur
+    /// complement and its factor, the multipliers.
+    active: Vec<usize>,
+    u: Vec<f64>,
+    s: Vec<f64>,
+    lambda: Vec<f64>,
+    w: Vec<f64>,
+    x: Vec<f64>,
+    t: Vec<f64>,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+const TASK: usize = usize::MAX / 2;
+
+impl Prioritised {
+    /// Buffers for `n` joints and `capacity` constraint rows.
+    pub fn new(n: usize, capacity: usize) -> Self {
+        let mut p = Prioritised {
+            n,
+            rows: Vec::new(),
+            bound: Vec::new(),
+            equality: Vec::new(),
+            aside: Vec::new(),
+            task: vec![0.0; n * n],
+            rates: vec![0.0; n],
+            l: vec![0.0; n * n],
+            identity: true,
+            f: vec![0.0; n],
+            xu: vec![0.0; n],
+            active: Vec::with_capacity(n),
+            u: vec![0.0; n * n],
+            s: vec![0.0; n * n],
+            lambda: vec![0.0; n],
+            w: vec![0.0; n],
+            x: vec![0.0; n],
+            t: vec![0.0; n],
+        };
+        p.reserve(capacity);
+        p
+    }
+
+    /// Room for `capacity` constraint rows in all.
+    pub fn reserve(&mut self, capacity: usize) {
+        let more = capacity.saturating_sub(self.bound.len());
+        self.rows.reserve(more * self.n);
+        self.bound.reserve(more);
+        self.equality.reserve(more);
+        self.aside.reserve(more);
+    }
+
+    /// Removes every constraint.
+    pub fn clear(&mut self) {
+        self.rows.clear();
+        self.bound.clear();
+        self.equality.clear();
+        self.aside.clear();
+    }
+
+    /// Constraints held.
+    pub fn len(&self) -> usize {
+        self.bound.len()
+    }
+
+    /// Whether no constraint is held.
+    pub fn is_empty(&self) -> bool {
+        self.bound.is_empty()
+    }
+
+    /// Adds the constraint `a q̇ ≥ bound` (or `= bound`) and returns `a`, zeroed, to be written.
+    pub fn push(&mut self, bound: f64, equality: bool) -> &mut [f64] {
+        let start = self.rows.len();
+        self.rows.resize(start + self.n, 0.0);
+        self.bound.push(bound);
+        self.equality.push(equality);
+        self.aside.push(false);
+        &mut self.rows[start..]
+    }
+
+    /// Row `i`.
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.rows[i * self.n..(i + 1) * self.n]
+    }
+
+    /// By how much `x` misses constraint `i` (positive: violated; equalities both ways).
+    pub fn violation(&self, i: usize, x: &[f64]) -> f64 {
+        let miss = self.bound[i] - dot(self.row(i), x);
+        let miss = if self.equality[i] { miss.abs() } else { miss };
+        miss - FEASIBLE * (1.0 + self.bound[i].abs())
+    }
+
+    /// The solution of the last [`Prioritised::solve`].
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Solves (see the module docs) for the task rows `task` (m × n, row-major), rates `v`
+    /// and the exact solution `x0`; the result is in [`Prioritised::x`]. The self-motion of
+    /// stage 1 is taken only if it keeps every joint within `limits` (the velocity limits) or
+    /// within what `x0` already asked of it: beyond, it would be scaled down with the task.
+    pub fn solve(&mut self, task: &[f64], v: &[f64], x0: &[f64], limits: &[f64]) -> Outcome {
+        if self.meets(x0) {
+            return Outcome::Exact;
+        }
+        self.load(task, v);
+        // 1. The task as equalities, the nearest rates to x₀: H = I, f = x₀.
+        self.identity = true;
+        self.f.copy_from_slice(x0);
+        let within = |x: &[f64]| {
+            x.iter()
+                .zip(x0)
+                .zip(limits)
+                .all(|((x, x0), l)| x.abs() <= l.max(x0.abs()))
+        };
+        if self.active_set(v.len()) && within(&self.x) {
+            return Outcome::SelfMotion;
+        }
+        self.relaxed(v.len(), x0, 0.0)
+    }
+
+    /// As [`Prioritised::solve`] for rates `x0` that are already damped by `lambda` near a
+    /// singular posture: the task only in the least-squares sense, with that damping.
+    pub fn solve_relaxed(&mut self, task: &[f64], v: &[f64], x0: &[f64], lambda: f64) -> Outcome {
+        if self.meets(x0) {
+            return Outcome::Exact;
+        }
+        self.load(task, v);
+        self.relaxed(v.len(), x0, lambda * lambda)
+    }
+
+    fn meets(&mut self, x0: &[f64]) -> bool {
+        self.x.copy_from_slice(x0);
+        (0..self.len()).all(|i| self.violation(i, x0) <= 0.0)
+    }
+
+    fn load(&mut self, task: &[f64], v: &[f64]) {
+        let (m, n) = (v.len(), self.n);
+        self.task[..m * n].copy_from_slice(&task[..m * n]);
+        self.rates[..m].copy_from_slice(v);
+    }
+
+    /// Stage 2, the task in the least-squares sense: H = JᵀJ + μ²I, f = Jᵀv + μ² x₀, with μ²
+    /// at least `floor`.
+    fn relaxed(&mut self, m: usize, x0: &[f64], floor: f64) -> Outcome {
+        let n = self.n;
+        let mut trace = 0.0;
+        for i in 0..n {
+            for j in 0..=i {
+                let h: f64 = (0..m).map(|r| self.task[r * n + i] * self.task[r * n + j]).sum();
+                self.l[i * n + j] = h;
+                if i == j {
+                    trace += h;
+                }
+            }
+        }
+        let mu2 = (1e-3 * (trace / n as f64).max(1e-12)).max(floor);
+        for (i, x) in x0.iter().enumerate() {
+            self.l[i * n + i] += mu2;
+            self.f[i] = (0..m).map(|r| self.task[r * n + i] * self.rates[r]).sum::<f64>() + mu2 * x;
+        }
+        if !cholesky(&mut self.l, n) {
+            return Outcome::Relaxed {
+                residual: f64::NAN,
+                met: false,
+            };
+        }
+        self.identity = false;
+        let met = self.active_set(0);
+        let residual = (0..m)
+            .map(|r| (dot(&self.task[r * n..(r + 1) * n], &self.x) - self.rates[r]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        Outcome::Relaxed { residual, met }
+    }
+
+    /// The active-set iteration for the H held (`identity` or the factor `l`) and `f`, with
+    /// the first `task` task rows as equalities. `true` when every constraint is met.
+    fn active_set(&mut self, task: usize) -> bool {
+        let n = self.n;
+        self.aside.fill(false);
+        self.active.clear();
+        // x_u = H⁻¹ f.
+        self.xu.copy_from_slice(&self.f);
+        if !self.identity {
+            lower_solve(&self.l, n, &mut self.xu);
+            upper_solve(&self.l, n, &mut self.xu);
+        }
+        // Equalities first (task rows, then equality constraints).
+        for r in 0..task {
+            if !self.enter(TASK + r) {
+                return false;
+            }
+        }
+        for i in 0..self.len() {
+            if self.equality[i] && !self.enter(i) {
+                if task > 0 {
+                    return false;
+                }
+                self.aside[i] = true;
+            }
+        }
+        let limit = 3 * (self.len() + n) + 8;
+        for _ in 0..limit {
+            self.solve_working();
+            // An inequality that pulls the wrong way leaves.
+            let k = self.active.len();
+            let scale = self.lambda[..k].iter().fold(0.0_f64, |a, l| a.max(l.abs()));
+            let leaving = (0..k)
+                .filter(|&j| {
+                    let i = self.active[j];
+                    i < TASK && !self.equality[i] && self.lambda[j] < -1e-12 * scale
+                })
+                .min_by(|&a, &b| self.lambda[a].total_cmp(&self.lambda[b]));
+            if let Some(j) = leaving {
+                self.active.remove(j);
+                self.u.copy_within((j + 1) * n..k * n, j * n);
+                continue;
+            }
+            let entering = (0..self.len())
+                .filter(|&i| !self.aside[i] && !self.active.contains(&i))
+                .map(|i| (i, self.violation(i, &self.x)))
+                .filter(|&(_, v)| v > 0.0)
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            match entering {
+                None => return (0..self.len()).all(|i| self.violation(i, &self.x) <= 0.0),
+                Some((i, _)) => {
+                    if self.active.len() >= n || !self.enter(i) {
+                        if task > 0 {
+                            return false;
+                        }
+                        self.aside[i] = true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// Row `i` of the working-set numbering (task rows from [`TASK`]).
+    fn wrow(&self, i: usize) -> (&[f64], f64) {
+        let n = self.n;
+        if i >= TASK {
+            let r = i - TASK;
+            (&self.task[r * n..(r + 1) * n], self.rates[r])
+        } else {
+            (self.row(i), self.bound[i])
+        }
+    }
+
+    /// Adds `i` to the working set if it keeps `A H⁻¹ Aᵀ` regular.
+    fn enter(&mut self, i: usize) -> bool {
+        let n = self.n;
+        let k = self.active.len();
+        if k >= n {
+            return false;
+        }
+        let mut t = std::mem::take(&mut self.t);
+        t.copy_from_slice(self.wrow(i).0);
+        if !self.identity {
+            lower_solve(&self.l, n, &mut t);
+        }
+        self.u[k * n..(k + 1) * n].copy_from_slice(&t);
+        self.t = t;
+        self.active.push(i);
+        if self.factor_schur() {
+            true
+        } else {
+            self.active.pop();
+            false
+        }
+    }
+
+    /// `S = U Uᵀ` over the working set, factored in place; `false` when dependent.
+    fn factor_schur(&mut self) -> bool {
+        let n = self.n;
+        let k = self.active.len();
+        for a in 0..k {
+            for b in 0..=a {
+                self.s[a * k + b] = dot(&self.u[a * n..(a + 1) * n], &self.u[b * n..(b + 1) * n]);
+            }
+        }
+        for j in 0..k {
+            let tolerance = if self.identity && self.active[j] < TASK {
+                NO_AUTHORITY
+            } else {
+                DEPENDENT
+            };
+            let own = self.s[j * k + j];
+            let d = own - (0..j).map(|c| self.s[j * k + c].powi(2)).sum::<f64>();
+            if d.is_nan() || d <= tolerance * own.max(f64::MIN_POSITIVE) {
+                return false;
+            }
+            let d = d.sqrt();
+            self.s[j * k + j] = d;
+            for i in j + 1..k {
+                let s = (0..j).map(|c| self.s[i * k + c] * self.s[j * k + c]).sum::<f64>();
+                self.s[i * k + j] = (self.s[i * k + j] - s) / d;
+            }
+        }
+        true
+    }
+
+    /// λ and x for the working set (its Schur complement factored by the last change).
+    fn solve_working(&mut self) {
+        let n = self.n;
+        let k = self.active.len();
+        if !self.factor_schur() {
+            // Cannot happen for a set built by `enter`; keep x_u.
+            self.x.copy_from_slice(&self.xu);
+            return;
+        }
+        for j in 0..k {
+            let (a, b) = self.wrow(self.active[j]);
+            self.w[j] = b - dot(a, &self.xu);
+        }
+        lower_solve(&self.s, k, &mut self.w[..k]);
+        upper_solve(&self.s, k, &mut self.w[..k]);
+        self.lambda[..k].copy_from_slice(&self.w[..k]);
+        // x = x_u + H⁻¹ Aᵀ λ = x_u + L⁻ᵀ (U λ).
+        self.t.fill(0.0);
+        for j in 0..k {
+            let l = self.lambda[j];
+            self.t
+                .iter_mut()
+                .zip(&self.u[j * n..(j + 1) * n])
+                .for_each(|(t, u)| *t += l * u);
+        }
+        if !self.identity {
+            upper_solve(&self.l, n, &mut self.t);
+        }
+        self.x
+            .iter_mut()
+            .zip(self.xu.iter().zip(&self.t))
+            .for_each(|(x, (a, b))| *x = a + b);
+    }
+}
+
+/// In-place Cholesky of the lower triangle of `a` (n × n, row-major); `false` if not positive.
+fn cholesky(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let d = a[j * n + j] - (0..j).map(|c| a[j * n + c].powi(2)).sum::<f64>();
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let s = (0..j).map(|c| a[i * n + c] * a[j * n + c]).sum::<f64>();
+            a[i * n + j] = (a[i * n + j] - s) / d;
+        }
+    }
+    true
+}
+
+/// `y ← L⁻¹ y` (L lower, stride `k`).
+fn lower_solve(l: &[f64], k: usize, y: &mut [f64]) {
+    for i in 0..k {
+        let s = (0..i).map(|c| l[i * k + c] * y[c]).sum::<f64>();
+        y[i] = (y[i] - s) / l[i * k + i];
+    }
+}
+
+/// `y ← L⁻ᵀ y` (L lower, stride `k`).
+fn upper_solve(l: &[f64], k: usize, y: &mut [f64]) {
+    for i in (0..k).rev() {
+        let s = (i + 1..k).map(|c| l[c * k + i] * y[c]).sum::<f64>();
+        y[i] = (y[i] - s) / l[i * k + i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two joints, a one-row task `q̇₁ + q̇₂ = 1`, exact solution (0.5, 0.5).
+    fn two_joints() -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        (vec![1.0, 1.0, 0.0, 0.0], vec![1.0], vec![0.5, 0.5])
+    }
+
+    #[test]
+    fn exact_when_nothing_binds() {
+        let (j, v, x0) = two_joints();
+        let mut p = Prioritised::new(2, 4);
+        p.push(-1.0, false).copy_from_slice(&[1.0, 0.0]);
+        assert_eq!(p.solve(&j[..2], &v, &x0, &[10.0, 10.0]), Outcome::Exact);
+        assert_eq!(p.x(), &x0[..]);
+    }
+
+    #[test]
+    fn self_motion_meets_a_guard_with_the_task_exact() {
+        let (j, v, x0) = two_joints();
+        let mut p = Prioritised::new(2, 4);
+        // q̇₁ ≥ 0.8: reachable along the null space (1, −1).
+        p.push(0.8, false).copy_from_slice(&[1.0, 0.0]);
+        assert_eq!(p.solve(&j[..2], &v, &x0, &[10.0, 10.0]), Outcome::SelfMotion);
+        assert!((p.x()[0] - 0.8).abs() < 1e-12 && (p.x()[1] - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_guard_in_the_task_row_space_relaxes_the_task() {
+        let (j, v, x0) = two_joints();
+        let mut p = Prioritised::new(2, 4);
+        // q̇₁ + q̇₂ ≤ 0.4 (written −q̇₁ − q̇₂ ≥ −0.4): only the task can give.
+        p.push(-0.4, false).copy_from_slice(&[-1.0, -1.0]);
+        match p.solve(&j[..2], &v, &x0, &[10.0, 10.0]) {
+            Outcome::Relaxed { residual, met } => {
+                assert!(met);
+                assert!((residual - 0.6).abs() < 1e-6, "{residual}");
+            }
+            o => panic!("{o:?}"),
+        }
+        assert!(p.x()[0] + p.x()[1] <= 0.4 + 1e-9);
+    }
+
+    #[test]
+    fn contradictory_guards_are_reported() {
+        let (j, v, x0) = two_joints();
+        let mut p = Prioritised::new(2, 4);
+        p.push(1.0, false).copy_from_slice(&[1.0, 0.0]);
+        p.push(1.0, false).copy_from_slice(&[-1.0, 0.0]);
+        match p.solve(&j[..2], &v, &x0, &[10.0, 10.0]) {
+            Outcome::Relaxed { met, .. } => assert!(!met),
+            o => panic!("{o:?}"),
+        }
+        assert!(p.x().iter().all(|v| v.is_finite()));
+    }
+}
