@@ -75,9 +75,11 @@ fn damper_keeps_every_suite_scene_above_the_safety_distance() {
     let mut checked = 0;
     for f in suite() {
         let s = scene::load(&f).unwrap();
+        // A scene that starts inside (expecting `collision`) cannot be above it everywhere.
         if s.params.avoidance.law != Law::Damper
             || s.params.method != Method::Annihilator
             || s.obstacles.is_empty()
+            || s.expect.status == Some(RunStatus::Collision)
         {
             continue;
         }

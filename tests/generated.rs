@@ -1,0 +1,322 @@
+//! A generated suite (DESIGN §4, issue "Avoidance that holds where nobody tuned it"): 300
+//! scenes built in code from a fixed seed over three robots — the P6R and the iiwa 14 with a
+//! pose task, and a 6-DOF arm (the P6R without its rail) with a position task — among random
+//! planes, boxes and spheres (some moving toward the arm), along random lines and circles.
+//!
+//! The rule for every scene: every number finite; a run that says `completed` kept every
+//! moving link at the safety distance less 2 mm (measured here, step by step, not taken from
+//! the summary); a link that went inside an obstacle is reported as `collision`, never as
+//! anything milder. Every scene starts clear of the safety distance.
+//! `cargo test --release --test generated -- --nocapture` prints the statuses by robot and
+//! by fixed or moving obstacles, and the collisions among fixed obstacles.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use assur::control::task::{Circle, Line, TimeScaling, Trajectory};
+use assur::io::urdf::{self, LoadOptions};
+use assur::kinematics::{LinkId, Robot};
+use assur::sim::{self, Observer, RunStatus, Scene, ScriptedObstacle, StepView};
+use assur::spatial::screw::Pose;
+use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
+use assur::{Controller, Params};
+use common::crate_path;
+use nalgebra::{Rotation3, Translation3, Unit, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const SAFETY: f64 = 0.04;
+const SLACK: f64 = 0.002;
+
+struct Arm {
+    name: &'static str,
+    robot: Robot,
+    nominal: Vec<f64>,
+    position_only: bool,
+}
+
+fn arms() -> Vec<Arm> {
+    let p6r = std::fs::read_to_string(crate_path("urdf/p6r.urdf")).unwrap();
+    let six = p6r.replace(
+        r#"<joint name="j1" type="prismatic">"#,
+        r#"<joint name="j1" type="fixed">"#,
+    );
+    let dir = crate_path("urdf");
+    let load = |text: &str| urdf::load_str(text, Some(&dir), &LoadOptions::default()).unwrap();
+    vec![
+        Arm {
+            name: "p6r (pose)",
+            robot: load(&p6r),
+            nominal: vec![0.0, 0.3, 1.2, -1.6, 0.1, 0.9, 0.0],
+            position_only: false,
+        },
+        Arm {
+            name: "iiwa14 (pose)",
+            robot: urdf::load(crate_path("urdf/iiwa14.urdf"), &LoadOptions::default()).unwrap(),
+            nominal: vec![0.2, 0.6, 0.3, -1.3, 0.2, 0.9, 0.0],
+            position_only: false,
+        },
+        Arm {
+            name: "6R (position)",
+            robot: load(&six),
+            nominal: vec![0.3, 1.2, -1.6, 0.1, 0.9, 0.0],
+            position_only: true,
+        },
+    ]
+}
+
+fn unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        if let Some(u) = v.try_normalize(1e-3).filter(|_| v.norm() <= 1.0) {
+            return u;
+        }
+    }
+}
+
+/// The smallest clearance of a moving link at t = 0 among `obstacles`.
+fn start_clearance(robot: &Robot, geometry: &RobotGeometry, q0: &[f64], obstacles: &[Obstacle]) -> f64 {
+    let mut c = Controller::new(robot.clone(), geometry.clone(), Params::default()).unwrap();
+    let k = robot.forward(q0).unwrap();
+    let target = assur::control::task::Target {
+        pose: robot.tip_pose(&k),
+        rates: [0.0; 6],
+    };
+    let cmd = c.step(0.0, q0, &target, obstacles).unwrap();
+    cmd.report
+        .pairs
+        .iter()
+        .filter(|p| robot.link(p.link).body > 0)
+        .map(|p| p.distance)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// One random scene for `arm`, or `None` when no clear start was drawn.
+fn scene(arm: &Arm, geometry: &RobotGeometry, rng: &mut ChaCha8Rng, index: usize) -> Option<Scene> {
+    let robot = &arm.robot;
+    let q0: Vec<f64> = arm
+        .nominal
+        .iter()
+        .zip(&robot.joints)
+        .map(|(q, j)| (q + rng.random_range(-0.3..0.3)).clamp(j.limits.lower, j.limits.upper))
+        .collect();
+    let k = robot.forward(&q0).unwrap();
+    let start = robot.tip_pose(&k);
+    let duration = rng.random_range(1.5..3.0);
+    let trajectory = if rng.random_bool(0.6) {
+        let by = unit(rng) * rng.random_range(0.05..0.2);
+        let turn = if arm.position_only {
+            Rotation3::identity()
+        } else {
+            Rotation3::from_scaled_axis(unit(rng) * rng.random_range(0.0..0.3))
+        };
+        Trajectory::Line(Line {
+            start,
+            end: Pose::from_parts(
+                Translation3::from(start.translation.vector + by),
+                turn * start.rotation,
+            ),
+            duration,
+            scaling: TimeScaling::Quintic,
+        })
+    } else {
+        let axis = Unit::new_normalize(unit(rng));
+        let radial = axis.cross(&unit(rng)).try_normalize(1e-6).unwrap_or(Vector3::x());
+        Trajectory::Circle(Circle {
+            start,
+            centre: start.translation.vector - radial * rng.random_range(0.03..0.08),
+            axis,
+            turns: 1.0,
+            duration,
+            scaling: TimeScaling::Quintic,
+        })
+    };
+    let moving: Vec<LinkId> = (0..robot.links.len())
+        .map(LinkId)
+        .filter(|&l| robot.link(l).body > 0 && geometry.links().contains(&l))
+        .collect();
+    let count = rng.random_range(1..=3);
+    let mut obstacles = Vec::new();
+    for o in 0..count {
+        let mut placed = None;
+        for _ in 0..20 {
+            let link = moving[rng.random_range(0..moving.len())];
+            let p = robot.link_pose(&k, link).translation.vector;
+            let u = unit(rng);
+            let gap = rng.random_range(SAFETY + 0.02..0.2);
+            let (kind, pose) = match rng.random_range(0..3) {
+                0 => {
+                    let rot = Rotation3::rotation_between(&Vector3::z(), &u).unwrap_or(Rotation3::identity());
+                    (
+                        Geometry::Plane,
+                        Pose::from_parts(Translation3::from(p - u * gap), rot),
+                    )
+                }
+                1 => {
+                    let r = rng.random_range(0.03..0.1);
+                    (
+                        Geometry::Sphere { radius: r },
+                        Pose::from_parts(Translation3::from(p - u * (gap + r)), Default::default()),
+                    )
+                }
+                _ => {
+                    let size = Vector3::new(
+                        rng.random_range(0.05..0.3),
+                        rng.random_range(0.05..0.3),
+                        rng.random_range(0.05..0.3),
+                    );
+                    let half = size.abs().max() / 2.0;
+                    (
+                        Geometry::Box { size },
+                        Pose::from_parts(Translation3::from(p - u * (gap + half)), Default::default()),
+                    )
+                }
+            };
+            let obstacle = Obstacle::new(format!("o{o}"), kind, pose).unwrap();
+            let mut trial: Vec<Obstacle> = obstacles
+                .iter()
+                .map(|s: &ScriptedObstacle| s.obstacle.clone())
+                .collect();
+            trial.push(obstacle.clone());
+            if start_clearance(robot, geometry, &q0, &trial) > SAFETY + 0.01 {
+                // A third of the spheres and boxes advance on the arm.
+                let keys = if !obstacle.is_plane() && rng.random_bool(0.33) {
+                    let v = u * rng.random_range(0.02..0.08);
+                    let end = Pose::from_parts(
+                        Translation3::from(pose.translation.vector + v * duration),
+                        pose.rotation,
+                    );
+                    vec![(0.0, pose), (duration, end)]
+                } else {
+                    Vec::new()
+                };
+                placed = Some(ScriptedObstacle { obstacle, keys });
+                break;
+            }
+        }
+        obstacles.push(placed?);
+    }
+    let mut s = Scene::new(
+        format!("{}#{index}", arm.name),
+        robot.clone(),
+        geometry.clone(),
+        q0,
+        trajectory,
+    );
+    s.obstacles = obstacles;
+    s.params.mask = if arm.position_only {
+        assur::davies::virtual_chain::TaskMask::POSITION
+    } else {
+        assur::davies::virtual_chain::TaskMask::POSE
+    };
+    s.params.avoidance.safety_distance = SAFETY;
+    s.params.avoidance.influence_distance = 0.12;
+    s.dt = 0.004;
+    Some(s)
+}
+
+/// The smallest clearance of a moving link over the run, and whether every number was finite.
+struct Watch(f64, bool);
+
+impl Observer for Watch {
+    fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
+        for p in v
+            .report
+            .pairs
+            .iter()
+            .filter(|p| scene.robot.link(p.link).body > 0)
+        {
+            self.0 = self.0.min(p.distance);
+        }
+        self.1 &= v.qdot.iter().chain(v.q).all(|x| x.is_finite())
+            && v.report.position_error.is_finite()
+            && v.report.orientation_error.is_finite();
+    }
+}
+
+#[test]
+fn three_hundred_generated_scenes_never_violate_safety_silently() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let arms = arms();
+    let mut table: BTreeMap<(&str, &str, &str), usize> = BTreeMap::new();
+    let mut failures = Vec::new();
+    let mut fixed_collisions = Vec::new();
+    let mut worst: Vec<(f64, String, &str)> = Vec::new();
+    let mut runs = 0;
+    let mut index = 0;
+    while runs < 300 {
+        let arm = &arms[index % arms.len()];
+        index += 1;
+        assert!(index < 600, "too few clear starts were drawn");
+        let geometry = RobotGeometry::new(&arm.robot, MeshMode::ConvexHull).unwrap();
+        let Some(s) = scene(arm, &geometry, &mut rng, index) else {
+            continue;
+        };
+        let mut watch = Watch(f64::INFINITY, true);
+        let summary = sim::run(&s, Some(&mut watch)).unwrap();
+        // `ASSUR_SCENE="6R (position)#15"` prints that scene's summary.
+        if std::env::var("ASSUR_SCENE").is_ok_and(|n| n == s.name) {
+            println!("{}", serde_json::to_string_pretty(&summary).unwrap());
+            for o in &s.obstacles {
+                println!(
+                    "{:?} at {:?}, moving: {}",
+                    o.obstacle.kind,
+                    o.obstacle.pose.translation.vector,
+                    !o.keys.is_empty()
+                );
+            }
+        }
+        runs += 1;
+        let moving = s.obstacles.iter().any(|o| !o.keys.is_empty());
+        if watch.0 < 0.0 && !moving {
+            fixed_collisions.push(format!("{} ({:?})", s.name, summary.collision));
+        }
+        let kind = if moving {
+            "moving obstacles"
+        } else {
+            "fixed obstacles"
+        };
+        *table
+            .entry((arm.name, kind, summary.status.as_str()))
+            .or_default() += 1;
+        worst.push((watch.0, s.name.clone(), summary.status.as_str()));
+        let finite = watch.1
+            && summary.max_position_error.is_finite()
+            && summary.min_sigma.is_finite()
+            && summary.min_clearance.is_none_or(f64::is_finite);
+        if !finite {
+            failures.push(format!("{}: a non-finite number", s.name));
+        }
+        if summary.status == RunStatus::Completed && watch.0 < SAFETY - SLACK {
+            failures.push(format!("{}: completed at clearance {:.4}", s.name, watch.0));
+        }
+        if watch.0 < 0.0 && summary.status != RunStatus::Collision {
+            failures.push(format!(
+                "{}: went {:.4} m inside, status {:?}",
+                s.name, -watch.0, summary.status
+            ));
+        }
+    }
+    println!("status by robot over {runs} scenes:");
+    for ((arm, kind, status), n) in &table {
+        println!("  {arm:<15} {kind:<17} {status:<20} {n}");
+    }
+    // Among fixed obstacles a collision is the controller's own doing; each is named (known
+    // case: a link lying flat on a plane whose single witness point jumps between its ends).
+    println!("collisions with fixed obstacles only: {fixed_collisions:?}");
+    worst.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (c, name, status) in worst.iter().take(5) {
+        println!("  lowest clearance {c:.5} m in {name} ({status})");
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {runs} scenes:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
