@@ -259,26 +259,24 @@ impl Avoidance {
         });
     }
 
-    /// How urgently a pair at `d` whose free motion changes its distance at `d_dot_free`
-    /// needs a chain (lower first; infinite: no chain). Nearest-first selection (or
-    /// `nearest`, for the baselines): `d` within the influence distance. Otherwise (DESIGN §4)
-    /// the damper's pairs within reach only while the cap binds (`ḋ_free < cap(d)`: the chain
-    /// changes the motion), ranked by the gap to `d_s` their free motion would leave after the
-    /// damper's time constant `(d_i − d_s)/ξ`; the `hold` and `track` laws' pairs within the
-    /// influence distance.
-    pub fn urgency(&self, d: f64, d_dot_free: f64, nearest: bool) -> f64 {
+    /// How urgently a pair at `d` whose free motion changes its distance at `d_dot_free()`
+    /// needs a chain (lower first; infinite: no chain). Nearest first (`nearest`: the seed's
+    /// rule, and the baselines): `d` within the influence distance. Otherwise (DESIGN §4) the
+    /// damper's pairs within reach only while the cap binds (`ḋ_free < cap(d)`: the chain
+    /// changes the motion), ranked by the gap to `d_s` their free motion would leave after
+    /// the damper's time constant `(d_i − d_s)/ξ`; the `hold` and `track` laws' pairs within
+    /// the influence distance. `d_dot_free` is called only by the damper's rule.
+    pub fn urgency(&self, d: f64, nearest: bool, d_dot_free: impl FnOnce() -> f64) -> f64 {
         let within = |limit: f64, key: f64| if d < limit { key } else { f64::INFINITY };
-        match (self.selection, self.law) {
-            _ if nearest => within(self.influence_distance, d),
-            (Selection::Nearest, _) | (_, Law::Hold | Law::Track) => within(self.influence_distance, d),
-            (Selection::Authority, Law::Damper) => {
-                if d_dot_free >= self.cap(d) {
-                    return f64::INFINITY;
-                }
-                let horizon = (self.influence_distance - self.safety_distance) / self.approach_speed;
-                within(self.reach(), d - self.safety_distance + d_dot_free * horizon)
-            }
+        if nearest || self.law != Law::Damper {
+            return within(self.influence_distance, d);
         }
+        let rate = d_dot_free();
+        if rate >= self.cap(d) {
+            return f64::INFINITY;
+        }
+        let horizon = (self.influence_distance - self.safety_distance) / self.approach_speed;
+        within(self.reach(), d - self.safety_distance + rate * horizon)
     }
 
     /// Pairs nearer than this are within reach (m): guarded, and candidates for a chain

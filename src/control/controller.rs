@@ -456,29 +456,36 @@ impl Controller {
         self.authority.clear();
         self.urgency.clear();
         let a = &self.params.avoidance;
-        for p in &self.report.pairs {
-            let moving = self.robot.link(p.link).body > 0;
-            let attached = self.attach.is_none_or(|(link, _)| link == p.link);
-            if !(moving && attached && p.distance < a.reach()) {
-                self.urgency.push(f64::INFINITY);
-                continue;
+        let method = self.params.method;
+        // The baseline and the seed's rule take the nearest pairs, whatever their row.
+        let nearest = method == Method::GradientProjection || a.selection == Selection::Nearest;
+        if method != Method::Pseudoinverse {
+            for p in &self.report.pairs {
+                let moving = self.robot.link(p.link).body > 0;
+                let attached = self.attach.is_none_or(|(link, _)| link == p.link);
+                if !(moving && attached && p.distance < a.reach()) {
+                    self.urgency.push(f64::INFINITY);
+                    continue;
+                }
+                // The rate the free motion gives the pair, only where the rule asks for it.
+                let d_dot_free = || {
+                    let point = match self.attach {
+                        Some((link, local)) => self.robot.point_on_link(&self.data, link, &local),
+                        None => p.point_on_link,
+                    };
+                    let row = &mut self.solvers.gradient;
+                    rows::normal_row(&self.robot, &self.data, p.link, &point, &p.normal, row);
+                    let obstacle_rate = p
+                        .normal
+                        .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
+                    dot(row, self.solvers.free.x()) - obstacle_rate
+                };
+                self.urgency.push(a.urgency(p.distance, nearest, d_dot_free));
             }
-            let point = match self.attach {
-                Some((link, local)) => self.robot.point_on_link(&self.data, link, &local),
-                None => p.point_on_link,
-            };
-            let row = &mut self.solvers.gradient;
-            rows::normal_row(&self.robot, &self.data, p.link, &point, &p.normal, row);
-            let obstacle_rate = p
-                .normal
-                .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
-            let d_dot_free = dot(row, self.solvers.free.x()) - obstacle_rate;
-            let nearest = self.params.method == Method::GradientProjection;
-            self.urgency.push(a.urgency(p.distance, d_dot_free, nearest));
         }
-        match self.params.method {
+        match method {
             Method::Pseudoinverse => self.selected.clear(),
-            Method::GradientProjection => a.select(
+            _ if nearest => a.select(
                 &self.robot,
                 self.attach.map(|(l, _)| l),
                 &self.report.pairs,
@@ -488,17 +495,8 @@ impl Controller {
                 &mut self.selected,
                 |_| true,
             ),
-            Method::Annihilator if a.selection == Selection::Nearest => a.select(
-                &self.robot,
-                self.attach.map(|(l, _)| l),
-                &self.report.pairs,
-                &self.urgency,
-                self.redundancy,
-                &mut self.per_obstacle,
-                &mut self.selected,
-                |_| true,
-            ),
-            Method::Annihilator => self.select_by_authority(),
+            // The annihilator by authority (the gradient baseline always takes the nearest).
+            _ => self.select_by_authority(),
         }
         for ci in 0..self.selected.len() {
             let contact = self.contact(self.selected[ci], obstacles);
