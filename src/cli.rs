@@ -47,6 +47,23 @@ struct ChainArgs {
     /// Extra folder to search for package:// meshes (repeatable).
     #[arg(long = "package-path")]
     package_paths: Vec<PathBuf>,
+    /// Hold an off-chain joint (a finger) at a value, as NAME=VALUE (repeatable; default 0).
+    #[arg(long = "held", value_parser = parse_held)]
+    held: Vec<(String, f64)>,
+}
+
+fn parse_held(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}` is not NAME=VALUE"))?;
+    let v: f64 = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{value}` in `{s}` is not a number"))?;
+    if !v.is_finite() {
+        return Err(format!("`{value}` in `{s}` is not finite"));
+    }
+    Ok((name.trim().to_string(), v))
 }
 
 impl ChainArgs {
@@ -55,6 +72,7 @@ impl ChainArgs {
             base: self.base.clone(),
             tip: self.tip.clone(),
             package_paths: self.package_paths.clone(),
+            held: self.held.iter().cloned().collect(),
         };
         let robot = urdf::load(&self.urdf, &options)?;
         for w in &robot.warnings {

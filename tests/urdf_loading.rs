@@ -4,7 +4,7 @@ mod common;
 
 use assur::io::urdf::{self, LoadOptions, UrdfError};
 use assur::kinematics::{Geometry, JointKind, LinkId};
-use common::{Rng, crate_path, pose_diff, urdf_chain_fk};
+use common::{Rng, crate_path, pose_diff};
 
 const TREE: &str = "tests/fixtures/demo_pkg/urdf/torso_two_arms.urdf";
 
@@ -12,7 +12,7 @@ fn opts(base: Option<&str>, tip: Option<&str>) -> LoadOptions {
     LoadOptions {
         base: base.map(String::from),
         tip: tip.map(String::from),
-        package_paths: Vec::new(),
+        ..Default::default()
     }
 }
 
@@ -79,10 +79,16 @@ fn tree_robot_fk_equals_urdf_chain() {
         for _ in 0..100 {
             let q = common::random_posture(&robot, &mut rng);
             let k = robot.forward(&q).unwrap();
+            // Every link, including those behind off-chain joints (held at 0, or at the limit
+            // nearest 0).
+            let value = |j: &urdf_rs::Joint| match robot.joint_id(&j.name) {
+                Ok(id) => q[id.0],
+                Err(_) => 0.0_f64.clamp(j.limit.lower, j.limit.upper),
+            };
             for (i, l) in robot.links.iter().enumerate() {
                 let d = pose_diff(
                     &robot.link_pose(&k, LinkId(i)),
-                    &urdf_chain_fk(&raw, &l.name, &q[..l.body]),
+                    &common::urdf_tree_fk(&raw, &l.name, value),
                 );
                 assert!(d < 1e-12, "{tip}/{}: {d:e}", l.name);
             }

@@ -291,15 +291,21 @@ impl Avoidance {
         -self.approach_speed * (d - self.safety_distance) / (self.influence_distance - self.safety_distance)
     }
 
-    /// The last-resort bound on the distance rate of a guarded pair at `d`:
-    /// `min(−(d − d_g)/τ, cap(d))` — the approach that reaches `d_g` no sooner than τ, and
-    /// below `d_s` the cap's gentle push away (DESIGN §4). `d_g = d_s + 10⁻⁴ (d_i − d_s)`
-    /// (10 µm by default): the integrator's stages extrapolate the distance along a frozen
-    /// normal, which near a curved feature overshoots by a fraction of a micrometre; the
-    /// margin keeps a held pair at or above `d_s`.
+    /// The last-resort bound on the distance rate of a guarded pair at `d` (DESIGN §4), about
+    /// `d_g = d_s + 10⁻⁴ (d_i − d_s)` (10 µm by default): above `d_g`,
+    /// `min(−(d − d_g)/τ, cap(d))` — the approach that reaches `d_g` no sooner than τ; below,
+    /// `min((d_g − d)/τ, ξ)` — back out toward `d_g` within τ, at most at the approach speed
+    /// ξ (a start inside is pushed out at the allowed speed, never deeper). The margin and the
+    /// restoring rate keep a held pair at `d_s`: the integrator's stages extrapolate the
+    /// distance along a frozen normal, which near a curved or sliding contact drifts by a
+    /// fraction of a micrometre per step.
     pub fn guard_bound(&self, d: f64) -> f64 {
         let target = self.safety_distance + 1e-4 * (self.influence_distance - self.safety_distance);
-        (-(d - target) / self.guard_horizon).min(self.cap(d))
+        if d >= target {
+            (-(d - target) / self.guard_horizon).min(self.cap(d))
+        } else {
+            ((target - d) / self.guard_horizon).min(self.approach_speed)
+        }
     }
 
     /// The commanded distance rate `ż_c` for a pair at distance `d` whose free motion
@@ -309,6 +315,25 @@ impl Avoidance {
             Law::Damper => d_dot_free.max(self.cap(d)),
             Law::Hold => 0.0,
             Law::Track => self.track_gain * (self.track_distance - d),
+        }
+    }
+}
+
+/// The authority above which a chain acts with its full law (DESIGN §4).
+pub const FULL_AUTHORITY: f64 = 0.1;
+
+/// A chain's strength in `[0, 1]` from its authority: 0 at
+/// [`crate::control::controller::MIN_AUTHORITY`] (where the chain is dropped), 1 from
+/// [`FULL_AUTHORITY`] on, a smooth step between — so a chain fades in and out instead of
+/// switching from one step to the next. No measured authority (the task rows are singular)
+/// is full strength.
+pub fn strength(authority: Option<f64>) -> f64 {
+    let lo = crate::control::controller::MIN_AUTHORITY;
+    match authority {
+        None => 1.0,
+        Some(a) => {
+            let t = ((a - lo) / (FULL_AUTHORITY - lo)).clamp(0.0, 1.0);
+            t * t * (3.0 - 2.0 * t)
         }
     }
 }

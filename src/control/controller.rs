@@ -26,7 +26,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::control::avoidance::{Avoidance, Selection};
+use crate::control::avoidance::{self, Avoidance, Selection};
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
 use crate::control::priority::{Outcome, Prioritised};
@@ -37,11 +37,15 @@ use crate::davies::solver::{Monitor, Policy, Status};
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{JointId, Kinematics, KinematicsError, LinkId, Robot};
 use crate::spatial::screw;
-use crate::world::{Distances, GeometryError, Obstacle, RobotGeometry};
+use crate::world::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
 
 /// The authority below which a pair gets no collision chain (DESIGN §4: none below about
 /// 0.05): relative, so scale-free.
 pub const MIN_AUTHORITY: f64 = 0.05;
+
+/// A guarded pair closer than `d_s + WITNESS_BAND (d_i − d_s)` has every witness point of its
+/// contact manifold guarded, not only the nearest.
+const WITNESS_BAND: f64 = 0.25;
 
 /// Which redundancy resolution the controller runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -163,6 +167,8 @@ pub struct Controller {
     data: Kinematics,
     stage_data: Kinematics,
     distances: Distances,
+    /// The other witness points of a guarded pair.
+    witnesses: Vec<Pair>,
     solvers: Solvers,
     qdot: Vec<f64>,
     report: Report,
@@ -231,10 +237,11 @@ impl Controller {
             stage_data: data.clone(),
             data,
             distances: Distances::new(&shapes, 64),
+            witnesses: Vec::with_capacity(16),
             solvers: Solvers {
                 free: Kernel::new(n),
                 full: Kernel::new(n),
-                prio: Prioritised::new(n, 3 * n),
+                prio: Prioritised::new(n, 5 * n),
                 gradient: vec![0.0; n],
                 velocity_limits: robot.joints.iter().map(|j| j.limits.velocity).collect(),
             },
@@ -421,7 +428,12 @@ impl Controller {
 
     /// The contact of pair `i` frozen at the step, attached per the parameters.
     fn contact(&self, i: usize, obstacles: &[Obstacle]) -> Contact {
-        let p = self.report.pairs[i];
+        self.contact_at(i, self.report.pairs[i], obstacles)
+    }
+
+    /// The contact of pair `i` at the witness points of `p` (the pair's own, or another of
+    /// its witnesses).
+    fn contact_at(&self, i: usize, p: Pair, obstacles: &[Obstacle]) -> Contact {
         let (link, local) = match self.attach {
             Some(fixed) if fixed.0 == p.link => fixed,
             _ => (
@@ -496,7 +508,7 @@ impl Controller {
                 |_| true,
             ),
             // The annihilator by authority (the gradient baseline always takes the nearest).
-            _ => self.select_by_authority(),
+            _ => self.select_by_authority(obstacles),
         }
         for ci in 0..self.selected.len() {
             let contact = self.contact(self.selected[ci], obstacles);
@@ -536,8 +548,11 @@ impl Controller {
     /// Authority: the part of a pair's row nᵀJ_p that neither the task rows nor the rows
     /// already chosen span, relative to the row's norm (DESIGN §4). A pair without it gets no
     /// chain: its distance is fixed by the task, and its row would make K N_sa singular.
-    fn select_by_authority(&mut self) {
+    fn select_by_authority(&mut self, obstacles: &[Obstacle]) {
         let (robot, data, attach) = (&self.robot, &self.data, self.attach);
+        let velocity = &self.solvers.velocity_limits;
+        let avoidance = &self.params.avoidance;
+        let law = |d: f64, d_dot_free: f64| avoidance.z_rate(d, d_dot_free);
         let free = &mut self.solvers.free;
         let (basis, authority) = (&mut self.basis, &mut self.authority);
         let pairs = &self.report.pairs;
@@ -559,6 +574,10 @@ impl Controller {
                 let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
                 rows::normal_row(robot, data, p.link, &point, &p.normal, row);
                 let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let obstacle_rate = p
+                    .normal
+                    .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
+                let d_dot_free = dot(row, free.x()) - obstacle_rate;
                 if !free.project_out_row_space(row) {
                     // Task rows singular: no null space to measure in; most urgent first.
                     authority.push(None);
@@ -576,6 +595,15 @@ impl Controller {
                     return false;
                 }
                 row.iter_mut().for_each(|v| *v /= left);
+                // Self-motion must reach the law's rate within the velocity limits: the
+                // least change is (ż_c − ḋ_free)/|P r| along the unit row. A chain that would
+                // need more is not given (its pair is guarded; the task yields instead of
+                // the velocity limits slowing everything).
+                let change = (law(p.distance, d_dot_free) - d_dot_free) / left;
+                let within = (0..n).all(|j| (free.x()[j] + change * row[j]).abs() <= velocity[j]);
+                if !within {
+                    return false;
+                }
                 authority.push(Some(a));
                 true
             },
@@ -604,6 +632,24 @@ impl Controller {
                 bound: self.params.avoidance.guard_bound(contact.distance) + contact.obstacle_rate,
                 binding: false,
             });
+            // Near the safety distance, the pair's other witness points are guarded too (a
+            // link side-on to a face: the nearest point jumps between its ends).
+            let a = &self.params.avoidance;
+            let near = a.safety_distance + WITNESS_BAND * (a.influence_distance - a.safety_distance);
+            if self.attach.is_none() && p.distance < near {
+                let p = *p;
+                self.witnesses.clear();
+                self.distances
+                    .witnesses(&self.shapes, obstacles, &p, near, &mut self.witnesses);
+                for w in 0..self.witnesses.len() {
+                    let contact = self.contact_at(i, self.witnesses[w], obstacles);
+                    self.report.guards.push(Guard {
+                        contact,
+                        bound: self.params.avoidance.guard_bound(contact.distance) + contact.obstacle_rate,
+                        binding: false,
+                    });
+                }
+            }
         }
     }
 
@@ -824,7 +870,11 @@ fn evaluate(
                 let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
                 // The chain commands the attachment's normal velocity: ż_c plus the obstacle's
                 // own normal velocity.
-                let z_rate = a.z_rate(d, d_dot_free) + c.contact.obstacle_rate;
+                // The chain's strength ramps with its authority (DESIGN §4): a weak chain asks
+                // for a blend of its law and the free rate (its pair keeps the last-resort
+                // guard, in `guard`).
+                let w = avoidance::strength(c.authority);
+                let z_rate = w * a.z_rate(d, d_dot_free) + (1.0 - w) * d_dot_free + c.contact.obstacle_rate;
                 full.rhs_mut()[r] = z_rate;
                 if at_step {
                     c.z_rate = z_rate;
@@ -891,7 +941,10 @@ fn guard(
     let damper = a.law == crate::control::avoidance::Law::Damper;
     for (ci, c) in report.chains.iter().enumerate() {
         let (_, d) = c.contact.at(robot, k, dt);
-        let (bound, equality) = if damper {
+        let (bound, equality) = if avoidance::strength(c.authority) < 1.0 {
+            // A chain weakened by its authority ramp is held by its pair's guard only.
+            (a.guard_bound(d) + c.contact.obstacle_rate, false)
+        } else if damper {
             (a.cap(d) + c.contact.obstacle_rate, false)
         } else {
             (full.rhs()[task_rows + ci], true)

@@ -180,7 +180,32 @@ impl Prioritised {
         if self.active_set(v.len()) && within(&self.x) {
             return Outcome::SelfMotion;
         }
-        self.relaxed(v.len(), x0, 0.0)
+        // 2. The task yields within the velocity limits (rows −l ≤ q̇ ≤ l for this stage
+        // only), so the relaxed rates are not scaled down afterwards — unless the limits and
+        // the constraints contradict each other: then the constraints alone (safety first;
+        // the rates are scaled down after).
+        let kept = self.len();
+        for (i, &l) in limits.iter().enumerate() {
+            if l.is_finite() {
+                self.push(-l, false)[i] = 1.0;
+                self.push(-l, false)[i] = -1.0;
+            }
+        }
+        let outcome = self.relaxed(v.len(), x0, 0.0);
+        let within_limits = self.len() > kept;
+        self.truncate(kept);
+        match outcome {
+            Outcome::Relaxed { met: false, .. } if within_limits => self.relaxed(v.len(), x0, 0.0),
+            _ => outcome,
+        }
+    }
+
+    /// Keeps the first `len` constraints.
+    fn truncate(&mut self, len: usize) {
+        self.rows.truncate(len * self.n);
+        self.bound.truncate(len);
+        self.equality.truncate(len);
+        self.aside.truncate(len);
     }
 
     /// As [`Prioritised::solve`] for rates `x0` that are already damped by `lambda` near a

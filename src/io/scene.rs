@@ -93,6 +93,8 @@ struct RawRobot {
     package_paths: Vec<PathBuf>,
     #[serde(default)]
     mesh_mode: MeshMode,
+    #[serde(default)]
+    held: BTreeMap<String, f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -305,11 +307,13 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         base: raw.robot.base.clone(),
         tip: raw.robot.tip.clone(),
         package_paths: raw.robot.package_paths.iter().map(|p| dir.join(p)).collect(),
+        held: raw.robot.held.clone(),
     };
     let robot = urdf::load(&urdf_path, &options).map_err(|e| {
         let key = match &e {
             urdf::UrdfError::UnknownBase { .. } => "robot.base",
             urdf::UrdfError::UnknownTip { .. } | urdf::UrdfError::AmbiguousTip { .. } => "robot.tip",
+            urdf::UrdfError::HeldOutsideLimits { .. } | urdf::UrdfError::NotHeld(..) => "robot.held",
             _ => "robot.urdf",
         };
         ctx.err(key, e.to_string())

@@ -7,7 +7,7 @@
 //! body before them; branches off the chain that hang on fixed joints stay attached, branches
 //! behind moving joints are left out (with a warning).
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Unit, Vector3};
@@ -25,6 +25,9 @@ pub struct LoadOptions {
     pub tip: Option<String>,
     /// Extra folders to search for `package://NAME/…` (each holds package folders, or is one).
     pub package_paths: Vec<PathBuf>,
+    /// Values for joints off the chain (a gripper's fingers): each is held there and its
+    /// links move with its parent. Joints not named are held at 0, or at the limit nearest 0.
+    pub held: BTreeMap<String, f64>,
 }
 
 /// Why a URDF could not be turned into a robot. Every variant names the offending element.
@@ -46,6 +49,21 @@ pub enum UrdfError {
         /// What the parser said.
         message: String,
     },
+    /// A held value is outside the joint's limits.
+    #[error("off-chain joint `{joint}` cannot be held at {value}: outside its limits [{lower}, {upper}]")]
+    HeldOutsideLimits {
+        /// Joint name.
+        joint: String,
+        /// The value asked for.
+        value: f64,
+        /// Lower limit.
+        lower: f64,
+        /// Upper limit.
+        upper: f64,
+    },
+    /// A held value names a joint that is not off the chain.
+    #[error("`{0}` is not a moving joint off the chain, so it cannot be held (off-chain joints: {1})")]
+    NotHeld(String, String),
     /// Two links share a name.
     #[error("link `{0}` is defined twice")]
     DuplicateLink(String),
@@ -632,19 +650,34 @@ fn build(urdf: &urdf_rs::Robot, dir: Option<&Path>, options: &LoadOptions) -> Re
         }
     }
     let on_path: HashSet<usize> = path.iter().copied().collect();
+    for name in options.held.keys() {
+        let off_chain = |j: &&urdf_rs::Joint| {
+            j.joint_type != urdf_rs::JointType::Fixed && !path.iter().any(|&p| urdf.joints[p].name == j.name)
+        };
+        if !urdf.joints.iter().filter(off_chain).any(|j| &j.name == name) {
+            let names: Vec<&str> = urdf
+                .joints
+                .iter()
+                .filter(off_chain)
+                .map(|j| j.name.as_str())
+                .collect();
+            return Err(UrdfError::NotHeld(name.clone(), names.join(", ")));
+        }
+    }
     let resolver = MeshResolver::new(dir, &options.package_paths);
     let mut b = Builder {
         urdf,
         tree: &tree,
         resolver,
         on_path,
+        held: &options.held,
         joints: Vec::new(),
         links: Vec::new(),
         warnings: Vec::new(),
         tip_id: None,
         tip,
     };
-    b.walk(base, Pose::identity(), 0)?;
+    b.walk(base)?;
     let tip_id = b.tip_id.unwrap_or(LinkId(0));
     Ok(Robot {
         name: urdf.name.clone(),
@@ -661,6 +694,7 @@ struct Builder<'a> {
     tree: &'a Tree<'a>,
     resolver: MeshResolver,
     on_path: HashSet<usize>,
+    held: &'a BTreeMap<String, f64>,
     joints: Vec<Joint>,
     links: Vec<Link>,
     warnings: Vec<String>,
@@ -669,71 +703,130 @@ struct Builder<'a> {
 }
 
 impl Builder<'_> {
-    /// Adds `link` (zero-posture pose `pose`, moved by joints `0..body`) and walks on through
-    /// its path joint and its fixed children.
-    fn walk(&mut self, link: usize, pose: Pose, body: usize) -> Result<(), UrdfError> {
-        let ul = &self.urdf.links[link];
-        let id = LinkId(self.links.len());
-        if link == self.tip {
-            self.tip_id = Some(id);
-        }
-        let collisions = convert_shapes(
-            ul,
-            ul.collision.iter().map(|c| (&c.name, &c.origin, &c.geometry)),
-            "collision",
-            &self.resolver,
-            &mut self.warnings,
-        )?;
-        let visuals = convert_shapes(
-            ul,
-            ul.visual.iter().map(|v| (&v.name, &v.origin, &v.geometry)),
-            "visual",
-            &self.resolver,
-            &mut self.warnings,
-        )?;
-        self.links.push(Link {
-            name: ul.name.clone(),
-            body,
-            zero_pose: pose,
-            collisions,
-            visuals,
-        });
-        for &ji in &self.tree.child_joints[link] {
-            let j = &self.urdf.joints[ji];
-            let child = self.tree.child_of(ji);
-            let frame = pose * screw::pose_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0);
-            let on_path = self.on_path.contains(&ji);
-            match j.joint_type {
-                urdf_rs::JointType::Fixed => self.walk(child, frame, body)?,
-                _ if on_path => {
-                    let local = Unit::new_normalize(Vector3::from(j.axis.xyz.0));
-                    let axis = Unit::new_normalize(frame.rotation * local.into_inner());
-                    let point = frame.translation.vector;
-                    let (kind, screw) = if j.joint_type == urdf_rs::JointType::Prismatic {
-                        (JointKind::Prismatic, screw::prismatic(&axis))
-                    } else {
-                        (JointKind::Revolute, screw::revolute(&axis, &point))
-                    };
-                    self.joints.push(Joint {
-                        name: j.name.clone(),
-                        kind,
-                        continuous: j.joint_type == urdf_rs::JointType::Continuous,
-                        axis,
-                        point,
-                        screw,
-                        limits: limits_of(j),
-                        parent: id,
-                        child: LinkId(self.links.len()),
-                    });
-                    self.walk(child, frame, self.joints.len())?;
-                }
-                _ => self.warnings.push(format!(
-                    "joint `{}` ({}) and the links behind it are off the chain and left out",
-                    j.name,
-                    kind_name(&j.joint_type)
-                )),
+    /// Adds every link below `root` in depth-first order (the order a recursive walk gives),
+    /// with an explicit stack so a long chain of fixed links cannot overflow the call stack.
+    /// Path joints become screws; fixed joints fold their child into the body before them;
+    /// joints off the path are held at [`held_value`] and move their links with the parent.
+    fn walk(&mut self, root: usize) -> Result<(), UrdfError> {
+        // (link, zero-posture pose, moving joints before it, the path joint that reaches it)
+        let mut stack: Vec<(usize, Pose, usize, Option<Joint>)> = vec![(root, Pose::identity(), 0, None)];
+        while let Some((link, pose, mut body, joint)) = stack.pop() {
+            let ul = &self.urdf.links[link];
+            let id = LinkId(self.links.len());
+            if let Some(mut j) = joint {
+                j.child = id;
+                self.joints.push(j);
+                body = self.joints.len();
             }
+            if link == self.tip {
+                self.tip_id = Some(id);
+            }
+            let collisions = convert_shapes(
+                ul,
+                ul.collision.iter().map(|c| (&c.name, &c.origin, &c.geometry)),
+                "collision",
+                &self.resolver,
+                &mut self.warnings,
+            )?;
+            let visuals = convert_shapes(
+                ul,
+                ul.visual.iter().map(|v| (&v.name, &v.origin, &v.geometry)),
+                "visual",
+                &self.resolver,
+                &mut self.warnings,
+            )?;
+            self.links.push(Link {
+                name: ul.name.clone(),
+                body,
+                zero_pose: pose,
+                collisions,
+                visuals,
+            });
+            let mut children = Vec::new();
+            for &ji in &self.tree.child_joints[link] {
+                let j = &self.urdf.joints[ji];
+                let child = self.tree.child_of(ji);
+                let frame = pose * screw::pose_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0);
+                let local = Unit::new_normalize(Vector3::from(j.axis.xyz.0));
+                match j.joint_type {
+                    urdf_rs::JointType::Fixed => children.push((child, frame, body, None)),
+                    _ if self.on_path.contains(&ji) => {
+                        let axis = Unit::new_normalize(frame.rotation * local.into_inner());
+                        let point = frame.translation.vector;
+                        let (kind, screw) = if j.joint_type == urdf_rs::JointType::Prismatic {
+                            (JointKind::Prismatic, screw::prismatic(&axis))
+                        } else {
+                            (JointKind::Revolute, screw::revolute(&axis, &point))
+                        };
+                        let joint = Joint {
+                            name: j.name.clone(),
+                            kind,
+                            continuous: j.joint_type == urdf_rs::JointType::Continuous,
+                            axis,
+                            point,
+                            screw,
+                            limits: limits_of(j),
+                            parent: id,
+                            child: id, // set when the child link is added
+                        };
+                        children.push((child, frame, body, Some(joint)));
+                    }
+                    _ => {
+                        let value = match &j.mimic {
+                            // A mimic joint follows its source (the Panda's second finger).
+                            Some(m) => match self.urdf.joints.iter().find(|s| s.name == m.joint) {
+                                Some(src) => {
+                                    m.multiplier.unwrap_or(1.0) * held_value(src, self.held)?
+                                        + m.offset.unwrap_or(0.0)
+                                }
+                                None => held_value(j, self.held)?,
+                            },
+                            None => held_value(j, self.held)?,
+                        };
+                        let motion = match j.joint_type {
+                            urdf_rs::JointType::Prismatic => {
+                                Pose::from_parts((local.into_inner() * value).into(), Default::default())
+                            }
+                            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                                Pose::from_parts(
+                                    Default::default(),
+                                    nalgebra::Rotation3::from_axis_angle(&local, value),
+                                )
+                            }
+                            _ => Pose::identity(),
+                        };
+                        self.warnings.push(format!(
+                            "joint `{}` ({}) is off the chain: held at {value}, its links move with `{}`",
+                            j.name,
+                            kind_name(&j.joint_type),
+                            ul.name
+                        ));
+                        children.push((child, frame * motion, body, None));
+                    }
+                }
+            }
+            // Reversed, so the first child joint is walked first.
+            stack.extend(children.into_iter().rev());
         }
         Ok(())
+    }
+}
+
+/// The value an off-chain joint is held at: the one the options give, else 0 — or, when 0
+/// is outside its limits, the limit nearest to 0. Floating, planar and spherical joints are
+/// held at their origin.
+fn held_value(j: &urdf_rs::Joint, held: &BTreeMap<String, f64>) -> Result<f64, UrdfError> {
+    let lim = limits_of(j);
+    match held.get(&j.name) {
+        Some(&v) if lim.contains(v) => Ok(v),
+        Some(&v) => Err(UrdfError::HeldOutsideLimits {
+            joint: j.name.clone(),
+            value: v,
+            lower: lim.lower,
+            upper: lim.upper,
+        }),
+        None if lim.contains(0.0) => Ok(0.0),
+        None if lim.lower > 0.0 => Ok(lim.lower),
+        None => Ok(lim.upper),
     }
 }

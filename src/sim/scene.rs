@@ -32,7 +32,7 @@ pub struct Expect {
     /// `true`: the run must end with status `completed`; `false`: it must not.
     pub completes: Option<bool>,
     /// The exact final status (`collision`, `safety_violated`, `task_relaxed`,
-    /// `singular_stop`, `target_unreachable`, `completed`).
+    /// `singular_stop`, `tracking_lost`, `target_unreachable`, `completed`).
     pub status: Option<RunStatus>,
 }
 

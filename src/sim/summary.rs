@@ -25,6 +25,9 @@ pub enum RunStatus {
     TaskRelaxed,
     /// The `stop` policy halted the run at a singular posture.
     SingularStop,
+    /// The target was reached, but the tracking error went beyond the tolerances on the way
+    /// (velocity limits or damping held the arm back; see `velocity_limited_steps`).
+    TrackingLost,
     /// The duration ran but the end-effector did not reach the target (out of reach, held
     /// by limits or damping).
     TargetUnreachable,
@@ -41,6 +44,7 @@ impl RunStatus {
             RunStatus::TaskRelaxed => "task_relaxed",
             RunStatus::Completed => "completed",
             RunStatus::SingularStop => "singular_stop",
+            RunStatus::TrackingLost => "tracking_lost",
             RunStatus::TargetUnreachable => "target_unreachable",
         }
     }
@@ -318,7 +322,13 @@ impl Accumulator {
         } else if s.final_position_error <= scene.position_tolerance
             && s.final_orientation_error <= scene.orientation_tolerance
         {
-            RunStatus::Completed
+            if s.max_position_error <= scene.position_tolerance
+                && s.max_orientation_error <= scene.orientation_tolerance
+            {
+                RunStatus::Completed
+            } else {
+                RunStatus::TrackingLost
+            }
         } else {
             RunStatus::TargetUnreachable
         };

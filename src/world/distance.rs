@@ -5,6 +5,7 @@ use nalgebra::Vector3;
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::query;
+use parry3d_f64::shape::PolygonalFeature;
 
 use super::shape::{GeometryError, Obstacle, RobotGeometry, from_parry, to_parry};
 use crate::kinematics::{Kinematics, LinkId, Robot};
@@ -16,6 +17,8 @@ use crate::spatial::screw::Pose;
 pub struct Pair {
     /// The link.
     pub link: LinkId,
+    /// Index of the link's collider (in [`RobotGeometry::colliders`]) the points are on.
+    pub collider: usize,
     /// Index of the obstacle.
     pub obstacle: usize,
     /// Signed distance (negative in penetration).
@@ -145,6 +148,7 @@ impl Distances {
                 };
                 let p = Pair {
                     link: c.link,
+                    collider: ci,
                     obstacle: oi,
                     distance: h.dist,
                     point_on_link: from_parry(h.point2),
@@ -163,6 +167,63 @@ impl Distances {
             }
         }
         Ok(())
+    }
+
+    /// The other witness points of a measured pair (DESIGN §4: a link side-on to a face has
+    /// its nearest point jump between its ends): the vertices of the collider's support
+    /// feature toward the obstacle (parry's polygonal feature: a cylinder's side segment, a
+    /// box's face), each with its own distance and normal from a point projection onto the
+    /// obstacle. Those closer than `prediction` and not the pair's own point go into `out`
+    /// (not cleared), as pairs of the same link and obstacle. Colliders parry has no feature
+    /// map for (balls, hull meshes) give none. Call after [`Distances::measure`] at the same
+    /// posture. Allocation-free.
+    pub fn witnesses(
+        &self,
+        geometry: &RobotGeometry,
+        obstacles: &[Obstacle],
+        pair: &Pair,
+        prediction: f64,
+        out: &mut Vec<Pair>,
+    ) {
+        let (Some(pose), Some(collider), Some(Some(cache)), Some(obstacle)) = (
+            self.poses.get(pair.collider),
+            geometry.colliders.get(pair.collider),
+            self.obstacles.get(pair.obstacle),
+            obstacles.get(pair.obstacle),
+        ) else {
+            return;
+        };
+        let Some((map, border)) = collider.shape.as_polygonal_feature_map() else {
+            return;
+        };
+        let n = PVec::new(pair.normal.x, pair.normal.y, pair.normal.z);
+        let mut feature = PolygonalFeature::default();
+        map.local_support_feature(pose.rotation.inverse() * -n, &mut feature);
+        for v in &feature.vertices[..feature.num_vertices.min(4)] {
+            let core = pose.transform_point(*v);
+            let proj = obstacle.shape.project_point(&cache.parry, core, true);
+            let gap = core - proj.point;
+            let length = gap.length();
+            if length < 1e-12 {
+                continue;
+            }
+            let (normal, distance) = if proj.is_inside {
+                (-gap / length, -length - border)
+            } else {
+                (gap / length, length - border)
+            };
+            let on_link = from_parry(core - normal * border);
+            if distance >= prediction || (on_link - pair.point_on_link).norm() < 1e-6 {
+                continue;
+            }
+            out.push(Pair {
+                distance,
+                point_on_link: on_link,
+                point_on_obstacle: from_parry(proj.point),
+                normal: from_parry(normal),
+                ..*pair
+            });
+        }
     }
 }
 

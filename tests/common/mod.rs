@@ -44,6 +44,21 @@ impl Rng {
 /// base to `tip_link`, composing `origin · motion(q)` (rotation about / translation along the
 /// local axis), straight from the urdf-rs structures.
 pub fn urdf_chain_fk(urdf: &urdf_rs::Robot, tip_link: &str, q: &[f64]) -> Pose {
+    let mut qi = 0;
+    let pose = urdf_tree_fk(urdf, tip_link, |_| {
+        qi += 1;
+        q[qi - 1]
+    });
+    assert_eq!(qi, q.len(), "posture length");
+    pose
+}
+
+/// As [`urdf_chain_fk`], with the value of every moving joint on the way given by `value`.
+pub fn urdf_tree_fk(
+    urdf: &urdf_rs::Robot,
+    tip_link: &str,
+    mut value: impl FnMut(&urdf_rs::Joint) -> f64,
+) -> Pose {
     let mut joints = Vec::new();
     let mut at = tip_link.to_string();
     while let Some(j) = urdf.joints.iter().find(|j| j.child.link == at) {
@@ -52,7 +67,6 @@ pub fn urdf_chain_fk(urdf: &urdf_rs::Robot, tip_link: &str, q: &[f64]) -> Pose {
     }
     joints.reverse();
     let mut pose = Pose::identity();
-    let mut qi = 0;
     for j in joints {
         let o = &j.origin;
         let origin = Pose::from_parts(
@@ -61,25 +75,18 @@ pub fn urdf_chain_fk(urdf: &urdf_rs::Robot, tip_link: &str, q: &[f64]) -> Pose {
         );
         let axis = Unit::new_normalize(Vector3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]));
         let motion = match j.joint_type {
-            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                qi += 1;
-                Pose::from_parts(
-                    Translation3::identity(),
-                    Rotation3::from_axis_angle(&axis, q[qi - 1]),
-                )
-            }
-            urdf_rs::JointType::Prismatic => {
-                qi += 1;
-                Pose::from_parts(
-                    Translation3::from(axis.into_inner() * q[qi - 1]),
-                    Rotation3::identity(),
-                )
-            }
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Pose::from_parts(
+                Translation3::identity(),
+                Rotation3::from_axis_angle(&axis, value(j)),
+            ),
+            urdf_rs::JointType::Prismatic => Pose::from_parts(
+                Translation3::from(axis.into_inner() * value(j)),
+                Rotation3::identity(),
+            ),
             _ => Pose::identity(),
         };
         pose = pose * origin * motion;
     }
-    assert_eq!(qi, q.len(), "posture length");
     pose
 }
 
