@@ -70,6 +70,38 @@ fn p6r_plane_pseudoinverse_crosses_the_plane_and_the_annihilator_does_not() {
     assert!(ann.steps_with_avoidance > 0 && pinv.steps_with_avoidance == 0);
 }
 
+/// Robots written by others (example-robot-data 6.0.0, vendored under `urdf/`): the
+/// minimum-norm baseline goes inside the ball, the default method never comes below the
+/// safety distance (less the clearance tolerance). The UR5 also tracks to 1 mm; the Panda's
+/// and the Kinova's colliding links are rigid with the tool, so their task yields, and the
+/// status says so.
+#[test]
+fn vendored_robots_baseline_hits_and_the_default_keeps_the_safety_distance() {
+    for (file, status) in [
+        ("scenes/ur5_ball.toml", RunStatus::Completed),
+        ("scenes/panda_fingers.toml", RunStatus::TaskRelaxed),
+        ("scenes/kinova_ball.toml", RunStatus::TaskRelaxed),
+    ] {
+        let mut s = scene::load(crate_path(file)).unwrap();
+        assert_eq!(s.params.method, Method::Annihilator);
+        let ann = sim::run(&s, None).unwrap();
+        s.params.method = Method::Pseudoinverse;
+        let pinv = sim::run(&s, None).unwrap();
+        assert_eq!(pinv.status, RunStatus::Collision, "{file}: the baseline must hit");
+        let floor = s.params.avoidance.safety_distance - s.clearance_tolerance;
+        let kept = ann.min_clearance.unwrap();
+        assert!(kept >= floor, "{file}: clearance {kept}");
+        assert_eq!(ann.status, status, "{file}");
+        if status == RunStatus::Completed {
+            assert!(
+                ann.max_position_error <= 1e-3,
+                "{file}: {:e}",
+                ann.max_position_error
+            );
+        }
+    }
+}
+
 #[test]
 fn damper_keeps_every_suite_scene_above_the_safety_distance() {
     let mut checked = 0;

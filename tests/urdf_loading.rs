@@ -3,7 +3,7 @@
 mod common;
 
 use assur::io::urdf::{self, LoadOptions, UrdfError};
-use assur::kinematics::{Geometry, JointKind, LinkId};
+use assur::kinematics::{Geometry, JointKind, Kinematics, LinkId, Robot};
 use common::{Rng, crate_path, pose_diff};
 
 const TREE: &str = "tests/fixtures/demo_pkg/urdf/torso_two_arms.urdf";
@@ -267,4 +267,51 @@ fn inverted_limits_and_bad_geometry() {
     assert!(
         matches!(load_err(&body), UrdfError::BadGeometry { link, what: "sphere radius", .. } if link == "a")
     );
+}
+
+const PANDA: &str = "urdf/example-robot-data/robots/panda_description/urdf/panda.urdf";
+
+fn panda(held: &[(&str, f64)]) -> Result<Robot, UrdfError> {
+    urdf::load(
+        crate_path(PANDA),
+        &LoadOptions {
+            tip: Some("panda_hand".into()),
+            held: held.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
+            ..Default::default()
+        },
+    )
+}
+
+/// Links behind off-chain joints (the Panda's fingers) are kept, held at 0 or at the value
+/// given, and move with their parent; the mimic finger follows its source.
+#[test]
+fn off_chain_fingers_are_held_and_move_with_the_hand() {
+    let open = panda(&[("panda_finger_joint1", 0.03)]).unwrap();
+    let closed = panda(&[]).unwrap();
+    assert_eq!(open.dof(), 7);
+    let q = [0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7];
+    let (ko, kc) = (open.forward(&q).unwrap(), closed.forward(&q).unwrap());
+    let hand = |r: &Robot, k: &Kinematics| r.link_pose(k, r.link_id("panda_hand").unwrap());
+    let finger =
+        |r: &Robot, k: &Kinematics, n: &str| r.link_pose(k, r.link_id(n).unwrap()).translation.vector;
+    assert!(pose_diff(&hand(&open, &ko), &hand(&closed, &kc)) < 1e-12);
+    for name in ["panda_leftfinger", "panda_rightfinger"] {
+        let moved = (finger(&open, &ko, name) - finger(&closed, &kc, name)).norm();
+        assert!((moved - 0.03).abs() < 1e-12, "{name} moved {moved}");
+    }
+    // The two fingers open away from each other.
+    let gap = |r: &Robot, k: &Kinematics| {
+        (finger(r, k, "panda_leftfinger") - finger(r, k, "panda_rightfinger")).norm()
+    };
+    assert!((gap(&open, &ko) - gap(&closed, &kc) - 0.06).abs() < 1e-12);
+}
+
+#[test]
+fn held_values_are_checked_by_name() {
+    let e = panda(&[("panda_finger_joint1", 1.0)]).unwrap_err();
+    assert!(matches!(e, UrdfError::HeldOutsideLimits { .. }), "{e}");
+    assert!(e.to_string().contains("panda_finger_joint1"), "{e}");
+    let e = panda(&[("panda_joint1", 0.1)]).unwrap_err();
+    assert!(matches!(e, UrdfError::NotHeld(..)), "{e}");
+    assert!(e.to_string().contains("panda_finger_joint2"), "{e}");
 }

@@ -293,7 +293,8 @@ impl Avoidance {
 
     /// The last-resort bound on the distance rate of a guarded pair at `d` (DESIGN §4), about
     /// `d_g = d_s + 10⁻⁴ (d_i − d_s)` (10 µm by default): above `d_g`,
-    /// `min(−(d − d_g)/τ, cap(d))` — the approach that reaches `d_g` no sooner than τ; below,
+    /// `min(−(d − d_g)/τ, cap(d) − cap(d_g))` — the approach that reaches `d_g` no sooner
+    /// than τ, and no faster than the cap's line through `d_g`; below,
     /// `min((d_g − d)/τ, ξ)` — back out toward `d_g` within τ, at most at the approach speed
     /// ξ (a start inside is pushed out at the allowed speed, never deeper). The margin and the
     /// restoring rate keep a held pair at `d_s`: the integrator's stages extrapolate the
@@ -302,7 +303,10 @@ impl Avoidance {
     pub fn guard_bound(&self, d: f64) -> f64 {
         let target = self.safety_distance + 1e-4 * (self.influence_distance - self.safety_distance);
         if d >= target {
-            (-(d - target) / self.guard_horizon).min(self.cap(d))
+            // The cap's line through d_g (it is 10⁻⁴ ξ lower than `cap`), so the bound is
+            // continuous there.
+            let cap = self.cap(d) - self.cap(target);
+            (-(d - target) / self.guard_horizon).min(cap)
         } else {
             ((target - d) / self.guard_horizon).min(self.approach_speed)
         }
@@ -353,5 +357,38 @@ mod tests {
         assert_eq!(a.z_rate(0.05, -1.0), 0.0);
         // Below it the law pushes away.
         assert!(a.z_rate(0.03, -1.0) > 0.0);
+    }
+
+    #[test]
+    fn guard_is_continuous_and_restores_below_its_margin() {
+        let a = Avoidance::default();
+        let d_g = a.safety_distance + 1e-4 * (a.influence_distance - a.safety_distance);
+        // Continuous at d_g, approach allowed above, push away below.
+        assert!(a.guard_bound(d_g).abs() < 1e-15);
+        assert!(a.guard_bound(d_g + 1e-9) < 0.0 && a.guard_bound(d_g - 1e-9) > 0.0);
+        // 1 µm under the margin: back within the horizon, not the cap's near-zero push.
+        let below = a.guard_bound(d_g - 1e-6);
+        assert!((below - 1e-6 / a.guard_horizon).abs() < 1e-12, "{below}");
+        // Deep inside: pushed out at the approach speed, no faster.
+        assert_eq!(a.guard_bound(-0.5), a.approach_speed);
+    }
+
+    #[test]
+    fn chain_strength_ramps_smoothly_with_authority() {
+        use crate::control::controller::MIN_AUTHORITY;
+        assert_eq!(strength(Some(MIN_AUTHORITY)), 0.0);
+        assert_eq!(strength(Some(FULL_AUTHORITY)), 1.0);
+        assert_eq!(strength(Some(0.9)), 1.0);
+        assert_eq!(strength(None), 1.0);
+        let mid = strength(Some(0.5 * (MIN_AUTHORITY + FULL_AUTHORITY)));
+        assert!((mid - 0.5).abs() < 1e-12);
+        let mut last = 0.0;
+        for i in 0..=100 {
+            let w = strength(Some(
+                MIN_AUTHORITY + (FULL_AUTHORITY - MIN_AUTHORITY) * i as f64 / 100.0,
+            ));
+            assert!(w >= last);
+            last = w;
+        }
     }
 }
