@@ -76,6 +76,10 @@ pub struct Params {
     pub gradient_gain: f64,
     /// Pair selection, the `ż_c` law and the report distance.
     pub avoidance: Avoidance,
+    /// Gain (1/s) of the secondary objective toward the rest posture (the first posture
+    /// stepped, or [`Controller::set_rest`]): `k (q_rest − q)` in what the task and the chains
+    /// leave free, never disturbing them. The annihilator method only; 0 switches it off.
+    pub rest_gain: f64,
 }
 
 impl Default for Params {
@@ -87,6 +91,7 @@ impl Default for Params {
             policy: Policy::default(),
             gradient_gain: 1.0,
             avoidance: Avoidance::default(),
+            rest_gain: 1.0,
         }
     }
 }
@@ -151,6 +156,8 @@ struct Solvers {
     gradient: Vec<f64>,
     /// The joints' velocity limits.
     velocity_limits: Vec<f64>,
+    /// The rest objective's rates `k (q_rest − q)` at the posture solved (zero when off).
+    bias: Vec<f64>,
 }
 
 /// The controller (see the module docs).
@@ -171,6 +178,9 @@ pub struct Controller {
     witnesses: Vec<Pair>,
     solvers: Solvers,
     qdot: Vec<f64>,
+    /// The rest posture of the secondary objective, once set (else the next posture stepped).
+    rest: Vec<f64>,
+    rest_set: bool,
     report: Report,
     previous: Vec<(LinkId, usize)>,
     /// Pairs below the safety distance at the last step, and whether inside.
@@ -219,6 +229,18 @@ impl Controller {
         if let Err((key, reason)) = params.avoidance.validate() {
             return Err(ControlError::BadParameter { key, reason });
         }
+        for (key, v) in [
+            ("gain", params.gain),
+            ("gradient_gain", params.gradient_gain),
+            ("rest_gain", params.rest_gain),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ControlError::BadParameter {
+                    key,
+                    reason: format!("{v} must be finite and ≥ 0"),
+                });
+            }
+        }
         let attach =
             params
                 .avoidance
@@ -244,7 +266,10 @@ impl Controller {
                 prio: Prioritised::new(n, 5 * n),
                 gradient: vec![0.0; n],
                 velocity_limits: robot.joints.iter().map(|j| j.limits.velocity).collect(),
+                bias: vec![0.0; n],
             },
+            rest: vec![0.0; n],
+            rest_set: false,
             qdot: vec![0.0; n],
             report: Report::default(),
             previous: Vec::with_capacity(n),
@@ -323,6 +348,15 @@ impl Controller {
         &self.report
     }
 
+    /// Sets the rest posture of the secondary objective (by default the first posture
+    /// stepped).
+    pub fn set_rest(&mut self, q: &[f64]) -> Result<(), ControlError> {
+        self.robot.check_vector("rest", q)?;
+        self.rest.copy_from_slice(q);
+        self.rest_set = true;
+        Ok(())
+    }
+
     /// The degrees of freedom the task leaves free.
     pub fn redundancy(&self) -> usize {
         self.redundancy
@@ -358,6 +392,11 @@ impl Controller {
     ) -> Result<Command<'_>, ControlError> {
         check_target(target)?;
         self.robot.update(q, &mut self.data)?;
+        if !self.rest_set {
+            self.rest.copy_from_slice(q);
+            self.rest_set = true;
+        }
+        rest_bias(&self.params, &self.rest, q, &mut self.solvers.bias);
         self.step_time = t;
         self.report.events.clear();
         self.distances.measure(
@@ -373,6 +412,7 @@ impl Controller {
             &self.params,
             &self.data,
             target,
+            &self.solvers.bias,
             &mut self.solvers.free,
         )?;
         self.select_chains(obstacles);
@@ -405,11 +445,13 @@ impl Controller {
         check_target(target)?;
         self.robot.check_vector("out", out)?;
         self.robot.update(q, &mut self.stage_data)?;
+        rest_bias(&self.params, &self.rest, q, &mut self.solvers.bias);
         let free = free_solve(
             &self.robot,
             &self.params,
             &self.stage_data,
             target,
+            &self.solvers.bias,
             &mut self.solvers.free,
         )?;
         evaluate(
@@ -795,16 +837,51 @@ fn free_solve(
     params: &Params,
     k: &Kinematics,
     target: &Target,
+    bias: &[f64],
     free: &mut Kernel,
 ) -> Result<Free, ControlError> {
     let error = screw::pose_error(&robot.tip_pose(k), &target.pose);
     let rates = task_rates_from_error(target, &error, params.gain);
     free.reset(params.mask.count());
     rows::task_rows(robot, k, &params.mask, TaskRows::PointVelocity, &rates, free);
-    let solved = free
-        .solve_rates(&params.policy)
+    let solved = solve_biased(free, bias, |f| f.solve_rates(&params.policy))
         .map_err(|_| ControlError::NonFinite("task rows"))?;
     Ok(Free { error, rates, solved })
+}
+
+/// The rest objective's rates `k (q_rest − q)` (zero when off, and for the baselines).
+fn rest_bias(params: &Params, rest: &[f64], q: &[f64], bias: &mut [f64]) {
+    let on = params.method == Method::Annihilator && params.rest_gain > 0.0;
+    for ((b, r), q) in bias.iter_mut().zip(rest).zip(q) {
+        *b = if on { params.rest_gain * (r - q) } else { 0.0 };
+    }
+}
+
+/// Solves `A x = b` as the solution nearest to `bias` rather than to 0 (the minimum-norm
+/// solution of `A y = b − A bias`, plus `bias`): the rest objective projected into what the
+/// rows leave free, without touching what they impose. A square system is unchanged.
+fn solve_biased(
+    kernel: &mut Kernel,
+    bias: &[f64],
+    solve: impl FnOnce(&mut Kernel) -> Result<Solved, usize>,
+) -> Result<Solved, usize> {
+    let biased = kernel.rows() < kernel.columns() && bias.iter().any(|&b| b != 0.0);
+    if biased {
+        for r in 0..kernel.rows() {
+            let shift = dot(kernel.row(r), bias);
+            kernel.rhs_mut()[r] -= shift;
+        }
+    }
+    let solved = solve(kernel);
+    if biased {
+        // The right-hand side back as the rows impose it (the prioritised solve reads it).
+        for r in 0..kernel.rows() {
+            let shift = dot(kernel.row(r), bias);
+            kernel.rhs_mut()[r] += shift;
+        }
+        kernel.add_to_solution(bias);
+    }
+    solved
 }
 
 /// The rates at the posture in `k` (free motion solved in `s.free`), the chains and guards
@@ -880,11 +957,13 @@ fn evaluate(
                     c.z_rate = z_rate;
                 }
             }
-            let solved = if at_step {
-                full.solve(&params.policy)
-            } else {
-                full.solve_rates(&params.policy)
-            }
+            let solved = solve_biased(full, &s.bias, |f| {
+                if at_step {
+                    f.solve(&params.policy)
+                } else {
+                    f.solve_rates(&params.policy)
+                }
+            })
             .map_err(|_| ControlError::NonFinite("chain rows"))?;
             out.copy_from_slice(full.x());
             solved

@@ -168,6 +168,11 @@ impl Kernel {
         &self.x
     }
 
+    /// Adds `v` to the solution of the last solve (a shift of the unknowns made by the caller).
+    pub fn add_to_solution(&mut self, v: &[f64]) {
+        self.x.iter_mut().zip(v).for_each(|(x, v)| *x += v);
+    }
+
     /// Factors the system (LU or LQ) without solving, for [`Kernel::project_out_row_space`];
     /// `false` when a pivot vanishes.
     pub fn factor(&mut self) -> bool {

@@ -180,6 +180,7 @@ struct RawSolver {
     max_damping: f64,
     integrator: Integrator,
     gradient_gain: f64,
+    rest_gain: f64,
 }
 
 impl Default for RawSolver {
@@ -191,6 +192,7 @@ impl Default for RawSolver {
             max_damping: 0.05,
             integrator: Integrator::default(),
             gradient_gain: 1.0,
+            rest_gain: Params::default().rest_gain,
         }
     }
 }
@@ -521,11 +523,14 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     // [solver]
     let s = &raw.solver;
     ctx.positive("solver.sigma_threshold", s.sigma_threshold)?;
-    if s.max_damping < 0.0 {
-        return Err(ctx.err(
-            "solver.max_damping",
-            format!("must not be negative, got {}", s.max_damping),
-        ));
+    for (key, v) in [
+        ("solver.max_damping", s.max_damping),
+        ("solver.gradient_gain", s.gradient_gain),
+        ("solver.rest_gain", s.rest_gain),
+    ] {
+        if v < 0.0 {
+            return Err(ctx.err(key, format!("must not be negative, got {v}")));
+        }
     }
     let policy = match s.policy {
         PolicyName::Damp => Policy::Damp {
@@ -571,6 +576,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             policy,
             gradient_gain: s.gradient_gain,
             avoidance,
+            rest_gain: s.rest_gain,
         },
         integrator: s.integrator,
         dt,
