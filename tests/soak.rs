@@ -14,7 +14,7 @@ struct Turns {
 
 impl Observer for Turns {
     fn step(&mut self, _scene: &scene::Scene, view: &StepView<'_>) {
-        if view.step % self.every == 0 {
+        if view.step.is_multiple_of(self.every) {
             self.postures.push(view.q.to_vec());
         }
     }
