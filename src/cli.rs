@@ -444,6 +444,12 @@ fn print_summary(s: &Summary) {
         ),
         _ => println!("  min clearance       no pair within the report distance"),
     }
+    if let (Some(c), Some(at)) = (s.min_self_clearance, &s.min_self_clearance_at) {
+        println!(
+            "  min self clearance  {c:.6} m  ({} ↔ {} at t = {:.3} s)",
+            at.link, at.obstacle, at.t
+        );
+    }
     println!(
         "  tracking error      max {:.3e} m, {:.3e} rad; final {:.3e} m, {:.3e} rad",
         s.max_position_error, s.max_orientation_error, s.final_position_error, s.final_orientation_error
@@ -635,6 +641,7 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
     let files = collect_scenes(paths)?;
     let keys = [
         "min_clearance",
+        "min_self_clearance",
         "max_position_error",
         "max_orientation_error",
         "no_singularity",

@@ -69,6 +69,7 @@ fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool) -> Seen {
     let mut obstacles: Vec<_> = s.obstacles.iter().map(|o| o.obstacle.clone()).collect();
     let n = s.robot.dof();
     let (mut q, mut qdot, mut stages) = (s.q0.clone(), vec![0.0; n], Stages::new(n));
+    c.start(&s.q0).unwrap();
     let mut seen = Seen::default();
     let before = allocations();
     for i in 0..ticks {

@@ -102,6 +102,29 @@ fn vendored_robots_baseline_hits_and_the_default_keeps_the_safety_distance() {
     }
 }
 
+/// Self-collision (issue 9 item 5): the baseline drives link 5 into the base; the default
+/// guards keep every pair of links two joints apart at the self safety distance; switched
+/// off, the same method collides with itself too.
+#[test]
+fn self_collision_guards_keep_the_links_apart() {
+    let mut s = scene::load(crate_path("scenes/iiwa_self_collision.toml")).unwrap();
+    let ann = sim::run(&s, None).unwrap();
+    let floor = s.params.avoidance.self_safety_distance - s.clearance_tolerance;
+    let kept = ann.min_self_clearance.unwrap();
+    assert!(kept >= floor, "self clearance {kept}");
+    assert!(ann.collision.is_none());
+    assert_eq!(ann.status, RunStatus::TaskRelaxed);
+    s.params.method = Method::Pseudoinverse;
+    let pinv = sim::run(&s, None).unwrap();
+    let hit = pinv.collision.expect("the baseline collides with itself");
+    assert!(hit.obstacle.ends_with("(self)"), "{hit:?}");
+    assert_eq!(pinv.status, RunStatus::Collision);
+    s.params.method = Method::Annihilator;
+    s.params.avoidance.self_collision = false;
+    let off = sim::run(&s, None).unwrap();
+    assert!(off.min_self_clearance.is_none(), "switched off: nothing measured");
+}
+
 #[test]
 fn damper_keeps_every_suite_scene_above_the_safety_distance() {
     let mut checked = 0;

@@ -155,6 +155,9 @@ fn the_baselines_keep_their_figures_since_73b56a0() {
         "collision",
         "time_in_regime",
         "max_task_residual",
+        // Measured since (self-collision); the baselines' motion does not depend on it.
+        "min_self_clearance",
+        "min_self_clearance_at",
     ];
     let mut bad = Vec::new();
     let mut compared = 0;

@@ -135,6 +135,12 @@ pub struct Avoidance {
     /// Horizon τ of the last-resort guards (s): a pair without a chain may approach its
     /// safety distance at most at `(d − d_s)/τ` (a few control periods).
     pub guard_horizon: f64,
+    /// Check pairs of the robot's own links (DESIGN §4, issue 9 item 5): links at least two
+    /// joints apart, except pairs closer than `self_safety_distance` at the first posture.
+    pub self_collision: bool,
+    /// Safety distance between two links of the robot (m), usually smaller than the one to
+    /// obstacles.
+    pub self_safety_distance: f64,
 }
 
 impl Default for Avoidance {
@@ -152,6 +158,8 @@ impl Default for Avoidance {
             report_distance: 1.0,
             selection: Selection::Authority,
             guard_horizon: 0.02,
+            self_collision: true,
+            self_safety_distance: 0.01,
         }
     }
 }
@@ -192,6 +200,16 @@ impl Avoidance {
         non_negative("avoidance.track_distance", self.track_distance)?;
         positive("avoidance.report_distance", self.report_distance)?;
         positive("avoidance.guard_horizon", self.guard_horizon)?;
+        non_negative("avoidance.self_safety_distance", self.self_safety_distance)?;
+        if self.self_safety_distance >= self.influence_distance {
+            return Err((
+                "avoidance.self_safety_distance",
+                format!(
+                    "must be less than influence_distance ({} ≥ {})",
+                    self.self_safety_distance, self.influence_distance
+                ),
+            ));
+        }
         if self.report_distance < self.influence_distance {
             return Err((
                 "avoidance.report_distance",
@@ -301,7 +319,14 @@ impl Avoidance {
     /// distance along a frozen normal, which near a curved or sliding contact drifts by a
     /// fraction of a micrometre per step.
     pub fn guard_bound(&self, d: f64) -> f64 {
-        let target = self.safety_distance + 1e-4 * (self.influence_distance - self.safety_distance);
+        self.guard_bound_above(d, self.safety_distance)
+    }
+
+    /// [`Avoidance::guard_bound`] about the safety distance `d_s` given (the self-collision
+    /// guards use `self_safety_distance`; the cap's slope stays ξ/(d_i − d_s) of the scene).
+    pub fn guard_bound_above(&self, d: f64, d_s: f64) -> f64 {
+        let band = self.influence_distance - self.safety_distance;
+        let target = d_s + 1e-4 * band;
         if d >= target {
             // The cap's line through d_g (it is 10⁻⁴ ξ lower than `cap`), so the bound is
             // continuous there.

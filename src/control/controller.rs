@@ -30,7 +30,7 @@ use crate::control::avoidance::{self, Avoidance, Selection};
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
 use crate::control::priority::{Outcome, Prioritised};
-pub use crate::control::report::{Chain, Contact, Event, Guard, Regime, Report};
+pub use crate::control::report::{Chain, Contact, Event, Guard, Regime, Report, SelfGuard};
 use crate::control::task::{Target, task_rates_from_error};
 use crate::davies::p6r::{self, Families};
 use crate::davies::solver::{Monitor, Policy, Status};
@@ -176,6 +176,13 @@ pub struct Controller {
     distances: Distances,
     /// The other witness points of a guarded pair.
     witnesses: Vec<Pair>,
+    /// Collider pairs checked for self-collision (links two joints apart or more); those
+    /// closer than the self safety distance at the first posture are dropped then.
+    self_candidates: Vec<(usize, usize)>,
+    self_pruned: bool,
+    /// Self pairs (candidate indices) inside at the last step, and now.
+    self_inside: Vec<usize>,
+    self_inside_now: Vec<usize>,
     solvers: Solvers,
     qdot: Vec<f64>,
     /// The rest posture of the secondary objective, once set (else the next posture stepped).
@@ -260,6 +267,14 @@ impl Controller {
             data,
             distances: Distances::new(&shapes, 64),
             witnesses: Vec::with_capacity(16),
+            self_candidates: if params.avoidance.self_collision {
+                self_candidates(&robot, &shapes)
+            } else {
+                Vec::new()
+            },
+            self_pruned: false,
+            self_inside: Vec::new(),
+            self_inside_now: Vec::new(),
             solvers: Solvers {
                 free: Kernel::new(n),
                 full: Kernel::new(n),
@@ -296,6 +311,11 @@ impl Controller {
             shapes,
             params,
         };
+        let m = c.self_candidates.len();
+        c.report.self_pairs.reserve(m);
+        c.report.self_guards.reserve(m);
+        c.self_inside.reserve(m);
+        c.self_inside_now.reserve(m);
         c.report.chains.reserve(n);
         c.report.events.reserve(4 * n + 8);
         c.reserve_obstacles(64.max(links));
@@ -310,7 +330,10 @@ impl Controller {
         let n = self.robot.dof();
         let r = &mut self.report;
         r.pairs.reserve(pairs.saturating_sub(r.pairs.len()));
-        r.guards.reserve(pairs.saturating_sub(r.guards.len()));
+        // A guarded pair near d_s guards up to four more witness points.
+        r.guards.reserve((5 * pairs).saturating_sub(r.guards.len()));
+        let rows = 5 * pairs + self.self_candidates.len() + 5 * n;
+        self.solvers.prio.reserve(rows);
         r.events
             .reserve((2 * pairs + 4 * n + 8).saturating_sub(r.events.len()));
         self.selected.reserve(pairs.saturating_sub(self.selected.len()));
@@ -346,6 +369,29 @@ impl Controller {
     /// The last step's report.
     pub fn report(&self) -> &Report {
         &self.report
+    }
+
+    /// Prepares the controller for a run starting at `q`: the rest posture of the secondary
+    /// objective, and the self-collision pairs already closer than the self safety distance
+    /// there (touching by design) dropped. Optional — the first [`Controller::step`] does the
+    /// same when it was not called — but it may allocate (parry's penetration query on
+    /// overlapping pairs), so call it before a loop that must not.
+    pub fn start(&mut self, q: &[f64]) -> Result<(), ControlError> {
+        self.set_rest(q)?;
+        self.robot.update(q, &mut self.data)?;
+        self.distances.measure(
+            &self.robot,
+            &self.data,
+            &self.shapes,
+            &[],
+            self.params.avoidance.report_distance,
+            &mut self.report.pairs,
+        )?;
+        self.collect_self_guards()?;
+        self.report.pairs.clear();
+        self.report.self_pairs.clear();
+        self.report.self_guards.clear();
+        Ok(())
     }
 
     /// Sets the rest posture of the secondary objective (by default the first posture
@@ -417,6 +463,7 @@ impl Controller {
         )?;
         self.select_chains(obstacles);
         self.collect_guards(obstacles);
+        self.collect_self_guards()?;
         let ev = evaluate(
             &self.robot,
             &self.params,
@@ -695,6 +742,73 @@ impl Controller {
         }
     }
 
+    /// Self-collision (DESIGN §4): the candidate pairs within reach are measured, and each
+    /// gets a guard `nᵀ(J_a − J_b) q̇ ≥ bound(d)` about `self_safety_distance`. At the first
+    /// step, pairs already closer than that are dropped (touching by design).
+    fn collect_self_guards(&mut self) -> Result<(), ControlError> {
+        self.report.self_pairs.clear();
+        self.report.self_guards.clear();
+        if self.self_candidates.is_empty() {
+            return Ok(());
+        }
+        let a = &self.params.avoidance;
+        let reach = a.reach();
+        self.distances.measure_self(
+            &self.robot,
+            &self.shapes,
+            &self.self_candidates,
+            reach,
+            &mut self.report.self_pairs,
+        )?;
+        if !self.self_pruned {
+            self.self_pruned = true;
+            let floor = a.self_safety_distance;
+            // Highest candidate index first, so the lower indices stay valid.
+            for i in (0..self.report.self_pairs.len()).rev() {
+                let p = self.report.self_pairs[i];
+                if p.distance < floor {
+                    self.self_candidates.remove(p.candidate);
+                    self.report.self_pairs.remove(i);
+                }
+            }
+            self.distances.measure_self(
+                &self.robot,
+                &self.shapes,
+                &self.self_candidates,
+                reach,
+                &mut self.report.self_pairs,
+            )?;
+        }
+        if self.params.method != Method::Annihilator {
+            return Ok(());
+        }
+        for p in &self.report.self_pairs {
+            let local = |link, point: &Vector3<f64>| {
+                self.robot
+                    .link_pose(&self.data, link)
+                    .inverse_transform_point(&(*point).into())
+                    .coords
+            };
+            self.report.self_guards.push(SelfGuard {
+                a: p.a,
+                local_a: local(p.a, &p.point_a),
+                b: p.b,
+                local_b: local(p.b, &p.point_b),
+                attachment_a: p.point_a,
+                attachment_b: p.point_b,
+                normal: p.normal,
+                distance: p.distance,
+                binding: false,
+            });
+        }
+        Ok(())
+    }
+
+    /// The candidate collider pairs still checked for self-collision.
+    pub fn self_collision_candidates(&self) -> &[(usize, usize)] {
+        &self.self_candidates
+    }
+
     /// Tracking errors, the regime, and the step's singularity, safety, relaxation and
     /// velocity-limit events.
     fn finish_step(&mut self, ev: Evaluated) {
@@ -765,6 +879,19 @@ impl Controller {
             self.below_now.push((p.link, p.obstacle, now_inside));
         }
         std::mem::swap(&mut self.below, &mut self.below_now);
+        self.self_inside_now.clear();
+        for p in self.report.self_pairs.iter().filter(|p| p.distance < 0.0) {
+            inside = true;
+            if !self.self_inside.contains(&p.candidate) {
+                self.report.events.push(Event::SelfCollision {
+                    a: p.a,
+                    b: p.b,
+                    depth: -p.distance,
+                });
+            }
+            self.self_inside_now.push(p.candidate);
+        }
+        std::mem::swap(&mut self.self_inside, &mut self.self_inside_now);
         let relaxed = match ev.outcome {
             Outcome::Relaxed { residual, .. } if residual > relaxed_threshold(ev.rates_norm) => {
                 Some(residual)
@@ -779,7 +906,8 @@ impl Controller {
         self.was_relaxed = relaxed.is_some();
         let avoiding = !self.report.chains.is_empty()
             || ev.limits_binding > 0
-            || self.report.guards.iter().any(|g| g.binding);
+            || self.report.guards.iter().any(|g| g.binding)
+            || self.report.self_guards.iter().any(|g| g.binding);
         self.regime = if inside {
             Regime::Collision
         } else if !regular {
@@ -847,6 +975,22 @@ fn free_solve(
     let solved = solve_biased(free, bias, |f| f.solve_rates(&params.policy))
         .map_err(|_| ControlError::NonFinite("task rows"))?;
     Ok(Free { error, rates, solved })
+}
+
+/// Collider pairs for self-collision: links at least two joints apart along the chain (a
+/// link and its neighbour through one joint always touch at the joint; links on the same
+/// body never move relative to each other).
+fn self_candidates(robot: &Robot, shapes: &RobotGeometry) -> Vec<(usize, usize)> {
+    let mut v = Vec::new();
+    for (i, a) in shapes.colliders.iter().enumerate() {
+        for (j, b) in shapes.colliders.iter().enumerate().skip(i + 1) {
+            let (ba, bb) = (robot.link(a.link).body, robot.link(b.link).body);
+            if ba.abs_diff(bb) >= 2 {
+                v.push((i, j));
+            }
+        }
+    }
+    v
 }
 
 /// The rest objective's rates `k (q_rest − q)` (zero when off, and for the baselines).
@@ -1012,7 +1156,7 @@ fn guard(
     status: Status,
     at_step: bool,
 ) -> (Outcome, usize) {
-    let (free, full, prio) = (&s.free, &s.full, &mut s.prio);
+    let (free, full, prio, gradient) = (&s.free, &s.full, &mut s.prio, &mut s.gradient);
     let limits = &s.velocity_limits;
     let a = &params.avoidance;
     let task_rows = params.mask.count();
@@ -1035,6 +1179,13 @@ fn guard(
         let (pt, d) = g.contact.at(robot, k, dt);
         let row = prio.push(a.guard_bound(d) + g.contact.obstacle_rate, false);
         rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
+    }
+    for g in &report.self_guards {
+        let (pa, pb, d) = g.at(robot, k);
+        let row = prio.push(a.guard_bound_above(d, a.self_safety_distance), false);
+        rows::normal_row(robot, k, g.a, &pa, &g.normal, row);
+        rows::normal_row(robot, k, g.b, &pb, &g.normal, gradient);
+        row.iter_mut().zip(gradient.iter()).for_each(|(r, x)| *r -= x);
     }
     let limit_rows = prio.len();
     for (i, j) in robot.joints.iter().enumerate() {
@@ -1062,6 +1213,10 @@ fn guard(
     if at_step {
         let first = report.chains.len();
         for (gi, g) in report.guards.iter_mut().enumerate() {
+            g.binding = binding(first + gi);
+        }
+        let first = first + report.guards.len();
+        for (gi, g) in report.self_guards.iter_mut().enumerate() {
             g.binding = binding(first + gi);
         }
     }

@@ -7,7 +7,7 @@ use serde::Serialize;
 use crate::davies::p6r::Families;
 use crate::davies::solver::Status;
 use crate::kinematics::{JointId, Kinematics, LinkId, Robot};
-use crate::world::{Obstacle, Pair};
+use crate::world::{Obstacle, Pair, SelfPair};
 
 /// A measured pair frozen at the step for the integrator's stages: where its row attaches,
 /// its normal (the direction of `z_c`), its distance and the obstacle's normal velocity.
@@ -63,6 +63,44 @@ pub struct Guard {
     pub bound: f64,
     /// Whether the bound limits the step's rates.
     pub binding: bool,
+}
+
+/// A guarded pair of two links of the robot (self-collision, DESIGN §4): the row is
+/// `nᵀ(J_a(p_a) − J_b(p_b))`, the bound the guard's about `self_safety_distance`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelfGuard {
+    /// The first link and its witness point in its frame.
+    pub a: LinkId,
+    /// The witness point on `a` in `a`'s frame.
+    pub local_a: Vector3<f64>,
+    /// The second link.
+    pub b: LinkId,
+    /// The witness point on `b` in `b`'s frame.
+    pub local_b: Vector3<f64>,
+    /// The witness points in the base frame at the step's posture.
+    pub attachment_a: Vector3<f64>,
+    /// The witness point on `b` in the base frame at the step's posture.
+    pub attachment_b: Vector3<f64>,
+    /// Unit normal from `b` to `a`.
+    pub normal: Vector3<f64>,
+    /// Signed distance at the step (m).
+    pub distance: f64,
+    /// Whether the bound limits the step's rates.
+    pub binding: bool,
+}
+
+impl SelfGuard {
+    /// The two witness points and the distance at the posture in `k`: the step's distance
+    /// moved by the points' relative displacement along the frozen normal.
+    pub fn at(&self, robot: &Robot, k: &Kinematics) -> (Vector3<f64>, Vector3<f64>, f64) {
+        let pa = robot.point_on_link(k, self.a, &self.local_a);
+        let pb = robot.point_on_link(k, self.b, &self.local_b);
+        let d = self.distance
+            + self
+                .normal
+                .dot(&((pa - self.attachment_a) - (pb - self.attachment_b)));
+        (pa, pb, d)
+    }
 }
 
 /// Which regime a step is in (DESIGN §4), the most severe that applies.
@@ -161,6 +199,15 @@ pub enum Event {
         /// How deep (m, positive).
         depth: f64,
     },
+    /// Two links of the robot touch or overlap (self-collision).
+    SelfCollision {
+        /// The first link.
+        a: LinkId,
+        /// The second link.
+        b: LinkId,
+        /// How deep (m, positive).
+        depth: f64,
+    },
     /// The task yields to the constraints (DESIGN §4, "Priority").
     TaskRelaxed {
         /// ‖J q̇ − v‖ of the step.
@@ -221,6 +268,9 @@ impl Event {
                 obstacle: o,
                 depth,
             } => format!("collision: {} inside {} by {depth:.4} m", link(l), obstacle(o)),
+            Event::SelfCollision { a, b, depth } => {
+                format!("self-collision: {} inside {} by {depth:.4} m", link(a), link(b))
+            }
             Event::TaskRelaxed { residual } => {
                 format!("task relaxed for safety: task-rate residual {residual:.3e}")
             }
@@ -239,6 +289,10 @@ pub struct Report {
     pub chains: Vec<Chain>,
     /// The pairs within reach guarded by an inequality.
     pub guards: Vec<Guard>,
+    /// Pairs of the robot's own links within reach (self-collision), nearest colliders.
+    pub self_pairs: Vec<SelfPair>,
+    /// The self pairs guarded this step.
+    pub self_guards: Vec<SelfGuard>,
     /// Events of this tick.
     pub events: Vec<Event>,
     /// End-effector position error (m).

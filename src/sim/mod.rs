@@ -83,6 +83,7 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
     let n = robot.dof();
     let mut controller = Controller::new(robot.clone(), scene.geometry.clone(), scene.params.clone())?;
     controller.reserve_obstacles(scene.obstacles.len());
+    controller.start(&scene.q0)?;
     let mut obstacles: Vec<Obstacle> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
     let mut summary = Accumulator::new(scene);
     let (mut q, mut q_next, mut qdot) = (scene.q0.clone(), scene.q0.clone(), vec![0.0; n]);

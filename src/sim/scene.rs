@@ -23,6 +23,8 @@ use crate::world::{Obstacle, RobotGeometry};
 pub struct Expect {
     /// Smallest clearance over the run (m) must be at least this.
     pub min_clearance: Option<f64>,
+    /// Smallest distance between two links of the robot (m) must be at least this.
+    pub min_self_clearance: Option<f64>,
     /// Largest end-effector position error (m) must be at most this.
     pub max_position_error: Option<f64>,
     /// Largest orientation error (rad) must be at most this.

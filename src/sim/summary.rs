@@ -147,7 +147,12 @@ pub struct Summary {
     pub time_in_status: StatusTime,
     /// Time in each regime of the controller.
     pub time_in_regime: RegimeTime,
-    /// The first collision, if any.
+    /// Smallest distance between two links of the robot checked for self-collision (m);
+    /// `None` when no such pair came within reach.
+    pub min_self_clearance: Option<f64>,
+    /// Where it happened (`obstacle` names the second link).
+    pub min_self_clearance_at: Option<ClearanceAt>,
+    /// The first collision, if any (with an obstacle, or `"<link> (self)"`).
     pub collision: Option<CollisionAt>,
     /// Largest task-rate residual of a relaxed step (0: the task was never relaxed).
     pub max_task_residual: f64,
@@ -185,6 +190,9 @@ pub struct Accumulator {
     /// First collision: link, obstacle, time; and the deepest penetration.
     hit: Option<(LinkId, usize, f64)>,
     depth: f64,
+    /// Where the smallest self clearance happened, and the first self-collision.
+    self_at: Option<(LinkId, LinkId, f64)>,
+    self_hit: Option<(LinkId, LinkId, f64)>,
     /// Whether a relaxed step had a tracking error beyond the tolerances.
     relaxed_beyond: bool,
     stopped: bool,
@@ -200,6 +208,8 @@ impl Accumulator {
                 status: RunStatus::Completed,
                 min_clearance: None,
                 min_clearance_at: None,
+                min_self_clearance: None,
+                min_self_clearance_at: None,
                 min_clearance_by_obstacle: Default::default(),
                 max_position_error: 0.0,
                 max_orientation_error: 0.0,
@@ -222,6 +232,8 @@ impl Accumulator {
             by_obstacle: vec![f64::MAX; scene.obstacles.len()],
             at: None,
             hit: None,
+            self_at: None,
+            self_hit: None,
             depth: 0.0,
             relaxed_beyond: false,
             stopped: false,
@@ -242,6 +254,16 @@ impl Accumulator {
             if c.distance < 0.0 {
                 self.hit.get_or_insert((c.link, c.obstacle, v.t));
                 self.depth = self.depth.max(-c.distance);
+            }
+        }
+        for p in &r.self_pairs {
+            if s.min_self_clearance.is_none_or(|m| p.distance < m) {
+                s.min_self_clearance = Some(p.distance);
+                self.self_at = Some((p.a, p.b, v.t));
+            }
+            if p.distance < 0.0 {
+                self.self_hit.get_or_insert((p.a, p.b, v.t));
+                self.depth = self.depth.max(-p.distance);
             }
         }
         if let Regime::TaskRelaxed { residual } = v.regime {
@@ -304,16 +326,36 @@ impl Accumulator {
             obstacle: obstacles[o].name.clone(),
             t,
         });
-        s.collision = self.hit.map(|(link, o, t)| CollisionAt {
+        let name = |l: LinkId| scene.robot.link(l).name.clone();
+        s.min_self_clearance_at = self.self_at.map(|(a, b, t)| ClearanceAt {
+            link: name(a),
+            obstacle: format!("{} (self)", name(b)),
             t,
-            link: scene.robot.link(link).name.clone(),
+        });
+        let obstacle_hit = self.hit.map(|(link, o, t)| CollisionAt {
+            t,
+            link: name(link),
             obstacle: obstacles[o].name.clone(),
             depth: self.depth,
         });
+        let self_hit = self.self_hit.map(|(a, b, t)| CollisionAt {
+            t,
+            link: name(a),
+            obstacle: format!("{} (self)", name(b)),
+            depth: self.depth,
+        });
+        // The earlier of the two.
+        s.collision = match (obstacle_hit, self_hit) {
+            (Some(o), Some(h)) => Some(if h.t < o.t { h } else { o }),
+            (o, h) => o.or(h),
+        };
         let floor = scene.params.avoidance.safety_distance - scene.clearance_tolerance;
         s.status = if s.collision.is_some() {
             RunStatus::Collision
-        } else if s.min_clearance.is_some_and(|c| c < floor) {
+        } else if s.min_clearance.is_some_and(|c| c < floor)
+            || s.min_self_clearance
+                .is_some_and(|c| c < scene.params.avoidance.self_safety_distance - scene.clearance_tolerance)
+        {
             RunStatus::SafetyViolated
         } else if self.relaxed_beyond {
             RunStatus::TaskRelaxed
@@ -350,6 +392,18 @@ pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
             pass,
         })
     };
+    if let Some(m) = e.min_self_clearance {
+        let actual = s
+            .min_self_clearance
+            .map(|c| format!("{c:.6}"))
+            .unwrap_or_else(|| "none in range".into());
+        push(
+            "min_self_clearance",
+            format!("≥ {m}"),
+            actual,
+            s.min_self_clearance.is_none_or(|c| c >= m),
+        );
+    }
     if let Some(m) = e.min_clearance {
         let actual = s
             .min_clearance

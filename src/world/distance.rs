@@ -31,6 +31,26 @@ pub struct Pair {
     pub normal: Vector3<f64>,
 }
 
+/// A measured pair of two links of the robot (self-collision): the nearest points of two
+/// colliders.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelfPair {
+    /// The first link (the lower collider index).
+    pub a: LinkId,
+    /// The second link.
+    pub b: LinkId,
+    /// Index of the candidate in the list given to [`Distances::measure_self`].
+    pub candidate: usize,
+    /// Signed distance (negative in penetration).
+    pub distance: f64,
+    /// Witness point on `a` (base frame).
+    pub point_a: Vector3<f64>,
+    /// Witness point on `b` (base frame).
+    pub point_b: Vector3<f64>,
+    /// Unit normal from `b` to `a`.
+    pub normal: Vector3<f64>,
+}
+
 /// Per-obstacle data computed once per pose: parry's pose and the bounding box.
 #[derive(Clone, Copy, Debug)]
 struct ObstacleCache {
@@ -164,6 +184,55 @@ impl Distances {
                     }
                     _ => out.push(p),
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// The pairs of colliders `candidates` (indices into [`RobotGeometry::colliders`]) within
+    /// `cutoff` of each other, into `out` (cleared first), with a bounding-box broadphase.
+    /// Call after [`Distances::measure`] at the same posture (it places the colliders).
+    pub fn measure_self(
+        &mut self,
+        robot: &Robot,
+        geometry: &RobotGeometry,
+        candidates: &[(usize, usize)],
+        cutoff: f64,
+        out: &mut Vec<SelfPair>,
+    ) -> Result<(), GeometryError> {
+        out.clear();
+        if self.boxes.len() != self.poses.len() {
+            self.boxes.clear();
+            for (c, p) in geometry.colliders.iter().zip(&self.poses) {
+                self.boxes.push(c.shape.compute_aabb(p));
+            }
+        }
+        for (i, &(ca, cb)) in candidates.iter().enumerate() {
+            if gap(&self.boxes[ca], &self.boxes[cb]) > cutoff {
+                continue;
+            }
+            let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
+            let contact = query::contact(
+                &self.poses[cb],
+                b.shape.as_ref(),
+                &self.poses[ca],
+                a.shape.as_ref(),
+                cutoff,
+            )
+            .map_err(|_| GeometryError::Unsupported {
+                link: robot.link(a.link).name.clone(),
+                obstacle: robot.link(b.link).name.clone(),
+            })?;
+            if let Some(h) = contact {
+                out.push(SelfPair {
+                    a: a.link,
+                    b: b.link,
+                    candidate: i,
+                    distance: h.dist,
+                    point_a: from_parry(h.point2),
+                    point_b: from_parry(h.point1),
+                    normal: from_parry(h.normal1),
+                });
             }
         }
         Ok(())
