@@ -21,6 +21,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // "Measured" posture: here integrated from the commands, on a real arm the encoders.
     let mut q = vec![0.0, 0.3, 1.2, -0.9, 0.4, 0.8, 0.0];
+    // Before the loop: the rest posture and the self-collision pairs (may allocate).
+    controller.start(&q)?;
     let k0 = controller.robot().forward(&q)?;
     let hold = controller.robot().tip_pose(&k0);
     let elbow = controller

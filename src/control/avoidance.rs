@@ -141,6 +141,11 @@ pub struct Avoidance {
     /// Safety distance between two links of the robot (m), usually smaller than the one to
     /// obstacles.
     pub self_safety_distance: f64,
+    /// Pairs of links never checked for self-collision (an SRDF's `<disable_collisions>`,
+    /// or written out). When given, exactly these are skipped (besides links on one rigid
+    /// body); when `None`, links less than two joints apart and pairs closer than
+    /// `self_safety_distance` at the start.
+    pub disabled_pairs: Option<Vec<[String; 2]>>,
 }
 
 impl Default for Avoidance {
@@ -160,6 +165,7 @@ impl Default for Avoidance {
             guard_horizon: 0.02,
             self_collision: true,
             self_safety_distance: 0.01,
+            disabled_pairs: None,
         }
     }
 }

@@ -35,7 +35,7 @@ use crate::control::task::{Target, task_rates_from_error};
 use crate::davies::p6r::{self, Families};
 use crate::davies::solver::{Monitor, Policy, Status};
 use crate::davies::virtual_chain::TaskMask;
-use crate::kinematics::{JointId, Kinematics, KinematicsError, LinkId, Robot};
+use crate::kinematics::{JointId, JointKind, Kinematics, KinematicsError, LinkId, Robot};
 use crate::spatial::screw;
 use crate::world::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
 
@@ -158,6 +158,9 @@ struct Solvers {
     velocity_limits: Vec<f64>,
     /// The rest objective's rates `k (q_rest − q)` at the posture solved (zero when off).
     bias: Vec<f64>,
+    /// A tenth of the slowest finite velocity limit (1 rad/s when none is finite): how fast a
+    /// guard may ask a pair to be pushed back out, per unit of its row.
+    restore_rate: f64,
 }
 
 /// The controller (see the module docs).
@@ -180,6 +183,12 @@ pub struct Controller {
     /// closer than the self safety distance at the first posture are dropped then.
     self_candidates: Vec<(usize, usize)>,
     self_pruned: bool,
+    /// Per candidate, how far beyond the cutoff it was, less how much it can have closed
+    /// since (it is measured again when none is left); the posture it was last updated at.
+    self_slack: Vec<f64>,
+    self_q: Vec<f64>,
+    self_moved: Vec<f64>,
+    self_measured: bool,
     /// Self pairs (candidate indices) inside at the last step, and now.
     self_inside: Vec<usize>,
     self_inside_now: Vec<usize>,
@@ -268,11 +277,16 @@ impl Controller {
             distances: Distances::new(&shapes, 64),
             witnesses: Vec::with_capacity(16),
             self_candidates: if params.avoidance.self_collision {
-                self_candidates(&robot, &shapes)
+                self_candidates(&robot, &shapes, params.avoidance.disabled_pairs.as_deref())?
             } else {
                 Vec::new()
             },
-            self_pruned: false,
+            // With a list of disabled pairs, nothing is dropped at the start.
+            self_pruned: params.avoidance.disabled_pairs.is_some(),
+            self_slack: Vec::new(),
+            self_q: vec![0.0; n],
+            self_moved: vec![0.0; n + 1],
+            self_measured: false,
             self_inside: Vec::new(),
             self_inside_now: Vec::new(),
             solvers: Solvers {
@@ -282,6 +296,14 @@ impl Controller {
                 gradient: vec![0.0; n],
                 velocity_limits: robot.joints.iter().map(|j| j.limits.velocity).collect(),
                 bias: vec![0.0; n],
+                restore_rate: 0.1
+                    * robot
+                        .joints
+                        .iter()
+                        .map(|j| j.limits.velocity)
+                        .filter(|v| v.is_finite())
+                        .fold(f64::INFINITY, f64::min)
+                        .min(10.0),
             },
             rest: vec![0.0; n],
             rest_set: false,
@@ -312,6 +334,7 @@ impl Controller {
             params,
         };
         let m = c.self_candidates.len();
+        c.self_slack = vec![0.0; m];
         c.report.self_pairs.reserve(m);
         c.report.self_guards.reserve(m);
         c.self_inside.reserve(m);
@@ -752,12 +775,56 @@ impl Controller {
             return Ok(());
         }
         let a = &self.params.avoidance;
-        let reach = a.reach();
+        // A self pair is measured (and guarded) within a quarter of the damper's band above
+        // its own safety distance: its guard binds only within a few control periods of that
+        // distance, and the slack below makes sure a pair closing fast is measured before
+        // it gets there.
+        let reach = a.self_safety_distance + WITNESS_BAND * (a.influence_distance - a.safety_distance);
+        // How much two colliders can have approached since the last step: only the joints
+        // between their bodies move one relative to the other, each point by at most |Δθ|
+        // times a lever arm no longer than the robot's extent, or by |Δd| for a prismatic
+        // joint (with a margin of one half for the path between the steps). `moved[j]` sums
+        // that over joints 0..j.
+        let moved = &mut self.self_moved;
+        if self.self_measured {
+            let extent = self.distances.extent(&self.shapes);
+            let mut sum = 0.0;
+            for (j, joint) in self.robot.joints.iter().enumerate() {
+                let lever = if joint.kind == JointKind::Prismatic {
+                    1.0
+                } else {
+                    extent
+                };
+                sum += 1.5 * (self.data.q[j] - self.self_q[j]).abs() * lever;
+                moved[j + 1] = sum;
+            }
+        } else {
+            moved.fill(f64::INFINITY);
+            moved[0] = 0.0;
+        }
+        self.self_q.copy_from_slice(&self.data.q);
+        self.self_measured = true;
+        let (robot, shapes, candidates) = (&self.robot, &self.shapes, &self.self_candidates);
+        let closing = |i: usize| {
+            let (ca, cb) = candidates[i];
+            let (ba, bb) = (
+                robot.link(shapes.colliders[ca].link).body,
+                robot.link(shapes.colliders[cb].link).body,
+            );
+            let (lo, hi) = (ba.min(bb), ba.max(bb));
+            if moved[hi].is_infinite() {
+                f64::INFINITY
+            } else {
+                moved[hi] - moved[lo]
+            }
+        };
         self.distances.measure_self(
-            &self.robot,
-            &self.shapes,
-            &self.self_candidates,
+            robot,
+            shapes,
+            candidates,
             reach,
+            closing,
+            &mut self.self_slack,
             &mut self.report.self_pairs,
         )?;
         if !self.self_pruned {
@@ -768,14 +835,18 @@ impl Controller {
                 let p = self.report.self_pairs[i];
                 if p.distance < floor {
                     self.self_candidates.remove(p.candidate);
+                    self.self_slack.remove(p.candidate);
                     self.report.self_pairs.remove(i);
                 }
             }
+            self.self_slack.fill(0.0);
             self.distances.measure_self(
                 &self.robot,
                 &self.shapes,
                 &self.self_candidates,
                 reach,
+                |_| 0.0,
+                &mut self.self_slack,
                 &mut self.report.self_pairs,
             )?;
         }
@@ -977,20 +1048,39 @@ fn free_solve(
     Ok(Free { error, rates, solved })
 }
 
-/// Collider pairs for self-collision: links at least two joints apart along the chain (a
-/// link and its neighbour through one joint always touch at the joint; links on the same
-/// body never move relative to each other).
-fn self_candidates(robot: &Robot, shapes: &RobotGeometry) -> Vec<(usize, usize)> {
+/// Collider pairs for self-collision. Links on the same body never move relative to each
+/// other and are skipped. With `disabled` (an SRDF's pairs, by link name) exactly those are
+/// skipped too; without, links less than two joints apart along the chain (a link and its
+/// neighbour through one joint touch at the joint).
+fn self_candidates(
+    robot: &Robot,
+    shapes: &RobotGeometry,
+    disabled: Option<&[[String; 2]]>,
+) -> Result<Vec<(usize, usize)>, ControlError> {
+    let mut off = Vec::new();
+    for [l1, l2] in disabled.unwrap_or_default() {
+        let id = |name: &str| {
+            robot.link_id(name).map_err(|_| ControlError::BadParameter {
+                key: "avoidance.disabled_pairs",
+                reason: format!("no link `{name}` in the robot"),
+            })
+        };
+        off.push((id(l1)?, id(l2)?));
+    }
     let mut v = Vec::new();
     for (i, a) in shapes.colliders.iter().enumerate() {
         for (j, b) in shapes.colliders.iter().enumerate().skip(i + 1) {
             let (ba, bb) = (robot.link(a.link).body, robot.link(b.link).body);
-            if ba.abs_diff(bb) >= 2 {
+            let keep = match disabled {
+                Some(_) => ba != bb && !off.contains(&(a.link, b.link)) && !off.contains(&(b.link, a.link)),
+                None => ba.abs_diff(bb) >= 2,
+            };
+            if keep {
                 v.push((i, j));
             }
         }
     }
-    v
+    Ok(v)
 }
 
 /// The rest objective's rates `k (q_rest − q)` (zero when off, and for the baselines).
@@ -1157,6 +1247,7 @@ fn guard(
     at_step: bool,
 ) -> (Outcome, usize) {
     let (free, full, prio, gradient) = (&s.free, &s.full, &mut s.prio, &mut s.gradient);
+    let restore_rate = s.restore_rate;
     let limits = &s.velocity_limits;
     let a = &params.avoidance;
     let task_rows = params.mask.count();
@@ -1175,10 +1266,15 @@ fn guard(
         prio.push(bound, equality)
             .copy_from_slice(full.row(task_rows + ci));
     }
+    // A push back out (a positive bound) is asked only as fast as a tenth of the slowest
+    // velocity limit moves the row: a pair that no joint moves, or hardly (a shoulder turning
+    // above a table), is kept from going deeper instead of taking the whole task with it.
+    let restore = restore_rate;
     for g in &report.guards {
         let (pt, d) = g.contact.at(robot, k, dt);
         let row = prio.push(a.guard_bound(d) + g.contact.obstacle_rate, false);
         rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
+        prio.cap_last(restore);
     }
     for g in &report.self_guards {
         let (pa, pb, d) = g.at(robot, k);
@@ -1186,6 +1282,7 @@ fn guard(
         rows::normal_row(robot, k, g.a, &pa, &g.normal, row);
         rows::normal_row(robot, k, g.b, &pb, &g.normal, gradient);
         row.iter_mut().zip(gradient.iter()).for_each(|(r, x)| *r -= x);
+        prio.cap_last(restore);
     }
     let limit_rows = prio.len();
     for (i, j) in robot.joints.iter().enumerate() {

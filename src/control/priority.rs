@@ -142,6 +142,20 @@ impl Prioritised {
         &mut self.rows[start..]
     }
 
+    /// Caps a positive bound of the last constraint at `rate × |a|` (what rates of that
+    /// norm along `a` give): a row no rate can move keeps `a q̇ ≥ 0`.
+    pub fn cap_last(&mut self, rate: f64) {
+        let n = self.n;
+        let Some(b) = self.bound.last_mut() else {
+            return;
+        };
+        if *b > 0.0 {
+            let a = &self.rows[self.rows.len() - n..];
+            let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
+            *b = b.min(rate * norm);
+        }
+    }
+
     /// Row `i`.
     pub fn row(&self, i: usize) -> &[f64] {
         &self.rows[i * self.n..(i + 1) * self.n]

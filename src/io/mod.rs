@@ -4,4 +4,5 @@
 #[cfg(feature = "rerun")]
 pub mod log;
 pub mod scene;
+pub mod srdf;
 pub mod urdf;

@@ -95,6 +95,7 @@ struct RawRobot {
     mesh_mode: MeshMode,
     #[serde(default)]
     held: BTreeMap<String, f64>,
+    srdf: Option<PathBuf>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -511,10 +512,36 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
     }
 
     // [avoidance]
-    let avoidance = raw.avoidance.clone();
+    let mut avoidance = raw.avoidance.clone();
+    if let Some(srdf) = &raw.robot.srdf {
+        if avoidance.disabled_pairs.is_some() {
+            return Err(ctx.err(
+                "robot.srdf",
+                "give either an SRDF or avoidance.disabled_pairs, not both",
+            ));
+        }
+        let pairs = crate::io::srdf::disabled_pairs(dir.join(srdf))
+            .map_err(|e| ctx.err("robot.srdf", e.to_string()))?;
+        avoidance.disabled_pairs = Some(pairs);
+    }
     avoidance
         .validate()
         .map_err(|(key, reason)| ctx.err(key, reason))?;
+    for [a, b] in avoidance.disabled_pairs.iter().flatten() {
+        for name in [a, b] {
+            if robot.link_id(name).is_err() {
+                let key = if raw.robot.srdf.is_some() {
+                    "robot.srdf"
+                } else {
+                    "avoidance.disabled_pairs"
+                };
+                return Err(ctx.err(
+                    key,
+                    format!("disables a pair with link `{name}`, which the robot does not have"),
+                ));
+            }
+        }
+    }
     avoidance
         .attach
         .resolve(&robot)

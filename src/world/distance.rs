@@ -31,6 +31,10 @@ pub struct Pair {
     pub normal: Vector3<f64>,
 }
 
+/// How far beyond its cutoff a self pair is measured, so that it can be skipped for the
+/// steps its slack lasts (m).
+pub const SELF_LOOKAHEAD: f64 = 0.25;
+
 /// A measured pair of two links of the robot (self-collision): the nearest points of two
 /// colliders.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -189,26 +193,55 @@ impl Distances {
         Ok(())
     }
 
-    /// The pairs of colliders `candidates` (indices into [`RobotGeometry::colliders`]) within
-    /// `cutoff` of each other, into `out` (cleared first), with a bounding-box broadphase.
-    /// Call after [`Distances::measure`] at the same posture (it places the colliders).
-    pub fn measure_self(
-        &mut self,
-        robot: &Robot,
-        geometry: &RobotGeometry,
-        candidates: &[(usize, usize)],
-        cutoff: f64,
-        out: &mut Vec<SelfPair>,
-    ) -> Result<(), GeometryError> {
-        out.clear();
+    /// The diagonal of the box around every collider at the posture of the last
+    /// [`Distances::measure`]: a bound on any lever arm inside the robot (m).
+    pub fn extent(&mut self, geometry: &RobotGeometry) -> f64 {
+        self.place_boxes(geometry);
+        let mut all: Option<Aabb> = None;
+        for b in &self.boxes {
+            all = Some(all.map_or(*b, |a| a.merged(b)));
+        }
+        all.map_or(0.0, |a| (a.maxs - a.mins).length())
+    }
+
+    fn place_boxes(&mut self, geometry: &RobotGeometry) {
         if self.boxes.len() != self.poses.len() {
             self.boxes.clear();
             for (c, p) in geometry.colliders.iter().zip(&self.poses) {
                 self.boxes.push(c.shape.compute_aabb(p));
             }
         }
+    }
+
+    /// The pairs of colliders `candidates` (indices into [`RobotGeometry::colliders`]) within
+    /// `cutoff` of each other, into `out` (cleared first). Call after [`Distances::measure`]
+    /// at the same posture (it places the colliders).
+    ///
+    /// Temporal coherence, exact: `slack[i]` is how far candidate `i` was beyond `cutoff`
+    /// when last measured, less `closing(i)`, the caller's bound on how much its two
+    /// colliders can have approached since; a candidate with slack left is not measured.
+    /// A measured one gets its slack back (up to [`SELF_LOOKAHEAD`] beyond the cutoff).
+    #[allow(clippy::too_many_arguments)]
+    pub fn measure_self(
+        &mut self,
+        robot: &Robot,
+        geometry: &RobotGeometry,
+        candidates: &[(usize, usize)],
+        cutoff: f64,
+        closing: impl Fn(usize) -> f64,
+        slack: &mut [f64],
+        out: &mut Vec<SelfPair>,
+    ) -> Result<(), GeometryError> {
+        out.clear();
+        self.place_boxes(geometry);
         for (i, &(ca, cb)) in candidates.iter().enumerate() {
-            if gap(&self.boxes[ca], &self.boxes[cb]) > cutoff {
+            slack[i] -= closing(i);
+            if slack[i] > 0.0 {
+                continue;
+            }
+            let gap = gap(&self.boxes[ca], &self.boxes[cb]);
+            if gap > cutoff {
+                slack[i] = (gap - cutoff).min(SELF_LOOKAHEAD);
                 continue;
             }
             let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
@@ -217,13 +250,18 @@ impl Distances {
                 b.shape.as_ref(),
                 &self.poses[ca],
                 a.shape.as_ref(),
-                cutoff,
+                cutoff + SELF_LOOKAHEAD,
             )
             .map_err(|_| GeometryError::Unsupported {
                 link: robot.link(a.link).name.clone(),
                 obstacle: robot.link(b.link).name.clone(),
             })?;
-            if let Some(h) = contact {
+            let Some(h) = contact else {
+                slack[i] = SELF_LOOKAHEAD;
+                continue;
+            };
+            slack[i] = (h.dist - cutoff).max(0.0);
+            if h.dist < cutoff {
                 out.push(SelfPair {
                     a: a.link,
                     b: b.link,
@@ -244,7 +282,8 @@ impl Distances {
     /// box's face), each with its own distance and normal from a point projection onto the
     /// obstacle. Those closer than `prediction` and not the pair's own point go into `out`
     /// (not cleared), as pairs of the same link and obstacle. Colliders parry has no feature
-    /// map for (balls, hull meshes) give none. Call after [`Distances::measure`] at the same
+    /// map for (balls) give none; a hull's support feature is one facet, usually small, so
+    /// a hull gains little. Call after [`Distances::measure`] at the same
     /// posture. Allocation-free.
     pub fn witnesses(
         &self,
@@ -262,10 +301,10 @@ impl Distances {
         ) else {
             return;
         };
+        let n = PVec::new(pair.normal.x, pair.normal.y, pair.normal.z);
         let Some((map, border)) = collider.shape.as_polygonal_feature_map() else {
             return;
         };
-        let n = PVec::new(pair.normal.x, pair.normal.y, pair.normal.z);
         let mut feature = PolygonalFeature::default();
         map.local_support_feature(pose.rotation.inverse() * -n, &mut feature);
         for v in &feature.vertices[..feature.num_vertices.min(4)] {
