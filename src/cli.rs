@@ -109,6 +109,9 @@ enum Command {
         /// Override the scene's `[solver] method`.
         #[arg(long, value_enum)]
         method: Option<Method>,
+        /// Refuse scenes of more steps than this (duration / dt).
+        #[arg(long, default_value_t = sim::DEFAULT_MAX_STEPS)]
+        max_steps: u64,
         #[command(flatten)]
         log: LogArgs,
     },
@@ -541,6 +544,7 @@ fn run_scene(
     json: Option<&std::path::Path>,
     quiet: bool,
     method: Option<Method>,
+    max_steps: u64,
     log: &LogArgs,
 ) -> Result<i32> {
     let mut scene = scene::load(path)?;
@@ -551,6 +555,17 @@ fn run_scene(
         bail!("--log-every must be at least 1");
     }
     let steps = sim::step_count(&scene);
+    if steps as u64 > max_steps {
+        bail!(
+            "{}: sim.duration / sim.dt is {:e} steps, more than --max-steps {max_steps}; raise it to run this scene",
+            path.display(),
+            scene.duration / scene.dt
+        );
+    }
+    // Output paths are checked before the run, not after it.
+    if let Some(j) = json.filter(|j| *j != std::path::Path::new("-")) {
+        std::fs::write(j, "").with_context(|| format!("cannot write {}", j.display()))?;
+    }
     let show = !quiet && steps >= 2000 && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut progress = Progress(indicatif::ProgressBar::new(steps as u64 + 1));
     progress.0.set_style(
@@ -661,9 +676,17 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let result = scene::load(f)
-            .map_err(anyhow::Error::from)
-            .and_then(|s| Ok((sim::run(&s, None)?, s)));
+        let result = scene::load(f).map_err(anyhow::Error::from).and_then(|s| {
+            let steps = sim::step_count(&s);
+            if steps as u64 > sim::DEFAULT_MAX_STEPS {
+                bail!(
+                    "sim.duration / sim.dt is {:e} steps, more than {} (run it with assur run --max-steps)",
+                    s.duration / s.dt,
+                    sim::DEFAULT_MAX_STEPS
+                );
+            }
+            Ok((sim::run(&s, None)?, s))
+        });
         match result {
             Err(e) => {
                 table.add_row([name, format!("error: {e}")]);
@@ -716,8 +739,9 @@ fn run(cli: Cli) -> Result<i32> {
             json,
             quiet,
             method,
+            max_steps,
             log,
-        } => run_scene(&scene, json.as_deref(), quiet, method, &log),
+        } => run_scene(&scene, json.as_deref(), quiet, method, max_steps, &log),
         Command::Check { paths } => check(&paths),
     }
 }

@@ -55,7 +55,7 @@ fn fk_errors_are_one_line_with_exit_code_2() {
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.urdf");
     std::fs::write(&bad, "<robot name=\"x\"><link name=\"a\"></robot>").unwrap();
-    assert_one_line_error(&["fk", bad.to_str().unwrap(), "--q", "0"], "malformed URDF");
+    assert_one_line_error(&["fk", bad.to_str().unwrap(), "--q", "0"], "malformed XML");
     assert_one_line_error(
         &["fk", "urdf/p6r.urdf", "--q", "0,0,0"],
         "--q has 3 values but the chain has 7",

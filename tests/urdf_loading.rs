@@ -3,6 +3,7 @@
 mod common;
 
 use assur::io::urdf::{self, LoadOptions, UrdfError};
+use assur::io::urdf_xml::XmlError;
 use assur::kinematics::{Geometry, JointKind, Kinematics, LinkId, Robot};
 use common::{Rng, crate_path, pose_diff};
 
@@ -160,7 +161,12 @@ fn malformed_xml() {
         &LoadOptions::default(),
     )
     .unwrap_err();
-    assert!(matches!(e, UrdfError::Parse { .. }), "{e}");
+    // Refused by the XML check, with the line and column.
+    assert!(
+        matches!(&e, UrdfError::Xml(x) if matches!(**x, XmlError::Malformed { .. })),
+        "{e}"
+    );
+    assert!(e.to_string().contains("1:"), "{e}");
 }
 
 #[test]
@@ -246,10 +252,23 @@ fn nan_and_inf_in_an_origin() {
             "<link name=\"a\"/><link name=\"b\"/>{}",
             rev("j1", "a", "b", &origin)
         );
-        match load_err(&body) {
-            UrdfError::NonFinite { element, field, .. } => {
-                assert_eq!(element, "joint `j1`");
-                assert_eq!(field, "origin xyz");
+        // The XML check names the element, its joint, the attribute and the text.
+        let e = load_err(&body);
+        let UrdfError::Xml(x) = &e else {
+            panic!("unexpected {e}");
+        };
+        match x.as_ref() {
+            XmlError::BadNumber {
+                element,
+                name,
+                attribute,
+                value,
+                ..
+            } => {
+                assert_eq!(element, "origin");
+                assert_eq!(name, " of joint `j1`");
+                assert_eq!(attribute, "xyz");
+                assert_eq!(value, &format!("0 {bad} 0"));
             }
             e => panic!("unexpected {e}"),
         }

@@ -6,3 +6,4 @@ pub mod log;
 pub mod scene;
 pub mod srdf;
 pub mod urdf;
+pub mod urdf_xml;

@@ -222,10 +222,71 @@ fn d_clear_tol() -> f64 {
 }
 
 /// Every float in the document must be finite; names the first one that is not.
+/// Arrays of a fixed length, by key: a longer or shorter one is refused, never truncated.
+const ARRAY_LENGTHS: [(&str, usize); 12] = [
+    ("position", 3),
+    ("rpy", 3),
+    ("plane_angles", 2),
+    ("by", 3),
+    ("to", 3),
+    ("rotate", 3),
+    ("centre", 3),
+    ("axis", 3),
+    ("size", 3),
+    ("scale", 3),
+    ("point", 3),
+    ("disabled_pairs[]", 2),
+];
+
+/// Keys that are lengths (m): at most [`MAX_LENGTH`] in magnitude.
+const LENGTH_KEYS: [&str; 13] = [
+    "position",
+    "size",
+    "radius",
+    "length",
+    "by",
+    "to",
+    "centre",
+    "point",
+    "safety_distance",
+    "influence_distance",
+    "report_distance",
+    "track_distance",
+    "self_safety_distance",
+];
+
+/// The largest length a scene may give (m): a kilometre. Larger sizes break the geometry
+/// queries (parry panics on a box of 10³⁰⁸ m) and no arm works at that scale.
+pub const MAX_LENGTH: f64 = 1e3;
+/// The largest magnitude of any other number in a scene.
+pub const MAX_NUMBER: f64 = 1e6;
+
+/// Every number finite and within the documented ranges, every fixed-length array of its
+/// length (the first offending key and the reason).
 fn check_finite(v: &toml::Value, key: &str) -> Result<(), (String, String)> {
+    let leaf = key.rsplit('.').next().unwrap_or(key);
+    let leaf = leaf.split('[').next().unwrap_or(leaf);
     match v {
         toml::Value::Float(f) if !f.is_finite() => {
             Err((key.to_string(), format!("{f} is not a finite number")))
+        }
+        toml::Value::Float(_) | toml::Value::Integer(_) => {
+            let x = v
+                .as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .unwrap_or(0.0);
+            let (limit, what) = if LENGTH_KEYS.contains(&leaf) {
+                (MAX_LENGTH, "a length")
+            } else {
+                (MAX_NUMBER, "a number")
+            };
+            if x.abs() > limit {
+                return Err((
+                    key.to_string(),
+                    format!("{x:e} is out of range for {what} (|x| ≤ {limit:e})"),
+                ));
+            }
+            Ok(())
         }
         toml::Value::Table(t) => t.iter().try_for_each(|(k, v)| {
             let path = if key.is_empty() {
@@ -235,10 +296,25 @@ fn check_finite(v: &toml::Value, key: &str) -> Result<(), (String, String)> {
             };
             check_finite(v, &path)
         }),
-        toml::Value::Array(a) => a
-            .iter()
-            .enumerate()
-            .try_for_each(|(i, v)| check_finite(v, &format!("{key}[{i}]"))),
+        toml::Value::Array(a) => {
+            let nested = key.ends_with(']');
+            let name = if nested {
+                format!("{leaf}[]")
+            } else {
+                leaf.to_string()
+            };
+            if let Some(&(_, n)) = ARRAY_LENGTHS.iter().find(|(k, _)| *k == name)
+                && a.len() != n
+            {
+                return Err((
+                    key.to_string(),
+                    format!("has {} elements, expected exactly {n}", a.len()),
+                ));
+            }
+            a.iter()
+                .enumerate()
+                .try_for_each(|(i, v)| check_finite(v, &format!("{key}[{i}]")))
+        }
         _ => Ok(()),
     }
 }

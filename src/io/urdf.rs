@@ -64,6 +64,9 @@ pub enum UrdfError {
     /// A held value names a joint that is not off the chain.
     #[error("`{0}` is not a moving joint off the chain, so it cannot be held (off-chain joints: {1})")]
     NotHeld(String, String),
+    /// The XML check before parsing (urdfdom's rules, other formats, nesting).
+    #[error(transparent)]
+    Xml(Box<crate::io::urdf_xml::XmlError>),
     /// Two links share a name.
     #[error("link `{0}` is defined twice")]
     DuplicateLink(String),
@@ -186,8 +189,10 @@ pub enum UrdfError {
         /// The missing joint.
         source_joint: String,
     },
-    /// A geometry with a non-positive or non-finite size.
-    #[error("link `{link}`: {what} has invalid size {value}")]
+    /// A geometry with a non-positive, non-finite or too large size (above [`MAX_SIZE`]).
+    #[error(
+        "link `{link}`: {what} has invalid size {value:e} (sizes are positive and at most 1e3 m; mesh scales non-zero and at most 1e3)"
+    )]
     BadGeometry {
         /// Link name.
         link: String,
@@ -197,6 +202,10 @@ pub enum UrdfError {
         value: f64,
     },
 }
+
+/// The largest geometry size (m) and mesh scale accepted: larger ones break the distance
+/// queries (parry panics on a box of 1e308 m).
+pub const MAX_SIZE: f64 = 1e3;
 
 fn location(path: &Option<PathBuf>) -> String {
     path.as_ref()
@@ -211,6 +220,7 @@ pub fn load(path: impl AsRef<Path>, options: &LoadOptions) -> Result<Robot, Urdf
         path: path.to_path_buf(),
         source,
     })?;
+    crate::io::urdf_xml::check(&text, Some(path)).map_err(UrdfError::Xml)?;
     let parsed = urdf_rs::read_from_string(&text).map_err(|e| UrdfError::Parse {
         path: Some(path.to_path_buf()),
         message: e.to_string(),
@@ -220,6 +230,7 @@ pub fn load(path: impl AsRef<Path>, options: &LoadOptions) -> Result<Robot, Urdf
 
 /// Loads a URDF from a string; relative mesh paths resolve against `dir` when given.
 pub fn load_str(text: &str, dir: Option<&Path>, options: &LoadOptions) -> Result<Robot, UrdfError> {
+    crate::io::urdf_xml::check(text, None).map_err(UrdfError::Xml)?;
     let parsed = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse {
         path: None,
         message: e.to_string(),
@@ -504,7 +515,7 @@ fn convert_geometry(
     warnings: &mut Vec<String>,
 ) -> Result<Geometry, UrdfError> {
     let positive = |what: &'static str, v: f64| {
-        if v.is_finite() && v > 0.0 {
+        if v.is_finite() && v > 0.0 && v <= MAX_SIZE {
             Ok(v)
         } else {
             Err(UrdfError::BadGeometry {
@@ -537,7 +548,7 @@ fn convert_geometry(
         urdf_rs::Geometry::Mesh { filename, scale } => {
             let scale = scale.map(|s| s.0).unwrap_or([1.0; 3]);
             for &s in &scale {
-                if !s.is_finite() || s == 0.0 {
+                if !s.is_finite() || s == 0.0 || s.abs() > MAX_SIZE {
                     return Err(UrdfError::BadGeometry {
                         link: link.to_string(),
                         what: "mesh scale",
@@ -747,7 +758,9 @@ impl Builder<'_> {
                 let j = &self.urdf.joints[ji];
                 let child = self.tree.child_of(ji);
                 let frame = pose * screw::pose_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0);
-                let local = Unit::new_normalize(Vector3::from(j.axis.xyz.0));
+                // Scaled before normalising, so that an axis of 1e308 does not overflow.
+                let raw = Vector3::from(j.axis.xyz.0);
+                let local = Unit::new_normalize(raw / raw.amax());
                 match j.joint_type {
                     urdf_rs::JointType::Fixed => children.push((child, frame, body, None)),
                     _ if self.on_path.contains(&ji) => {

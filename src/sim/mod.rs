@@ -71,9 +71,19 @@ pub trait Observer {
     fn step(&mut self, scene: &Scene, view: &StepView<'_>);
 }
 
-/// The number of steps of a scene: `duration / dt`, rounded.
+/// The number of steps `assur run` accepts by default (`--max-steps` raises it): 10⁷, about
+/// two minutes of a P6R scene here.
+pub const DEFAULT_MAX_STEPS: u64 = 10_000_000;
+
+/// The number of steps of a scene: `duration / dt`, rounded (saturating: a scene whose count
+/// would not fit says `usize::MAX`).
 pub fn step_count(scene: &Scene) -> usize {
-    (scene.duration / scene.dt).round() as usize
+    let n = (scene.duration / scene.dt).round();
+    if n.is_finite() && n < usize::MAX as f64 {
+        n as usize
+    } else {
+        usize::MAX
+    }
 }
 
 /// Runs `scene`, feeding every step to `observer`.
