@@ -500,6 +500,31 @@ impl sim::Observer for Observers<'_> {
     }
 }
 
+/// A viewer listens at `url` (`rerun+http://host:port/…`): checked with a 3 s TCP connect,
+/// since the recording stream would otherwise wait for it without a word.
+#[cfg(feature = "rerun")]
+fn reachable(url: &str) -> Result<()> {
+    use std::net::ToSocketAddrs;
+    let rest = url.split_once("://").map_or(url, |(_, r)| r);
+    let host_port = rest.split('/').next().unwrap_or(rest);
+    let timeout = std::time::Duration::from_secs(3);
+    let addrs: Vec<_> = host_port
+        .to_socket_addrs()
+        .with_context(|| format!("--connect {url}: `{host_port}` is not a host:port"))?
+        .collect();
+    if addrs
+        .iter()
+        .any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok())
+    {
+        Ok(())
+    } else {
+        bail!(
+            "--connect {url}: no Rerun viewer answers at {host_port} (waited {} s); start one with `rerun`",
+            timeout.as_secs()
+        )
+    }
+}
+
 #[cfg(feature = "rerun")]
 fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::RerunLogger>> {
     if !args.wanted() {
@@ -514,6 +539,7 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::R
             )
         })?
     } else if let Some(url) = &args.connect {
+        reachable(url)?;
         builder()
             .connect_grpc_opts(url.clone())
             .with_context(|| format!("cannot connect to the Rerun viewer at {url}"))?

@@ -123,7 +123,13 @@ fn memory_recording_holds_every_entity_once_per_logged_step() {
     assert_eq!(t["world"]["ViewCoordinates:xyz"], (1, 0));
     assert_eq!(t["world/task/path"]["LineStrips3D:strips"], (1, 0));
     assert_eq!(t["world/robot/tool0"]["TransformAxes3D:axis_length"], (1, 0));
-    assert_eq!(t["world/avoidance/witness"]["LineStrips3D:strips"], (0, steps));
+    // The avoidance geometry every tenth logged step, plus the steps with events and the last.
+    let (static_rows, witness_rows) = t["world/avoidance/witness"]["LineStrips3D:strips"];
+    assert_eq!(static_rows, 0);
+    assert!(
+        witness_rows >= steps / 10 && witness_rows <= steps / 10 + events + 2,
+        "{witness_rows} witness rows for {steps} steps and {events} events"
+    );
     assert_eq!(t["world/task/target"]["Transform3D:translation"], (0, steps));
     // The events the run reported, one text line each.
     assert!(events > 0, "the seed scene activates its pair");

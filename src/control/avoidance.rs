@@ -207,15 +207,6 @@ impl Avoidance {
         positive("avoidance.report_distance", self.report_distance)?;
         positive("avoidance.guard_horizon", self.guard_horizon)?;
         non_negative("avoidance.self_safety_distance", self.self_safety_distance)?;
-        if self.self_safety_distance >= self.influence_distance {
-            return Err((
-                "avoidance.self_safety_distance",
-                format!(
-                    "must be less than influence_distance ({} ≥ {})",
-                    self.self_safety_distance, self.influence_distance
-                ),
-            ));
-        }
         if self.report_distance < self.influence_distance {
             return Err((
                 "avoidance.report_distance",

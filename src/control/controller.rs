@@ -158,8 +158,8 @@ struct Solvers {
     velocity_limits: Vec<f64>,
     /// The rest objective's rates `k (q_rest − q)` at the posture solved (zero when off).
     bias: Vec<f64>,
-    /// A tenth of the slowest finite velocity limit (1 rad/s when none is finite): how fast a
-    /// guard may ask a pair to be pushed back out, per unit of its row.
+    /// The slowest finite velocity limit (at most 10 rad/s) over the chain's length: a guard
+    /// asks a pair to be pushed back out at most at this times |row|² (see `guard`).
     restore_rate: f64,
 }
 
@@ -296,14 +296,14 @@ impl Controller {
                 gradient: vec![0.0; n],
                 velocity_limits: robot.joints.iter().map(|j| j.limits.velocity).collect(),
                 bias: vec![0.0; n],
-                restore_rate: 0.1
-                    * robot
-                        .joints
-                        .iter()
-                        .map(|j| j.limits.velocity)
-                        .filter(|v| v.is_finite())
-                        .fold(f64::INFINITY, f64::min)
-                        .min(10.0),
+                restore_rate: robot
+                    .joints
+                    .iter()
+                    .map(|j| j.limits.velocity)
+                    .filter(|v| v.is_finite())
+                    .fold(f64::INFINITY, f64::min)
+                    .min(10.0)
+                    / chain_length(&robot),
             },
             rest: vec![0.0; n],
             rest_set: false,
@@ -1048,6 +1048,23 @@ fn free_solve(
     Ok(Free { error, rates, solved })
 }
 
+/// The length of the chain at the zero posture: joint point to joint point, then to the tip
+/// (at least 0.1 m): the robot's size, for scale-free thresholds.
+fn chain_length(robot: &Robot) -> f64 {
+    let mut length = 0.0;
+    let mut last: Option<Vector3<f64>> = None;
+    for j in &robot.joints {
+        if let Some(p) = last {
+            length += (j.point - p).norm();
+        }
+        last = Some(j.point);
+    }
+    if let (Some(p), Ok(k)) = (last, robot.forward(&vec![0.0; robot.dof()])) {
+        length += (robot.tip_pose(&k).translation.vector - p).norm();
+    }
+    length.max(0.1)
+}
+
 /// Collider pairs for self-collision. Links on the same body never move relative to each
 /// other and are skipped. With `disabled` (an SRDF's pairs, by link name) exactly those are
 /// skipped too; without, links less than two joints apart along the chain (a link and its
@@ -1266,9 +1283,11 @@ fn guard(
         prio.push(bound, equality)
             .copy_from_slice(full.row(task_rows + ci));
     }
-    // A push back out (a positive bound) is asked only as fast as a tenth of the slowest
-    // velocity limit moves the row: a pair that no joint moves, or hardly (a shoulder turning
-    // above a table), is kept from going deeper instead of taking the whole task with it.
+    // A push back out (a positive bound) is asked at most at v_min |row|² / L (v_min the
+    // slowest velocity limit, L the chain's length): a pair on a link with a full lever arm
+    // (|row| ~ L) may be pushed out at about v_min |row|, one that no joint moves, or hardly
+    // (a shoulder turning above a table: |row| ≪ L), is only kept from going deeper instead
+    // of taking the whole task with it.
     let restore = restore_rate;
     for g in &report.guards {
         let (pt, d) = g.contact.at(robot, k, dt);

@@ -142,8 +142,8 @@ impl Prioritised {
         &mut self.rows[start..]
     }
 
-    /// Caps a positive bound of the last constraint at `rate × |a|` (what rates of that
-    /// norm along `a` give): a row no rate can move keeps `a q̇ ≥ 0`.
+    /// Caps a positive bound of the last constraint at `rate × |a|²`: a short row (one the
+    /// rates hardly move) asks for little, a row no rate can move keeps `a q̇ ≥ 0`.
     pub fn cap_last(&mut self, rate: f64) {
         let n = self.n;
         let Some(b) = self.bound.last_mut() else {
@@ -151,8 +151,8 @@ impl Prioritised {
         };
         if *b > 0.0 {
             let a = &self.rows[self.rows.len() - n..];
-            let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
-            *b = b.min(rate * norm);
+            let norm2 = a.iter().map(|v| v * v).sum::<f64>();
+            *b = b.min(rate * norm2);
         }
     }
 

@@ -13,9 +13,9 @@
 //! | `world/robot/<tip>` | also the tip's frame axes |
 //! | `world/obstacles/<name>` | pose (per step when scripted), static `shape`, plane `normal` arrow |
 //! | `world/avoidance/witness` | witness segment of every pair within the influence distance, green (safe) → red (violated) |
-//! | `world/avoidance/attachment`, `world/avoidance/z_c` | attachment points and z_c directions of the active chains |
+//! | `world/avoidance/attachment`, `world/avoidance/z_c` | attachment points and z_c directions of the active chains (these three every tenth logged step, at events and at the last step) |
 //! | `world/task/path`, `world/task/target` | the target path (static) and the target pose axes |
-//! | `metrics/clearance/<link>/<obstacle>` | signed distance of every (moving link, obstacle) pair |
+//! | `metrics/clearance/<link>/<obstacle>` | signed distance of every (moving link, obstacle) pair; `<link>/<other link>_self` for self-collision pairs within reach |
 //! | `metrics/z_c_rate`, `metrics/active_chains` | ż_c of the nearest active chain (0 when none), chain count |
 //! | `metrics/binding_guards`, `metrics/task_residual` | guards that bind (DESIGN §4), the relaxed task's rate residual (0 when exact) |
 //! | `metrics/det`, `metrics/sigma_min` | det(K N_sa) and σ_min of the solved system |
@@ -144,8 +144,9 @@ struct Series {
 }
 
 impl Series {
-    /// Steps buffered before the poses and plots are sent.
-    const FLUSH_EVERY: usize = 128;
+    /// Steps buffered before the poses and plots are sent (each send is one chunk per
+    /// entity, and the recording keeps an index entry per chunk).
+    const FLUSH_EVERY: usize = 1024;
 
     fn push(&mut self, path: &str, step: usize, t: f64, value: f64) {
         push(&mut self.scalars, path, step, t, value);
@@ -394,35 +395,40 @@ impl RerunLogger {
 
         // Witness segments of every pair within the influence distance.
         let a = &scene.params.avoidance;
-        let near: Vec<&Pair> = report
-            .pairs
-            .iter()
-            .filter(|p| p.distance < a.influence_distance)
-            .collect();
-        rec.log(
-            "world/avoidance/witness",
-            &rerun::LineStrips3D::new(
-                near.iter()
-                    .map(|p| [v3(&p.point_on_obstacle), v3(&p.point_on_link)]),
-            )
-            .with_colors(
-                near.iter()
-                    .map(|p| clearance_color(p.distance, a.safety_distance, a.influence_distance)),
-            )
-            .with_radii([rerun::Radius::new_ui_points(2.0)]),
-        )?;
-        rec.log(
-            "world/avoidance/attachment",
-            &rerun::Points3D::new(report.chains.iter().map(|c| v3(&c.contact.attachment)))
-                .with_radii([0.015])
-                .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
-        )?;
-        rec.log(
-            "world/avoidance/z_c",
-            &rerun::Arrows3D::from_vectors(report.chains.iter().map(|c| v3(&(c.contact.normal * 0.15))))
-                .with_origins(report.chains.iter().map(|c| v3(&c.contact.attachment)))
-                .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
-        )?;
+        // The avoidance geometry goes out every tenth logged step (and at events and the last
+        // step): a viewer shows no more, and every logged row costs the recording memory.
+        let geometry_due = self.logged_steps % 10 == 1 || !r.events.is_empty() || r.step >= self.last_step;
+        if geometry_due {
+            let near: Vec<&Pair> = report
+                .pairs
+                .iter()
+                .filter(|p| p.distance < a.influence_distance)
+                .collect();
+            rec.log(
+                "world/avoidance/witness",
+                &rerun::LineStrips3D::new(
+                    near.iter()
+                        .map(|p| [v3(&p.point_on_obstacle), v3(&p.point_on_link)]),
+                )
+                .with_colors(
+                    near.iter()
+                        .map(|p| clearance_color(p.distance, a.safety_distance, a.influence_distance)),
+                )
+                .with_radii([rerun::Radius::new_ui_points(2.0)]),
+            )?;
+            rec.log(
+                "world/avoidance/attachment",
+                &rerun::Points3D::new(report.chains.iter().map(|c| v3(&c.contact.attachment)))
+                    .with_radii([0.015])
+                    .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
+            )?;
+            rec.log(
+                "world/avoidance/z_c",
+                &rerun::Arrows3D::from_vectors(report.chains.iter().map(|c| v3(&(c.contact.normal * 0.15))))
+                    .with_origins(report.chains.iter().map(|c| v3(&c.contact.attachment)))
+                    .with_colors([rerun::Color::from_rgb(255, 60, 200)]),
+            )?;
+        }
 
         // Clearance of every (moving link, obstacle) pair the controller measured (those within
         // the report distance).
@@ -432,6 +438,15 @@ impl RerunLogger {
                 "metrics/clearance/{}/{}",
                 entity_name(&robot.link(p.link).name),
                 self.obstacles[p.obstacle]
+            );
+            self.series.push(&path, step, t, p.distance);
+        }
+        // Self-collision pairs within reach: the two links, the second marked "(self)".
+        for p in &report.self_pairs {
+            let path = format!(
+                "metrics/clearance/{}/{}_self",
+                entity_name(&robot.link(p.a).name),
+                entity_name(&robot.link(p.b).name)
             );
             self.series.push(&path, step, t, p.distance);
         }
@@ -465,6 +480,11 @@ impl RerunLogger {
         self.series.pending += 1;
         if self.series.pending >= Series::FLUSH_EVERY {
             self.series.flush(&self.rec)?;
+            // Wait until the sink has written what it holds, so a long run's memory stays
+            // bounded instead of growing with the recording.
+            self.rec
+                .flush_blocking()
+                .map_err(|e| LogError::Stream(e.to_string()))?;
         }
         Ok(())
     }
@@ -532,7 +552,7 @@ pub fn level(e: &Event) -> rerun::TextLogLevel {
         | Event::SafetyEntered { .. }
         | Event::TaskRelaxed { .. } => L::WARN.into(),
         Event::VelocityLimited { .. } => L::DEBUG.into(),
-        Event::Stopped | Event::Collision { .. } => L::ERROR.into(),
+        Event::Stopped | Event::Collision { .. } | Event::SelfCollision { .. } => L::ERROR.into(),
     }
 }
 
