@@ -176,8 +176,17 @@ fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstac
 }
 
 fn controller(c: &mut Criterion) {
-    let s = scene::load(root().join("scenes/p6r_plane.toml")).unwrap();
+    let mut s = scene::load(root().join("scenes/p6r_plane.toml")).unwrap();
     tick(c, "controller", "p6r_seed_plane", &s, Vec::new());
+    // The same tick without the self-collision checks (what they cost).
+    s.params.avoidance.self_collision = false;
+    tick(
+        c,
+        "controller",
+        "p6r_seed_plane_no_self_collision",
+        &s,
+        Vec::new(),
+    );
 }
 
 /// `count` spheres 3–8 m from the base, scattered on a spiral: far from every link.

@@ -43,6 +43,10 @@ use crate::world::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
 /// 0.05): relative, so scale-free.
 pub const MIN_AUTHORITY: f64 = 0.05;
 
+/// Self pairs are measured (and guarded) within `self_safety_distance + SELF_BAND (d_i −
+/// d_s)` (1 cm above it by default); beyond, their slack decides when they are measured again.
+const SELF_BAND: f64 = 0.1;
+
 /// A guarded pair closer than `d_s + WITNESS_BAND (d_i − d_s)` has every witness point of its
 /// contact manifold guarded, not only the nearest.
 const WITNESS_BAND: f64 = 0.25;
@@ -189,6 +193,9 @@ pub struct Controller {
     self_q: Vec<f64>,
     self_moved: Vec<f64>,
     self_measured: bool,
+    /// A bound on the distance of any collider point from any joint axis behind it, at every
+    /// posture: the chain's length plus the farthest collider from its body's joint.
+    self_lever: f64,
     /// Self pairs (candidate indices) inside at the last step, and now.
     self_inside: Vec<usize>,
     self_inside_now: Vec<usize>,
@@ -286,6 +293,7 @@ impl Controller {
             self_slack: Vec::new(),
             self_q: vec![0.0; n],
             self_moved: vec![0.0; n + 1],
+            self_lever: lever_bound(&robot, &shapes),
             self_measured: false,
             self_inside: Vec::new(),
             self_inside_now: Vec::new(),
@@ -775,19 +783,19 @@ impl Controller {
             return Ok(());
         }
         let a = &self.params.avoidance;
-        // A self pair is measured (and guarded) within a quarter of the damper's band above
-        // its own safety distance: its guard binds only within a few control periods of that
-        // distance, and the slack below makes sure a pair closing fast is measured before
-        // it gets there.
-        let reach = a.self_safety_distance + WITNESS_BAND * (a.influence_distance - a.safety_distance);
+        // A self pair is measured (and guarded) within a tenth of the damper's band above its
+        // own safety distance: its guard binds only within a few control periods of that
+        // distance, and the slack below makes sure a pair closing fast is measured before it
+        // gets there.
+        let reach = a.self_safety_distance + SELF_BAND * (a.influence_distance - a.safety_distance);
         // How much two colliders can have approached since the last step: only the joints
         // between their bodies move one relative to the other, each point by at most |Δθ|
-        // times a lever arm no longer than the robot's extent, or by |Δd| for a prismatic
+        // times a lever arm no longer than `self_lever`, or by |Δd| for a prismatic
         // joint (with a margin of one half for the path between the steps). `moved[j]` sums
         // that over joints 0..j.
         let moved = &mut self.self_moved;
         if self.self_measured {
-            let extent = self.distances.extent(&self.shapes);
+            let extent = self.self_lever;
             let mut sum = 0.0;
             for (j, joint) in self.robot.joints.iter().enumerate() {
                 let lever = if joint.kind == JointKind::Prismatic {
@@ -1063,6 +1071,25 @@ fn chain_length(robot: &Robot) -> f64 {
         length += (robot.tip_pose(&k).translation.vector - p).norm();
     }
     length.max(0.1)
+}
+
+/// A lever-arm bound valid at every posture (see `Controller::self_lever`): joint points
+/// are rigidly apart along the chain, and a collider is rigid with its body's joint (or the
+/// base origin).
+fn lever_bound(robot: &Robot, shapes: &RobotGeometry) -> f64 {
+    let farthest = shapes
+        .colliders
+        .iter()
+        .map(|c| {
+            let link = robot.link(c.link);
+            let joint_point = match link.body {
+                0 => Vector3::zeros(),
+                b => robot.joints[b - 1].point,
+            };
+            (link.zero_pose.translation.vector - joint_point).norm() + c.reach()
+        })
+        .fold(0.0, f64::max);
+    chain_length(robot) + farthest
 }
 
 /// Collider pairs for self-collision. Links on the same body never move relative to each

@@ -193,26 +193,6 @@ impl Distances {
         Ok(())
     }
 
-    /// The diagonal of the box around every collider at the posture of the last
-    /// [`Distances::measure`]: a bound on any lever arm inside the robot (m).
-    pub fn extent(&mut self, geometry: &RobotGeometry) -> f64 {
-        self.place_boxes(geometry);
-        let mut all: Option<Aabb> = None;
-        for b in &self.boxes {
-            all = Some(all.map_or(*b, |a| a.merged(b)));
-        }
-        all.map_or(0.0, |a| (a.maxs - a.mins).length())
-    }
-
-    fn place_boxes(&mut self, geometry: &RobotGeometry) {
-        if self.boxes.len() != self.poses.len() {
-            self.boxes.clear();
-            for (c, p) in geometry.colliders.iter().zip(&self.poses) {
-                self.boxes.push(c.shape.compute_aabb(p));
-            }
-        }
-    }
-
     /// The pairs of colliders `candidates` (indices into [`RobotGeometry::colliders`]) within
     /// `cutoff` of each other, into `out` (cleared first). Call after [`Distances::measure`]
     /// at the same posture (it places the colliders).
@@ -233,15 +213,9 @@ impl Distances {
         out: &mut Vec<SelfPair>,
     ) -> Result<(), GeometryError> {
         out.clear();
-        self.place_boxes(geometry);
         for (i, &(ca, cb)) in candidates.iter().enumerate() {
             slack[i] -= closing(i);
             if slack[i] > 0.0 {
-                continue;
-            }
-            let gap = gap(&self.boxes[ca], &self.boxes[cb]);
-            if gap > cutoff {
-                slack[i] = (gap - cutoff).min(SELF_LOOKAHEAD);
                 continue;
             }
             let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);

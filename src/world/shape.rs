@@ -189,6 +189,15 @@ pub struct Collider {
     pub(crate) shape: SharedShape,
 }
 
+impl Collider {
+    /// The radius of a ball about the link frame's origin that holds the shape.
+    pub fn reach(&self) -> f64 {
+        let aabb = self.shape.compute_local_aabb();
+        let corner = aabb.mins.abs().max(aabb.maxs.abs());
+        from_parry(corner).norm() + self.local.translation.vector.norm()
+    }
+}
+
 impl std::fmt::Debug for Collider {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Collider")
