@@ -157,6 +157,8 @@ fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstac
     obstacles.extend(extra);
     let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
     ctl.reserve_obstacles(obstacles.len());
+    // The rest posture of the run (the scene's start), so the tick sees the run's free rates.
+    ctl.start(&s.q0).unwrap();
     let target: Target = s.trajectory.sample(at.t);
     let chains = ctl
         .step(at.t, &at.q, &target, &obstacles)

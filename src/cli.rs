@@ -179,6 +179,14 @@ pub fn parse_list(flag: &str, text: &str) -> Result<Vec<f64>> {
             if !v.is_finite() {
                 bail!("{flag}: entry {} `{}` is not finite", i + 1, s.trim());
             }
+            // Joint values, angles and points: beyond 10⁶ no posture or placement is meant.
+            if v.abs() > 1e6 {
+                bail!(
+                    "{flag}: entry {} `{}` is out of range (|x| ≤ 1e6)",
+                    i + 1,
+                    s.trim()
+                );
+            }
             Ok(v)
         })
         .collect()

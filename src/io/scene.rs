@@ -24,7 +24,7 @@ use crate::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 #[derive(Debug, Error)]
 pub enum SceneError {
     /// The file could not be read.
-    #[error("{}: cannot read: {source}", file.display())]
+    #[error("{}: cannot read the scene file", file.display())]
     Io {
         /// Scene file.
         file: PathBuf,

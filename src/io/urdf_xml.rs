@@ -145,8 +145,47 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
     for n in root.children().filter(|n| n.is_element()) {
         match n.tag_name().name() {
             "link" => {
-                n.attribute("name")
+                let lname = n
+                    .attribute("name")
                     .ok_or_else(|| missing(n, String::new(), "`name` attribute"))?;
+                let of = format!(" of link `{lname}`");
+                let geometries = n
+                    .descendants()
+                    .filter(|g| g.is_element() && g.parent().is_some_and(|p| p.has_tag_name("geometry")));
+                for g in geometries {
+                    let (required, vectors): (&[&str], &[&str]) = match g.tag_name().name() {
+                        "box" => (&["size"], &["size"]),
+                        "sphere" => (&["radius"], &[]),
+                        "cylinder" | "capsule" => (&["radius", "length"], &[]),
+                        "mesh" => (&["filename"], &["scale"]),
+                        _ => (&[], &[]),
+                    };
+                    for &a in required {
+                        if g.attribute(a).is_none() {
+                            return Err(missing(g, of.clone(), attribute_name(a)));
+                        }
+                    }
+                    for a in ["size", "radius", "length", "scale"] {
+                        if let Some(v) = g.attribute(a) {
+                            let vector = vectors.contains(&a);
+                            numbers(v, if vector { "xyz" } else { a }, g, &of, &file, line(g)).map_err(
+                                |_| XmlError::BadNumber {
+                                    file: file.clone(),
+                                    line: line(g),
+                                    element: g.tag_name().name().to_string(),
+                                    name: of.clone(),
+                                    attribute: a.to_string(),
+                                    value: v.to_string(),
+                                    what: if vector {
+                                        "three finite numbers"
+                                    } else {
+                                        "a finite number"
+                                    },
+                                },
+                            )?;
+                        }
+                    }
+                }
             }
             "joint" => {
                 let jname = n
@@ -211,6 +250,16 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
         }
     }
     Ok(())
+}
+
+/// The message name of a required geometry attribute.
+fn attribute_name(a: &str) -> &'static str {
+    match a {
+        "size" => "`size` attribute",
+        "radius" => "`radius` attribute",
+        "length" => "`length` attribute",
+        _ => "`filename` attribute",
+    }
 }
 
 /// The line and depth of the first element nested deeper than [`MAX_DEPTH`], by a scan of
