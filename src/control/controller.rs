@@ -31,21 +31,18 @@ use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
 use crate::control::priority::{Outcome, Prioritised};
 pub use crate::control::report::{Chain, Contact, Event, Guard, Regime, Report, SelfGuard};
+use crate::control::self_collision::{self, SelfCollision};
 use crate::control::task::{Target, task_rates_from_error};
 use crate::davies::p6r::{self, Families};
 use crate::davies::solver::{Monitor, Policy, Status};
 use crate::davies::virtual_chain::TaskMask;
-use crate::kinematics::{JointId, JointKind, Kinematics, KinematicsError, LinkId, Robot};
+use crate::kinematics::{JointId, Kinematics, KinematicsError, LinkId, Robot};
 use crate::spatial::screw;
 use crate::world::{Distances, GeometryError, Obstacle, Pair, RobotGeometry};
 
 /// The authority below which a pair gets no collision chain (DESIGN §4: none below about
 /// 0.05): relative, so scale-free.
 pub const MIN_AUTHORITY: f64 = 0.05;
-
-/// Self pairs are measured (and guarded) within `self_safety_distance + SELF_BAND (d_i −
-/// d_s)` (1 cm above it by default); beyond, their slack decides when they are measured again.
-const SELF_BAND: f64 = 0.1;
 
 /// A guarded pair closer than `d_s + WITNESS_BAND (d_i − d_s)` has every witness point of its
 /// contact manifold guarded, not only the nearest.
@@ -183,19 +180,8 @@ pub struct Controller {
     distances: Distances,
     /// The other witness points of a guarded pair.
     witnesses: Vec<Pair>,
-    /// Collider pairs checked for self-collision (links two joints apart or more); those
-    /// closer than the self safety distance at the first posture are dropped then.
-    self_candidates: Vec<(usize, usize)>,
-    self_pruned: bool,
-    /// Per candidate, how far beyond the cutoff it was, less how much it can have closed
-    /// since (it is measured again when none is left); the posture it was last updated at.
-    self_slack: Vec<f64>,
-    self_q: Vec<f64>,
-    self_moved: Vec<f64>,
-    self_measured: bool,
-    /// A bound on the distance of any collider point from any joint axis behind it, at every
-    /// posture: the chain's length plus the farthest collider from its body's joint.
-    self_lever: f64,
+    /// The self-collision pairs and their temporal coherence.
+    self_collision: SelfCollision,
     /// Self pairs (candidate indices) inside at the last step, and now.
     self_inside: Vec<usize>,
     self_inside_now: Vec<usize>,
@@ -283,18 +269,7 @@ impl Controller {
             data,
             distances: Distances::new(&shapes, 64),
             witnesses: Vec::with_capacity(16),
-            self_candidates: if params.avoidance.self_collision {
-                self_candidates(&robot, &shapes, params.avoidance.disabled_pairs.as_deref())?
-            } else {
-                Vec::new()
-            },
-            // With a list of disabled pairs, nothing is dropped at the start.
-            self_pruned: params.avoidance.disabled_pairs.is_some(),
-            self_slack: Vec::new(),
-            self_q: vec![0.0; n],
-            self_moved: vec![0.0; n + 1],
-            self_lever: lever_bound(&robot, &shapes),
-            self_measured: false,
+            self_collision: SelfCollision::new(&robot, &shapes, &params.avoidance)?,
             self_inside: Vec::new(),
             self_inside_now: Vec::new(),
             solvers: Solvers {
@@ -311,7 +286,7 @@ impl Controller {
                     .filter(|v| v.is_finite())
                     .fold(f64::INFINITY, f64::min)
                     .min(10.0)
-                    / chain_length(&robot),
+                    / self_collision::chain_length(&robot),
             },
             rest: vec![0.0; n],
             rest_set: false,
@@ -341,8 +316,7 @@ impl Controller {
             shapes,
             params,
         };
-        let m = c.self_candidates.len();
-        c.self_slack = vec![0.0; m];
+        let m = c.self_collision.candidates().len();
         c.report.self_pairs.reserve(m);
         c.report.self_guards.reserve(m);
         c.self_inside.reserve(m);
@@ -363,7 +337,7 @@ impl Controller {
         r.pairs.reserve(pairs.saturating_sub(r.pairs.len()));
         // A guarded pair near d_s guards up to four more witness points.
         r.guards.reserve((5 * pairs).saturating_sub(r.guards.len()));
-        let rows = 5 * pairs + self.self_candidates.len() + 5 * n;
+        let rows = 5 * pairs + self.self_collision.candidates().len() + 5 * n;
         self.solvers.prio.reserve(rows);
         r.events
             .reserve((2 * pairs + 4 * n + 8).saturating_sub(r.events.len()));
@@ -779,85 +753,14 @@ impl Controller {
     fn collect_self_guards(&mut self) -> Result<(), ControlError> {
         self.report.self_pairs.clear();
         self.report.self_guards.clear();
-        if self.self_candidates.is_empty() {
-            return Ok(());
-        }
-        let a = &self.params.avoidance;
-        // A self pair is measured (and guarded) within a tenth of the damper's band above its
-        // own safety distance: its guard binds only within a few control periods of that
-        // distance, and the slack below makes sure a pair closing fast is measured before it
-        // gets there.
-        let reach = a.self_safety_distance + SELF_BAND * (a.influence_distance - a.safety_distance);
-        // How much two colliders can have approached since the last step: only the joints
-        // between their bodies move one relative to the other, each point by at most |Δθ|
-        // times a lever arm no longer than `self_lever`, or by |Δd| for a prismatic
-        // joint (with a margin of one half for the path between the steps). `moved[j]` sums
-        // that over joints 0..j.
-        let moved = &mut self.self_moved;
-        if self.self_measured {
-            let extent = self.self_lever;
-            let mut sum = 0.0;
-            for (j, joint) in self.robot.joints.iter().enumerate() {
-                let lever = if joint.kind == JointKind::Prismatic {
-                    1.0
-                } else {
-                    extent
-                };
-                sum += 1.5 * (self.data.q[j] - self.self_q[j]).abs() * lever;
-                moved[j + 1] = sum;
-            }
-        } else {
-            moved.fill(f64::INFINITY);
-            moved[0] = 0.0;
-        }
-        self.self_q.copy_from_slice(&self.data.q);
-        self.self_measured = true;
-        let (robot, shapes, candidates) = (&self.robot, &self.shapes, &self.self_candidates);
-        let closing = |i: usize| {
-            let (ca, cb) = candidates[i];
-            let (ba, bb) = (
-                robot.link(shapes.colliders[ca].link).body,
-                robot.link(shapes.colliders[cb].link).body,
-            );
-            let (lo, hi) = (ba.min(bb), ba.max(bb));
-            if moved[hi].is_infinite() {
-                f64::INFINITY
-            } else {
-                moved[hi] - moved[lo]
-            }
-        };
-        self.distances.measure_self(
-            robot,
-            shapes,
-            candidates,
-            reach,
-            closing,
-            &mut self.self_slack,
+        self.self_collision.measure(
+            &self.robot,
+            &self.shapes,
+            &self.data.q,
+            &self.params.avoidance,
+            &mut self.distances,
             &mut self.report.self_pairs,
         )?;
-        if !self.self_pruned {
-            self.self_pruned = true;
-            let floor = a.self_safety_distance;
-            // Highest candidate index first, so the lower indices stay valid.
-            for i in (0..self.report.self_pairs.len()).rev() {
-                let p = self.report.self_pairs[i];
-                if p.distance < floor {
-                    self.self_candidates.remove(p.candidate);
-                    self.self_slack.remove(p.candidate);
-                    self.report.self_pairs.remove(i);
-                }
-            }
-            self.self_slack.fill(0.0);
-            self.distances.measure_self(
-                &self.robot,
-                &self.shapes,
-                &self.self_candidates,
-                reach,
-                |_| 0.0,
-                &mut self.self_slack,
-                &mut self.report.self_pairs,
-            )?;
-        }
         if self.params.method != Method::Annihilator {
             return Ok(());
         }
@@ -885,7 +788,7 @@ impl Controller {
 
     /// The candidate collider pairs still checked for self-collision.
     pub fn self_collision_candidates(&self) -> &[(usize, usize)] {
-        &self.self_candidates
+        self.self_collision.candidates()
     }
 
     /// Tracking errors, the regime, and the step's singularity, safety, relaxation and
@@ -1054,77 +957,6 @@ fn free_solve(
     let solved = solve_biased(free, bias, |f| f.solve_rates(&params.policy))
         .map_err(|_| ControlError::NonFinite("task rows"))?;
     Ok(Free { error, rates, solved })
-}
-
-/// The length of the chain at the zero posture: joint point to joint point, then to the tip
-/// (at least 0.1 m): the robot's size, for scale-free thresholds.
-fn chain_length(robot: &Robot) -> f64 {
-    let mut length = 0.0;
-    let mut last: Option<Vector3<f64>> = None;
-    for j in &robot.joints {
-        if let Some(p) = last {
-            length += (j.point - p).norm();
-        }
-        last = Some(j.point);
-    }
-    if let (Some(p), Ok(k)) = (last, robot.forward(&vec![0.0; robot.dof()])) {
-        length += (robot.tip_pose(&k).translation.vector - p).norm();
-    }
-    length.max(0.1)
-}
-
-/// A lever-arm bound valid at every posture (see `Controller::self_lever`): joint points
-/// are rigidly apart along the chain, and a collider is rigid with its body's joint (or the
-/// base origin).
-fn lever_bound(robot: &Robot, shapes: &RobotGeometry) -> f64 {
-    let farthest = shapes
-        .colliders
-        .iter()
-        .map(|c| {
-            let link = robot.link(c.link);
-            let joint_point = match link.body {
-                0 => Vector3::zeros(),
-                b => robot.joints[b - 1].point,
-            };
-            (link.zero_pose.translation.vector - joint_point).norm() + c.reach()
-        })
-        .fold(0.0, f64::max);
-    chain_length(robot) + farthest
-}
-
-/// Collider pairs for self-collision. Links on the same body never move relative to each
-/// other and are skipped. With `disabled` (an SRDF's pairs, by link name) exactly those are
-/// skipped too; without, links less than two joints apart along the chain (a link and its
-/// neighbour through one joint touch at the joint).
-fn self_candidates(
-    robot: &Robot,
-    shapes: &RobotGeometry,
-    disabled: Option<&[[String; 2]]>,
-) -> Result<Vec<(usize, usize)>, ControlError> {
-    let mut off = Vec::new();
-    for [l1, l2] in disabled.unwrap_or_default() {
-        let id = |name: &str| {
-            robot.link_id(name).map_err(|_| ControlError::BadParameter {
-                key: "avoidance.disabled_pairs",
-                reason: format!("no link `{name}` in the robot"),
-            })
-        };
-        off.push((id(l1)?, id(l2)?));
-    }
-    let mut v = Vec::new();
-    for (i, a) in shapes.colliders.iter().enumerate() {
-        for (j, b) in shapes.colliders.iter().enumerate().skip(i + 1) {
-            let (ba, bb) = (robot.link(a.link).body, robot.link(b.link).body);
-            let keep = match disabled {
-                Some(_) => ba != bb && !off.contains(&(a.link, b.link)) && !off.contains(&(b.link, a.link)),
-                None => ba.abs_diff(bb) >= 2,
-            };
-            if keep {
-                v.push((i, j));
-            }
-        }
-    }
-    Ok(v)
 }
 
 /// The rest objective's rates `k (q_rest − q)` (zero when off, and for the baselines).
