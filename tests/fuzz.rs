@@ -165,3 +165,51 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(
+        std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse::<u32>().ok()).map_or(48, |n| n / 10 + 1)
+    ))]
+
+    /// `assur analyze` and `assur fk` at random postures (including the joint limits' ends and
+    /// beyond them), plane angles over ±10⁶ rad and attachments up to 10³ m away: a finite JSON
+    /// object (no null) and exit 0, or one line and exit 2.
+    #[test]
+    fn analyze_and_fk_print_no_nan(
+        q in proptest::collection::vec(prop_oneof![-4.0..4.0f64, Just(0.0), Just(3.14159), Just(-3.14159)], 7),
+        angles in (magnitude(-6.0, 6.0), magnitude(-6.0, 6.0)),
+        point in proptest::option::of((magnitude(-3.0, 3.0), magnitude(-3.0, 3.0), magnitude(-3.0, 3.0))),
+    ) {
+        let q_arg = q.iter().map(|v| format!("{v:e}")).collect::<Vec<_>>().join(",");
+        let plane = format!("{:e},{:e}", angles.0, angles.1);
+        let mut args = vec!["analyze", "urdf/p6r.urdf", "--q", &q_arg, "--plane-angles", &plane, "--json"];
+        let attach = point.map(|p| format!("link4:{:e},{:e},{:e}", p.0, p.1, p.2));
+        if let Some(a) = &attach {
+            args.push("--attach");
+            args.push(a);
+        }
+        for args in [args.clone(), vec!["fk", "urdf/p6r.urdf", "--q", &q_arg, "--json"]] {
+            let out = std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
+                .args(&args)
+                .current_dir(DIR)
+                .output()
+                .unwrap();
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            match out.status.code() {
+                Some(0) => {
+                    // serde_json prints NaN as null; the closed form and its factors are
+                    // null by design off the seed's elbow.
+                    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+                    let optional = ["det_closed_form", "factors"];
+                    let bad = v.as_object().unwrap().iter().find(|(k, x)| {
+                        !optional.contains(&k.as_str()) && x.to_string().contains("null")
+                    });
+                    prop_assert!(bad.is_none(), "{args:?}: {stdout}");
+                }
+                Some(2) => prop_assert_eq!(stderr.trim().lines().count(), 1, "{:?}: {}", args, stderr),
+                c => prop_assert!(false, "{args:?}: exit {c:?}: {stderr}"),
+            }
+        }
+    }
+}
