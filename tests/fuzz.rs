@@ -176,7 +176,7 @@ proptest! {
     /// object (no null) and exit 0, or one line and exit 2.
     #[test]
     fn analyze_and_fk_print_no_nan(
-        q in proptest::collection::vec(prop_oneof![-4.0..4.0f64, Just(0.0), Just(3.14159), Just(-3.14159)], 7),
+        q in proptest::collection::vec(prop_oneof![-4.0..4.0f64, Just(0.0), Just(std::f64::consts::PI), Just(-std::f64::consts::PI)], 7),
         angles in (magnitude(-6.0, 6.0), magnitude(-6.0, 6.0)),
         point in proptest::option::of((magnitude(-3.0, 3.0), magnitude(-3.0, 3.0), magnitude(-3.0, 3.0))),
     ) {
