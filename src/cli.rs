@@ -571,6 +571,16 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::R
     Ok(Some(assur::io::log::RerunLogger::new(rec, args.log_every)))
 }
 
+/// Why `scene` is refused under the step cap `max` (`--max-steps`), if it is.
+fn too_many_steps(scene: &Scene, max: u64) -> Option<String> {
+    (sim::step_count(scene) as u64 > max).then(|| {
+        format!(
+            "sim.duration / sim.dt is {:e} steps, more than --max-steps {max}",
+            scene.duration / scene.dt
+        )
+    })
+}
+
 /// Exit code of `run`: 0 when every expectation held and no link went inside an obstacle
 /// (unless the scene expects `status = "collision"`), else 1.
 fn run_scene(
@@ -588,14 +598,10 @@ fn run_scene(
     if log.log_every == 0 {
         bail!("--log-every must be at least 1");
     }
-    let steps = sim::step_count(&scene);
-    if steps as u64 > max_steps {
-        bail!(
-            "{}: sim.duration / sim.dt is {:e} steps, more than --max-steps {max_steps}; raise it to run this scene",
-            path.display(),
-            scene.duration / scene.dt
-        );
+    if let Some(why) = too_many_steps(&scene, max_steps) {
+        bail!("{}: {why}; raise it to run this scene", path.display());
     }
+    let steps = sim::step_count(&scene);
     // Output paths are checked before the run, not after it.
     if let Some(j) = json.filter(|j| *j != std::path::Path::new("-")) {
         std::fs::write(j, "").with_context(|| format!("cannot write {}", j.display()))?;
@@ -711,13 +717,8 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         let result = scene::load(f).map_err(anyhow::Error::from).and_then(|s| {
-            let steps = sim::step_count(&s);
-            if steps as u64 > sim::DEFAULT_MAX_STEPS {
-                bail!(
-                    "sim.duration / sim.dt is {:e} steps, more than {} (run it with assur run --max-steps)",
-                    s.duration / s.dt,
-                    sim::DEFAULT_MAX_STEPS
-                );
+            if let Some(why) = too_many_steps(&s, sim::DEFAULT_MAX_STEPS) {
+                bail!("{why} (run it with assur run --max-steps)");
             }
             Ok((sim::run(&s, None)?, s))
         });

@@ -1147,12 +1147,11 @@ fn guard(
     // (|row| ~ L) may be pushed out at about v_min |row|, one that no joint moves, or hardly
     // (a shoulder turning above a table: |row| ≪ L), is only kept from going deeper instead
     // of taking the whole task with it.
-    let restore = restore_rate;
     for g in &report.guards {
         let (pt, d) = g.contact.at(robot, k, dt);
         let row = prio.push(a.guard_bound(d) + g.contact.obstacle_rate, false);
         rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
-        prio.cap_last(restore);
+        prio.cap_last(restore_rate);
     }
     for g in &report.self_guards {
         let (pa, pb, d) = g.at(robot, k);
@@ -1160,7 +1159,7 @@ fn guard(
         rows::normal_row(robot, k, g.a, &pa, &g.normal, row);
         rows::normal_row(robot, k, g.b, &pb, &g.normal, gradient);
         row.iter_mut().zip(gradient.iter()).for_each(|(r, x)| *r -= x);
-        prio.cap_last(restore);
+        prio.cap_last(restore_rate);
     }
     let limit_rows = prio.len();
     for (i, j) in robot.joints.iter().enumerate() {

@@ -392,29 +392,17 @@ pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
             pass,
         })
     };
-    if let Some(m) = e.min_self_clearance {
-        let actual = s
-            .min_self_clearance
-            .map(|c| format!("{c:.6}"))
-            .unwrap_or_else(|| "none in range".into());
-        push(
-            "min_self_clearance",
-            format!("≥ {m}"),
-            actual,
-            s.min_self_clearance.is_none_or(|c| c >= m),
-        );
-    }
-    if let Some(m) = e.min_clearance {
-        let actual = s
-            .min_clearance
-            .map(|c| format!("{c:.6}"))
-            .unwrap_or_else(|| "none in range".into());
-        push(
-            "min_clearance",
-            format!("≥ {m}"),
-            actual,
-            s.min_clearance.is_none_or(|c| c >= m),
-        );
+    // Clearances to obstacles and between the robot's own links, in that order.
+    for (key, bound, actual) in [
+        ("min_clearance", e.min_clearance, s.min_clearance),
+        ("min_self_clearance", e.min_self_clearance, s.min_self_clearance),
+    ] {
+        if let Some(m) = bound {
+            let shown = actual
+                .map(|c| format!("{c:.6}"))
+                .unwrap_or_else(|| "none in range".into());
+            push(key, format!("≥ {m}"), shown, actual.is_none_or(|c| c >= m));
+        }
     }
     if let Some(m) = e.max_position_error {
         push(
