@@ -22,6 +22,8 @@ use assur::sim::{self, Summary};
 use assur::spatial::screw::Pose;
 use nalgebra::Vector3;
 
+mod sweep;
+
 #[derive(Parser)]
 #[command(
     name = "assur",
@@ -142,6 +144,10 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// A singularity map: det(K N_sa) and σ_min of the `analyze` system over a grid of two
+    /// joints (the others at --q), as CSV, PNG (with the P6R's closed-form singular curves)
+    /// and a Rerun recording.
+    Sweep(Box<sweep::SweepArgs>),
 }
 
 /// Where the Rerun recording of a run goes.
@@ -778,6 +784,7 @@ fn run(cli: Cli) -> Result<i32> {
             log,
         } => run_scene(&scene, json.as_deref(), quiet, method, max_steps, &log),
         Command::Check { paths } => check(&paths),
+        Command::Sweep(args) => sweep::sweep(&args).map(|_| 0),
     }
 }
 

@@ -18,6 +18,7 @@
 //!   annihilator, solver (Eq. 8–19, 22–29) and the P6R closed forms (Eq. 31–32);
 //! - [`control`] the controller, its kernel, the written-out extended rows, avoidance, tasks;
 //! - [`sim`] the run loop, integrators, the run summary;
+//! - [`sweep`] singularity maps over two joints, with the P6R's closed-form curves;
 //! - [`io`] URDF, TOML scenes, the Rerun recording (feature `rerun`).
 #![warn(missing_docs)]
 
@@ -27,6 +28,7 @@ pub mod io;
 pub mod kinematics;
 pub mod sim;
 pub mod spatial;
+pub mod sweep;
 pub mod world;
 
 pub use control::{Chain, Command, ControlError, Controller, Event, Method, Params, Regime, Report};

@@ -64,6 +64,8 @@ pub struct Kernel {
     /// with stride n.
     f: Vec<f64>,
     piv: Vec<usize>,
+    /// Reciprocals of the LU's diagonal (the fixed-size solves multiply by them).
+    dinv: Vec<f64>,
     tau: Vec<f64>,
     factored: bool,
     /// S⁻¹ (m × m) when a fresh bound needed it; the damped system's Cholesky factor.
@@ -97,6 +99,7 @@ impl Kernel {
             b: vec![0.0; n],
             f: vec![0.0; n * n],
             piv: vec![0; n],
+            dinv: vec![0.0; n],
             tau: vec![0.0; n],
             factored: false,
             inv: vec![0.0; n * n],
@@ -199,6 +202,45 @@ impl Kernel {
         if solved.monitor.sigma_min.is_nan() && self.factored && self.rows > 0 {
             self.estimate(&mut solved.monitor);
         }
+    }
+
+    /// The singularity monitor of the system alone, without a solve (the right-hand side is
+    /// not read): det from the LU (or `∏ |L_ii|` of the LQ), σ_min and σ_max by the
+    /// warm-started iterations, from the SVD where they do not converge or a pivot vanishes.
+    /// Without `sigma_max`, only det and σ_min are computed where the iteration converges
+    /// (σ_max and the condition number then `NaN`). A non-finite entry is reported as `Err`
+    /// with its row.
+    pub fn monitor(&mut self, sigma_max: bool) -> Result<Monitor, usize> {
+        let m = self.rows;
+        if let Some(r) = (0..m).find(|&r| self.row(r).iter().any(|v| !v.is_finite())) {
+            return Err(r);
+        }
+        let mut monitor = Monitor {
+            det: 1.0,
+            sigma_min: f64::MAX,
+            sigma_max: 0.0,
+            condition: 1.0,
+            exact: true,
+        };
+        if m == 0 {
+            return Ok(monitor);
+        }
+        monitor.det = if m == self.n { self.lu() } else { self.lq() };
+        self.factored = monitor.det != 0.0 && monitor.det.is_finite();
+        monitor.exact = false;
+        if !self.factored {
+            self.exact_into(&mut monitor);
+        } else if sigma_max {
+            self.estimate(&mut monitor);
+        } else {
+            match self.inverse_norm() {
+                Some(inv) => monitor.sigma_min = 1.0 / inv,
+                None => {
+                    self.exact_into(&mut monitor);
+                }
+            }
+        }
+        Ok(monitor)
     }
 
     fn solve_with(&mut self, policy: &Policy, report: bool) -> Result<Solved, usize> {
@@ -336,6 +378,7 @@ impl Kernel {
             if d == 0.0 {
                 return 0.0;
             }
+            self.dinv[k] = 1.0 / d;
             let (top, bottom) = f.split_at_mut((k + 1) * n);
             let pivot_row = &top[k * n..(k + 1) * n];
             for row in bottom.chunks_exact_mut(n) {
@@ -354,8 +397,8 @@ impl Kernel {
         let n = self.n;
         let (f, piv, x) = (&self.f[..n * n], &self.piv[..n], &mut self.t1[..n]);
         let done = match n {
-            6 => lu_apply_fixed::<6>(f, piv, x, false),
-            7 => lu_apply_fixed::<7>(f, piv, x, false),
+            6 => lu_apply_fixed::<6>(f, piv, &self.dinv, x, false),
+            7 => lu_apply_fixed::<7>(f, piv, &self.dinv, x, false),
             _ => false,
         };
         if done {
@@ -380,8 +423,8 @@ impl Kernel {
         let n = self.n;
         let (f, x) = (&self.f[..n * n], &mut self.t1[..n]);
         let done = match n {
-            6 => lu_apply_fixed::<6>(f, &self.piv[..n], x, true),
-            7 => lu_apply_fixed::<7>(f, &self.piv[..n], x, true),
+            6 => lu_apply_fixed::<6>(f, &self.piv[..n], &self.dinv, x, true),
+            7 => lu_apply_fixed::<7>(f, &self.piv[..n], &self.dinv, x, true),
             _ => false,
         };
         if done {
@@ -497,16 +540,15 @@ impl Kernel {
         }
     }
 
-    /// σ_min by inverse iteration on `S⁻¹ S⁻ᵀ` and σ_max by power iteration on `A Aᵀ`, both
-    /// warm-started from the previous solve with the same row count; the SVD when either
-    /// does not converge.
-    fn estimate(&mut self, monitor: &mut Monitor) {
-        let (m, n) = (self.rows, self.n);
+    /// ‖S⁻¹‖ = 1/σ_min by inverse iteration on `S⁻¹ S⁻ᵀ`, warm-started from the previous
+    /// call with the same row count; `None` when it does not converge.
+    fn inverse_norm(&mut self) -> Option<f64> {
+        let m = self.rows;
         // Each pass gives two successive estimates of ‖S⁻¹‖ from the unit v: ‖S⁻ᵀ v‖ and
         // ‖S⁻¹ S⁻ᵀ v‖ / ‖S⁻ᵀ v‖ (never smaller, never above ‖S⁻¹‖); they agree when v is the
         // singular vector, which is the convergence test.
         let mut v = std::mem::take(&mut self.warm_min[m]);
-        let mut inv_norm = f64::NAN;
+        let mut inv_norm = None;
         for _ in 0..MAX_ITERATIONS {
             self.t1[..m].copy_from_slice(&v);
             self.s_apply(true);
@@ -519,11 +561,20 @@ impl Kernel {
             v.iter_mut().zip(&self.t1[..m]).for_each(|(a, b)| *a = b / z);
             let second = z / first;
             if (second - first).abs() <= CONVERGED * second {
-                inv_norm = second;
+                inv_norm = Some(second);
                 break;
             }
         }
         self.warm_min[m] = v;
+        inv_norm
+    }
+
+    /// σ_min by inverse iteration on `S⁻¹ S⁻ᵀ` and σ_max by power iteration on `A Aᵀ`, both
+    /// warm-started from the previous solve with the same row count; the SVD when either
+    /// does not converge.
+    fn estimate(&mut self, monitor: &mut Monitor) {
+        let (m, n) = (self.rows, self.n);
+        let inv_norm = self.inverse_norm().unwrap_or(f64::NAN);
         // The same two estimates of σ_max from `A Aᵀ`: ‖Aᵀ v‖ and ‖A Aᵀ v‖ / ‖Aᵀ v‖.
         let mut v = std::mem::take(&mut self.warm_max[m]);
         let mut sigma_max = f64::NAN;
@@ -697,13 +748,20 @@ fn lq_apply(f: &[f64], tau: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]
 /// [`Kernel`]'s LU solves for a size known at compile time (the common 6 and 7 joints), so
 /// that the loops unroll: `x ← A⁻¹ x`, or `x ← A⁻ᵀ x` when `transposed`. Returns `false`
 /// (and does nothing) if the slices do not have the size `N`.
-fn lu_apply_fixed<const N: usize>(f: &[f64], piv: &[usize], x: &mut [f64], transposed: bool) -> bool {
+fn lu_apply_fixed<const N: usize>(
+    f: &[f64],
+    piv: &[usize],
+    dinv: &[f64],
+    x: &mut [f64],
+    transposed: bool,
+) -> bool {
     let (rows, rest) = f.as_chunks::<N>();
-    let (Ok(u), true, Ok(x), Ok(piv)) = (
+    let (Ok(u), true, Ok(x), Ok(piv), Ok(dinv)) = (
         <&[[f64; N]; N]>::try_from(rows),
         rest.is_empty(),
         <&mut [f64; N]>::try_from(x),
         <&[usize; N]>::try_from(piv),
+        <&[f64; N]>::try_from(dinv),
     ) else {
         return false;
     };
@@ -723,11 +781,11 @@ fn lu_apply_fixed<const N: usize>(f: &[f64], piv: &[usize], x: &mut [f64], trans
             for j in i + 1..N {
                 s -= u[i][j] * x[j];
             }
-            x[i] = s / u[i][i];
+            x[i] = s * dinv[i];
         }
     } else {
         for j in 0..N {
-            let wj = x[j] / u[j][j];
+            let wj = x[j] * dinv[j];
             x[j] = wj;
             for i in j + 1..N {
                 x[i] -= u[j][i] * wj;

@@ -1,8 +1,12 @@
-//! Input and output: URDF loading, TOML scenes, and the Rerun recording of a run (feature
-//! `rerun`).
+//! Input and output: URDF loading, TOML scenes, the Rerun recording of a run (feature
+//! `rerun`), and singularity maps as CSV and PNG.
 
 #[cfg(feature = "rerun")]
 pub mod log;
+#[cfg(feature = "rerun")]
+pub mod log_map;
+pub mod map_csv;
+pub mod plot;
 pub mod scene;
 pub mod srdf;
 pub mod urdf;

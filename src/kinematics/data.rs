@@ -44,8 +44,14 @@ impl Robot {
 
     /// [`Robot::update`] without the length and finiteness check (the caller guarantees it).
     pub fn update_unchecked(&self, q: &[f64], k: &mut Kinematics) {
+        self.update_from(q, k, 0);
+    }
+
+    /// [`Robot::update_unchecked`] for a posture that differs from the one in `k` only in
+    /// joints `first..`: the link poses before joint `first` and its screws are kept.
+    pub fn update_from(&self, q: &[f64], k: &mut Kinematics, first: usize) {
         k.q.copy_from_slice(q);
-        for (i, j) in self.joints.iter().enumerate() {
+        for (i, j) in self.joints.iter().enumerate().skip(first) {
             let before = k.prefix[i];
             k.screws.set_column(i, &screw::transform_twist(&before, &j.screw));
             k.prefix[i + 1] = match j.kind {
