@@ -146,3 +146,37 @@ fn a_scene_run_allocates_the_same_for_n_and_2n_steps() {
     assert_eq!(nb, 2 * na);
     assert_eq!(a, b, "{a} allocations for {na} steps, {b} for {nb}");
 }
+
+#[test]
+fn sweep_cells_allocate_nothing() {
+    use assur::sweep::{Axis, Evaluator, Spec};
+    let robot = assur::io::urdf::load(crate_path("urdf/p6r.urdf"), &Default::default()).unwrap();
+    let spec = Spec {
+        q: vec![0.0, 0.3, 1.2, -1.6, 0.1, 0.9, 0.0],
+        axes: [2, 3].map(|joint| Axis {
+            joint,
+            range: (-2.8, 2.8),
+            points: 40,
+        }),
+        plane_angles: (1.2, 0.15),
+        attach: assur::davies::p6r::elbow(&robot).unwrap(),
+    };
+    let mut ev = Evaluator::new(&robot, &spec);
+    ev.at(0.1, 0.2).unwrap();
+    let before = allocations();
+    let mut singular = 0;
+    for i in 0..40 {
+        for j in 0..40 {
+            // The grid crosses θ3 = 0 exactly (every cell there singular: the SVD path).
+            let m = ev
+                .at(
+                    spec.axes[0].value(i) * (i != 20) as u8 as f64,
+                    spec.axes[1].value(j),
+                )
+                .unwrap();
+            singular += usize::from(m.sigma_min < 1e-12);
+        }
+    }
+    assert_eq!(allocations() - before, 0);
+    assert!(singular >= 40, "the singular path was taken: {singular}");
+}

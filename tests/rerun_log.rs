@@ -207,3 +207,38 @@ fn cli_saves_an_rrd_and_explains_a_missing_viewer() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(err.contains("pip install rerun-sdk==0.36.3"), "{err}");
 }
+
+#[test]
+fn sweep_saves_its_map_as_an_image_and_two_tensors() {
+    let path = std::env::temp_dir().join(format!("assur-sweep-{}.rrd", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
+        .args([
+            "sweep",
+            "urdf/p6r.urdf",
+            "--q",
+            "0,0.3,1.2,-1.6,0.1,0.9,0",
+            "--plane-angles",
+            "1.5707963267948966,0.15",
+            "--joints",
+            "j3,j4",
+            "--grid",
+            "30x20",
+            "--rrd",
+        ])
+        .arg(&path)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());
+    let msgs: Vec<LogMsg> = rerun::external::re_log_encoding::DecoderApp::decode_eager(file)
+        .unwrap()
+        .map(|m| m.expect("every message decodes"))
+        .collect();
+    let t = tabulate(msgs);
+    assert_eq!(t["sweep/picture"]["Image:buffer"], (1, 0));
+    for e in ["sweep/det", "sweep/sigma_min"] {
+        assert_eq!(t[e]["Tensor:data"], (1, 0), "{e}");
+    }
+    std::fs::remove_file(&path).ok();
+}
