@@ -118,7 +118,6 @@ fn closed_form_curves_pass_through_the_numeric_zeros() {
     let mut rng = Rng::new(11);
     let mut traced = [0usize; 4];
     let mut worst: f64 = 0.0;
-    let mut worst: f64 = 0.0;
     let pairs = [[2, 3], [1, 5], [1, 3], [3, 2], [2, 5], [4, 5]];
     for (case, joints) in pairs.iter().enumerate() {
         let plane = (rng.uniform(-1.5, 1.6), rng.uniform(-1.4, 1.4));
