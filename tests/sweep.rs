@@ -140,7 +140,6 @@ fn closed_form_curves_pass_through_the_numeric_zeros() {
                 for (a, b) in seg {
                     let d = ev.at(*a, *b).unwrap().det;
                     worst = worst.max(d.abs() / scale);
-                    worst = worst.max(d.abs() / scale);
                     assert!(
                         d.abs() <= 1e-9 * scale,
                         "case {case} {:?} at ({a}, {b}): |det| {d:e} vs scale {scale:e}",
