@@ -72,13 +72,16 @@ fn p6r_plane_pseudoinverse_crosses_the_plane_and_the_annihilator_does_not() {
 
 /// Robots written by others (example-robot-data 6.0.0, vendored under `urdf/`): the
 /// minimum-norm baseline goes inside the ball, the default method never comes below the
-/// safety distance (less the clearance tolerance). The UR5 also tracks to 1 mm; the Panda's
-/// and the Kinova's colliding links are rigid with the tool, so their task yields, and the
+/// safety distance (less the clearance tolerance). The UR5, the Panda (its wrist) and the
+/// Kinova (COLLADA meshes; its upper arm) also track to 1 mm; where the colliding link is a
+/// finger, rigid with the tool (`panda_fingers`, `kinova_ball`), the task yields, and the
 /// status says so.
 #[test]
 fn vendored_robots_baseline_hits_and_the_default_keeps_the_safety_distance() {
     for (file, status) in [
         ("scenes/ur5_ball.toml", RunStatus::Completed),
+        ("scenes/panda_ball.toml", RunStatus::Completed),
+        ("scenes/kinova_arm.toml", RunStatus::Completed),
         ("scenes/panda_fingers.toml", RunStatus::TaskRelaxed),
         ("scenes/kinova_ball.toml", RunStatus::TaskRelaxed),
     ] {
