@@ -143,3 +143,87 @@ fn the_obstacle_velocity_given_by_the_caller_is_fed_forward() {
         chain.z_rate
     );
 }
+
+/// How far from the singular family a2 + a3c3 + a4c34 = 0 (the wrist centre at d4 from the
+/// $2 axis: singular for the task alone, at the same angles whatever the arm's size) a P6R of
+/// the given size is first damped, holding its pose, approaching it along θ3 under `scale`:
+/// the distance in θ3 (rad), 0 if never.
+fn damped_from(size: f64, scale: assur::davies::solver::SigmaScale) -> f64 {
+    use assur::davies::p6r::{self, Dims};
+    use assur::davies::solver::{Policy, Status};
+    let dims = Dims {
+        a2: 0.6 * size,
+        a3: 0.5 * size,
+        a4: 0.3 * size,
+        d4: 0.1 * size,
+    };
+    let robot = p6r::robot(&dims).unwrap();
+    let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
+    let params = Params {
+        policy: Policy::Damp {
+            threshold: 0.01,
+            max_damping: 0.05,
+        },
+        sigma_scale: scale,
+        rest_gain: 0.0,
+        ..Params::default()
+    };
+    let mut c = Controller::new(robot, shapes, params).unwrap();
+    let posture = |theta3: f64| [0.0, 0.3, theta3, -0.25, 0.3, 0.9, 0.0];
+    // θ3* where the factor vanishes, by bisection (it is positive at 2.0, negative at 2.8).
+    let f3 = |t: f64| p6r::factors(&dims, &posture(t), 0.0, 0.0).f3;
+    let (mut lo, mut hi) = (2.0, 2.8);
+    assert!(f3(lo) > 0.0 && f3(hi) < 0.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if f3(mid) > 0.0 { lo = mid } else { hi = mid }
+    }
+    // From 0.5 rad short of it, closer by 1 % a step: the first damped posture.
+    let mut delta = 0.5;
+    while delta > 1e-4 {
+        let q = posture(lo - delta);
+        let k = c.robot().forward(&q).unwrap();
+        let target = Target {
+            pose: c.robot().tip_pose(&k),
+            rates: [0.0; 6],
+        };
+        if matches!(
+            c.step(0.0, &q, &target, &[]).unwrap().status,
+            Status::Damped { .. }
+        ) {
+            return delta;
+        }
+        delta *= 0.99;
+    }
+    0.0
+}
+
+/// Thresholds are scale-free (issue 9 item 1): an arm of the same shape at a fifth of the
+/// seed's size is damped over about the same joint region; read as absolute σ, the same
+/// threshold damps it over a far larger one.
+#[test]
+fn the_damping_threshold_follows_the_arm_size() {
+    use assur::davies::solver::SigmaScale;
+    let seed = damped_from(1.0, SigmaScale::Robot);
+    let small = damped_from(0.2, SigmaScale::Robot);
+    let small_absolute = damped_from(0.2, SigmaScale::Absolute);
+    assert!(seed > 1e-3, "the seed size is damped near the family: {seed}");
+    assert!(
+        (small / seed - 1.0).abs() < 0.35,
+        "same region: {small} rad vs {seed} rad"
+    );
+    assert!(
+        small_absolute > 2.0 * seed,
+        "absolute: {small_absolute} rad vs {seed} rad"
+    );
+    eprintln!(
+        "damped from {seed:.4} rad short of the family (seed size), {small:.4} (a fifth), {small_absolute:.4} (a fifth, absolute σ)"
+    );
+}
+
+#[test]
+fn the_seed_chain_length_is_that_of_the_shipped_p6r() {
+    let robot = urdf::load(crate_path("urdf/p6r.urdf"), &Default::default()).unwrap();
+    let l = assur::control::self_collision::chain_length(&robot);
+    assert_eq!(l, assur::davies::solver::SEED_CHAIN_LENGTH);
+}

@@ -34,7 +34,7 @@ pub use crate::control::report::{Chain, Contact, Event, Guard, Regime, Report, S
 use crate::control::self_collision::{self, SelfCollision};
 use crate::control::task::{Target, task_rates_from_error};
 use crate::davies::p6r::{self, Families};
-use crate::davies::solver::{Monitor, Policy, Status};
+use crate::davies::solver::{Monitor, Policy, SEED_CHAIN_LENGTH, SigmaScale, Status};
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{JointId, Kinematics, KinematicsError, LinkId, Robot};
 use crate::spatial::screw;
@@ -73,6 +73,9 @@ pub struct Params {
     pub method: Method,
     /// Policy near singular postures.
     pub policy: Policy,
+    /// How the policy's threshold is read: relative to the robot's size (the default) or
+    /// absolute. [`Controller::params`] returns the policy with the threshold resolved.
+    pub sigma_scale: SigmaScale,
     /// Gain of the clearance gradient (`gradient_projection` only).
     pub gradient_gain: f64,
     /// Pair selection, the `ż_c` law and the report distance.
@@ -90,6 +93,7 @@ impl Default for Params {
             gain: 10.0,
             method: Method::Annihilator,
             policy: Policy::default(),
+            sigma_scale: SigmaScale::default(),
             gradient_gain: 1.0,
             avoidance: Avoidance::default(),
             rest_gain: 1.0,
@@ -249,6 +253,13 @@ impl Controller {
                     reason: format!("{v} must be finite and ≥ 0"),
                 });
             }
+        }
+        // Scale-free thresholds (DESIGN §4): the policy's threshold follows the arm's size.
+        let mut params = params;
+        if params.sigma_scale == SigmaScale::Robot {
+            let factor = self_collision::chain_length(&robot) / SEED_CHAIN_LENGTH;
+            params.policy = params.policy.scaled(factor);
+            params.sigma_scale = SigmaScale::Absolute;
         }
         let attach =
             params

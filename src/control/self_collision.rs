@@ -146,7 +146,7 @@ impl SelfCollision {
 
 /// The length of the chain at the zero posture: joint point to joint point, then to the tip
 /// (at least 0.1 m): the robot's size, for scale-free thresholds.
-pub(crate) fn chain_length(robot: &Robot) -> f64 {
+pub fn chain_length(robot: &Robot) -> f64 {
     let mut length = 0.0;
     let mut last: Option<Vector3<f64>> = None;
     for j in &robot.joints {

@@ -30,6 +30,50 @@ pub enum Policy {
     },
 }
 
+impl Policy {
+    /// σ_min below which the policy acts.
+    pub fn threshold(&self) -> f64 {
+        match *self {
+            Policy::Damp { threshold, .. } | Policy::Stop { threshold } => threshold,
+        }
+    }
+
+    /// The same policy with its threshold multiplied by `factor`.
+    pub fn scaled(self, factor: f64) -> Policy {
+        match self {
+            Policy::Damp {
+                threshold,
+                max_damping,
+            } => Policy::Damp {
+                threshold: threshold * factor,
+                max_damping,
+            },
+            Policy::Stop { threshold } => Policy::Stop {
+                threshold: threshold * factor,
+            },
+        }
+    }
+}
+
+/// How a policy's threshold is read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SigmaScale {
+    /// Relative to the robot's size: the threshold is the one for an arm of the seed's P6R's
+    /// size and is multiplied by `L / L_seed`, `L` the robot's chain length (joint to joint,
+    /// then to the tip, at the zero posture) and `L_seed` that of `urdf/p6r.urdf`
+    /// ([`SEED_CHAIN_LENGTH`]). σ values of the translational rows of K N_sa scale with the
+    /// arm's size, so a small arm is not damped where a large one of the same shape is not.
+    #[default]
+    Robot,
+    /// An absolute σ value (the paper's units: rad/s and m/s per joint rate).
+    Absolute,
+}
+
+/// The chain length of the seed's P6R, `urdf/p6r.urdf` (m): the reference size of
+/// [`SigmaScale::Robot`] (a test checks it against the URDF).
+pub const SEED_CHAIN_LENGTH: f64 = 1.536227766016838;
+
 impl Default for Policy {
     fn default() -> Self {
         Policy::Damp {

@@ -13,7 +13,7 @@ pub use crate::sim::{Expect, Scene, ScriptedObstacle};
 use crate::control::avoidance::Avoidance;
 use crate::control::controller::{Method, Params};
 use crate::control::task::{Circle, Line, TimeScaling, Trajectory};
-use crate::davies::solver::Policy;
+use crate::davies::solver::{Policy, SigmaScale};
 use crate::davies::virtual_chain::{TaskMask, plane_frame};
 use crate::io::urdf::{self, LoadOptions};
 use crate::sim::integrate::Integrator;
@@ -178,6 +178,7 @@ struct RawSolver {
     method: Method,
     policy: PolicyName,
     sigma_threshold: f64,
+    sigma_scale: SigmaScale,
     max_damping: f64,
     integrator: Integrator,
     gradient_gain: f64,
@@ -190,6 +191,7 @@ impl Default for RawSolver {
             method: Method::default(),
             policy: PolicyName::default(),
             sigma_threshold: 1e-2,
+            sigma_scale: SigmaScale::default(),
             max_damping: 0.05,
             integrator: Integrator::default(),
             gradient_gain: 1.0,
@@ -677,6 +679,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             gain,
             method: s.method,
             policy,
+            sigma_scale: s.sigma_scale,
             gradient_gain: s.gradient_gain,
             avoidance,
             rest_gain: s.rest_gain,
