@@ -541,41 +541,63 @@ fn reachable(url: &str) -> Result<()> {
 
 #[cfg(feature = "rerun")]
 fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::RerunLogger>> {
+    use rerun::sink::{FileSink, FileSinkOptions, GrpcSink};
     if !args.wanted() {
         return Ok(None);
     }
     let app = format!("assur/{}", scene.name);
     let builder = || rerun::RecordingStreamBuilder::new(rerun::ApplicationId::new_or_unknown(app.clone()));
-    let rec = if args.spawn {
-        builder().spawn().map_err(|e| {
-            anyhow::anyhow!(
-                "cannot spawn the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` so that `rerun` is on PATH"
-            )
-        })?
+    // The file sink keeps a manifest entry per chunk in memory for the footer it writes at
+    // the end: bounded for runs up to FOOTER_MAX_STEPS logged steps; longer runs are written
+    // without it (memory flat; `rerun rrd optimize` adds it afterwards).
+    let logged = sim::step_count(scene) / args.log_every.max(1);
+    let file = |path: &std::path::Path| -> Result<FileSink> {
+        let write_footer = logged <= FOOTER_MAX_STEPS;
+        if !write_footer {
+            eprintln!(
+                "note: {logged} logged steps: {} is written without its footer (bounded memory); `rerun rrd optimize` adds it",
+                path.display()
+            );
+        }
+        FileSink::with_options(path, FileSinkOptions { write_footer })
+            .with_context(|| format!("cannot write {}", path.display()))
+    };
+    let viewer_url = if args.spawn {
+        let port = rerun::spawn(&rerun::SpawnOptions::default())
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "cannot spawn the Rerun viewer ({e}); install it with `pip install rerun-sdk==0.36.3` so that `rerun` is on PATH"
+                )
+            })?
+            .port;
+        Some(format!("rerun+http://127.0.0.1:{port}/proxy"))
     } else if let Some(url) = &args.connect {
         reachable(url)?;
-        builder()
-            .connect_grpc_opts(url.clone())
-            .with_context(|| format!("cannot connect to the Rerun viewer at {url}"))?
+        Some(url.clone())
     } else {
-        // Only a file was asked for (`wanted` holds, so `--rrd` is set).
-        let Some(path) = args.rrd.as_deref() else {
-            return Ok(None);
-        };
-        return Ok(Some(assur::io::log::RerunLogger::new(
-            builder()
-                .save(path)
-                .with_context(|| format!("cannot write {}", path.display()))?,
-            args.log_every,
-        )));
+        None
     };
-    if let Some(path) = &args.rrd {
-        // Viewer and file at once: the file is a second sink of the same stream.
-        rec.save(path)
-            .with_context(|| format!("cannot write {}", path.display()))?;
-    }
+    let rec = match (viewer_url, args.rrd.as_deref()) {
+        (Some(url), rrd) => {
+            let uri: rerun::external::re_uri::ProxyUri = url
+                .parse()
+                .map_err(|e| anyhow::anyhow!("cannot connect to the Rerun viewer at {url}: {e}"))?;
+            match rrd {
+                // Viewer and file at once: two sinks of the same stream.
+                Some(path) => builder().set_sinks((GrpcSink::new(uri), file(path)?))?,
+                None => builder().set_sinks((GrpcSink::new(uri),))?,
+            }
+        }
+        (None, Some(path)) => builder().set_sinks((file(path)?,))?,
+        (None, None) => return Ok(None),
+    };
     Ok(Some(assur::io::log::RerunLogger::new(rec, args.log_every)))
 }
+
+/// Runs longer than this (logged steps) are recorded without the .rrd footer, whose manifest
+/// grows in memory with the run (about 0.2 kB per logged step here).
+#[cfg(feature = "rerun")]
+const FOOTER_MAX_STEPS: usize = 100_000;
 
 /// Why `scene` is refused under the step cap `max` (`--max-steps`), if it is.
 fn too_many_steps(scene: &Scene, max: u64) -> Option<String> {

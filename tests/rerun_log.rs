@@ -242,3 +242,54 @@ fn sweep_saves_its_map_as_an_image_and_two_tensors() {
     }
     std::fs::remove_file(&path).ok();
 }
+
+/// Peak resident memory (kB) of `assur run SCENE --quiet --rrd FILE` for the seed's circle
+/// with the sim duration set to `seconds`.
+fn rrd_run_peak_kb(seconds: f64) -> i64 {
+    let text = std::fs::read_to_string(crate_path("scenes/p6r_circle_100_turns.toml")).unwrap();
+    let mut scene = text.replace("[expect]", "[unused]");
+    let sim = scene.find("[sim]").unwrap();
+    let at = sim + scene[sim..].find("duration = 200.0").unwrap();
+    scene.replace_range(
+        at..at + "duration = 200.0".len(),
+        &format!("duration = {seconds:.1}"),
+    );
+    let scene = scene.split("[unused]").next().unwrap().to_string();
+    let dir = std::env::temp_dir().join(format!("assur-rrd-soak-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (toml, rrd) = (dir.join("soak.toml"), dir.join("soak.rrd"));
+    std::fs::write(
+        &toml,
+        scene.replace("../urdf/", &format!("{}/urdf/", env!("CARGO_MANIFEST_DIR"))),
+    )
+    .unwrap();
+    let out = std::process::Command::new("/usr/bin/time")
+        .args(["-f", "%M"])
+        .arg(env!("CARGO_BIN_EXE_assur"))
+        .args(["run", "--quiet", "--rrd"])
+        .arg(&rrd)
+        .arg(&toml)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+    String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .last()
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap()
+}
+
+/// `--rrd` memory stays bounded on long runs (issue 10): 2×10⁵ and 4×10⁵ logged steps peak
+/// within 4 MB of each other (the footer's manifest is left out beyond 10⁵ logged steps).
+/// Ignored by default (about 25 s; needs /usr/bin/time): `cargo test --release --test
+/// rerun_log -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn long_rrd_runs_keep_memory_flat() {
+    let (short, long) = (rrd_run_peak_kb(400.0), rrd_run_peak_kb(800.0));
+    eprintln!("peak resident memory: 2×10⁵ steps {short} kB, 4×10⁵ steps {long} kB");
+    assert!(long <= short + 4096, "grew from {short} kB to {long} kB");
+}
