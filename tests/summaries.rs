@@ -55,8 +55,8 @@ fn close(path: &str, a: &Value, b: &Value, bad: &mut Vec<String>) {
     }
 }
 
-/// The smallest clearance of a moving link at each step.
-struct Clearances(Vec<(f64, f64)>);
+/// The smallest clearance of a moving link at each step, and the smallest self-clearance.
+struct Clearances(Vec<(f64, f64)>, Vec<(f64, f64)>);
 
 impl Observer for Clearances {
     fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
@@ -68,6 +68,13 @@ impl Observer for Clearances {
             .map(|p| p.distance)
             .fold(f64::INFINITY, f64::min);
         self.0.push((v.t, d));
+        let s = v
+            .report
+            .self_pairs
+            .iter()
+            .map(|p| p.distance)
+            .fold(f64::INFINITY, f64::min);
+        self.1.push((v.t, s));
     }
 }
 
@@ -76,7 +83,7 @@ impl Observer for Clearances {
 fn compare(file: &str, method: &str, old: &Value, skip: &[&str], bad: &mut Vec<String>) -> Value {
     let mut s = scene::load(crate_path(&format!("scenes/{file}"))).unwrap();
     s.params.method = serde_json::from_value::<Method>(Value::String(method.to_string())).unwrap();
-    let mut seen = Clearances(Vec::new());
+    let mut seen = Clearances(Vec::new(), Vec::new());
     let mut new = serde_json::to_value(sim::run(&s, Some(&mut seen)).unwrap()).unwrap();
     new.as_object_mut().unwrap().remove("wall_time");
     let recorded = new.clone();
@@ -88,14 +95,19 @@ fn compare(file: &str, method: &str, old: &Value, skip: &[&str], bad: &mut Vec<S
     let path = format!("{file}/{method}");
     let mut diffs = Vec::new();
     close(&path, &new, &old, &mut diffs);
+    // The time of a minimum on a plateau (the same clearance to 1e-9 at the old time) is no
+    // figure of the run: round-off may move the argmin along it.
     let plateau = |d: &String| {
-        let old_t = old["min_clearance_at"]["t"].as_f64().unwrap_or(f64::NAN);
-        let min = new["min_clearance"].as_f64().unwrap_or(f64::NAN);
-        d.starts_with(&format!("{path}.min_clearance_at.t:"))
-            && seen
-                .0
-                .iter()
-                .any(|&(t, c)| (t - old_t).abs() < 1e-12 && (c - min).abs() <= 1e-9)
+        [("min_clearance", &seen.0), ("min_self_clearance", &seen.1)]
+            .iter()
+            .any(|(key, series)| {
+                let old_t = old[format!("{key}_at")]["t"].as_f64().unwrap_or(f64::NAN);
+                let min = new[*key].as_f64().unwrap_or(f64::NAN);
+                d.starts_with(&format!("{path}.{key}_at.t:"))
+                    && series
+                        .iter()
+                        .any(|&(t, c)| (t - old_t).abs() < 1e-12 && (c - min).abs() <= 1e-9)
+            })
     };
     bad.extend(diffs.into_iter().filter(|d| !plateau(d)));
     recorded

@@ -297,7 +297,7 @@ impl Kernel {
                     self.lu_apply();
                     self.x.copy_from_slice(&self.t1);
                 } else {
-                    lq_apply(&self.f, &self.tau, m, n, &self.b, &mut self.x);
+                    lq_apply(&self.f, &self.tau, &self.dinv, m, n, &self.b, &mut self.x);
                 }
                 Status::Regular
             }
@@ -465,6 +465,7 @@ impl Kernel {
             let tail = norm(&v[k + 1..]);
             if tail == 0.0 {
                 self.tau[k] = 0.0;
+                self.dinv[k] = 1.0 / alpha;
                 det *= alpha.abs();
                 continue;
             }
@@ -475,6 +476,7 @@ impl Kernel {
             let scale = 1.0 / (alpha - beta);
             v[k + 1..].iter_mut().for_each(|x| *x *= scale);
             v[k] = beta;
+            self.dinv[k] = 1.0 / beta;
             det *= beta.abs();
             for row in bottom.chunks_exact_mut(n) {
                 let s = tau * (row[k] + dot(&v[k + 1..], &row[k + 1..]));
@@ -497,7 +499,7 @@ impl Kernel {
                 let (f, x) = (&self.f, &mut self.t1[..m]);
                 for r in 0..m {
                     let s = dot(&f[r * n..r * n + r], &x[..r]);
-                    x[r] = (x[r] - s) / f[r * n + r];
+                    x[r] = (x[r] - s) * self.dinv[r];
                 }
             }
             (false, true) => {
@@ -505,7 +507,7 @@ impl Kernel {
                 let (f, x) = (&self.f, &mut self.t1[..m]);
                 for r in (0..m).rev() {
                     let row = &f[r * n..r * n + r + 1];
-                    let yr = x[r] / row[r];
+                    let yr = x[r] * self.dinv[r];
                     x[r] = yr;
                     for (xi, l) in x[..r].iter_mut().zip(&row[..r]) {
                         *xi -= l * yr;
@@ -637,7 +639,7 @@ impl Kernel {
             self.t1.copy_from_slice(&self.t2);
             self.lu_apply();
         } else {
-            lq_apply(&self.f, &self.tau, m, n, &self.t2, &mut self.t1);
+            lq_apply(&self.f, &self.tau, &self.dinv, m, n, &self.t2, &mut self.t1);
         }
         g.iter_mut().zip(&self.t1).for_each(|(a, b)| *a -= b);
         true
@@ -726,11 +728,11 @@ impl Kernel {
 
 /// `x = Q [L⁻¹ b; 0]` for the LQ factor in `f` (row-major m × n, Householder vectors right of
 /// the diagonal) and its `tau`.
-fn lq_apply(f: &[f64], tau: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]) {
+fn lq_apply(f: &[f64], tau: &[f64], dinv: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]) {
     x.fill(0.0);
     for r in 0..m {
         let s = dot(&f[r * n..r * n + r], &x[..r]);
-        x[r] = (b[r] - s) / f[r * n + r];
+        x[r] = (b[r] - s) * dinv[r];
     }
     for k in (0..m).rev() {
         if tau[k] == 0.0 {
