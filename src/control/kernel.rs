@@ -64,7 +64,8 @@ pub struct Kernel {
     /// with stride n.
     f: Vec<f64>,
     piv: Vec<usize>,
-    /// Reciprocals of the LU's diagonal (the fixed-size solves multiply by them).
+    /// Reciprocals of the factor's diagonal (U of the LU, L of the LQ): the triangular solves
+    /// multiply by them instead of dividing.
     dinv: Vec<f64>,
     tau: Vec<f64>,
     factored: bool,
@@ -234,7 +235,11 @@ impl Kernel {
             self.estimate(&mut monitor);
         } else {
             match self.inverse_norm() {
-                Some(inv) => monitor.sigma_min = 1.0 / inv,
+                Some(inv) => {
+                    monitor.sigma_min = 1.0 / inv;
+                    monitor.sigma_max = f64::NAN;
+                    monitor.condition = f64::NAN;
+                }
                 None => {
                     self.exact_into(&mut monitor);
                 }
