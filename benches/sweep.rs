@@ -39,7 +39,7 @@ fn maps(c: &mut Criterion) {
     });
     g.throughput(Throughput::Elements(1));
     g.sample_size(100);
-    let mut ev = Evaluator::new(&robot, &s);
+    let mut ev = Evaluator::new(&robot, &s).unwrap();
     let mut a = 0.0;
     g.bench_function("p6r_cell", |b| {
         b.iter(|| {

@@ -161,7 +161,7 @@ fn sweep_cells_allocate_nothing() {
         plane_angles: (1.2, 0.15),
         attach: assur::davies::p6r::elbow(&robot).unwrap(),
     };
-    let mut ev = Evaluator::new(&robot, &spec);
+    let mut ev = Evaluator::new(&robot, &spec).unwrap();
     ev.at(0.1, 0.2).unwrap();
     let before = allocations();
     let mut singular = 0;

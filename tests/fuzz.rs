@@ -213,3 +213,46 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(
+        std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse::<u32>().ok()).map_or(64, |n| n / 10 + 1)
+    ))]
+
+    /// Singularity maps at random held postures, plane angles over ±10⁶ rad, attachments up to
+    /// 10³ m away and random sub-ranges of the limits: every cell finite (a singular cell has
+    /// det 0 and σ_min 0, never NaN).
+    #[test]
+    fn sweep_maps_are_finite(
+        q in proptest::collection::vec(-2.8..2.8f64, 7),
+        angles in (magnitude(-6.0, 6.0), magnitude(-6.0, 6.0)),
+        point in (magnitude(-3.0, 3.0), magnitude(-3.0, 3.0), magnitude(-3.0, 3.0)),
+        joints in (0usize..7, 1usize..7),
+        ends in (0.0..1.0f64, 0.0..1.0f64),
+        points in (2usize..9, 2usize..9),
+    ) {
+        use assur::sweep::{self, Axis, Spec};
+        let robot = urdf::load(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf"),
+            &Default::default(),
+        ).unwrap();
+        let (a, b) = (joints.0, (joints.0 + joints.1) % 7);
+        let axis = |joint: usize, points: usize| {
+            let l = robot.joints[joint].limits;
+            let (t0, t1) = (ends.0.min(ends.1), ends.0.max(ends.1).max(ends.0.min(ends.1) + 1e-3));
+            let at = |t: f64| l.lower + (l.upper - l.lower) * t.min(1.0);
+            Axis { joint, range: (at(t0), at(t1)), points }
+        };
+        let mut q = q;
+        q[0] = q[0].clamp(-1.0, 1.0);
+        let spec = Spec {
+            q,
+            axes: [axis(a, points.0), axis(b, points.1)],
+            plane_angles: angles,
+            attach: (robot.link_id("link4").unwrap(), Vector3::new(point.0, point.1, point.2)),
+        };
+        let map = sweep::sweep(&robot, &spec).unwrap();
+        prop_assert!(map.det.iter().chain(&map.sigma_min).all(|v| v.is_finite()));
+        prop_assert!(map.sigma_min.iter().all(|s| *s >= 0.0));
+    }
+}

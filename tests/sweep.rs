@@ -132,7 +132,7 @@ fn closed_form_curves_pass_through_the_numeric_zeros() {
         let map = sweep::sweep(&robot, &s).unwrap();
         let scale = map.scale();
         assert!(scale > 0.0 && map.det.iter().chain(&map.sigma_min).all(|v| v.is_finite()));
-        let mut ev = Evaluator::new(&robot, &s);
+        let mut ev = Evaluator::new(&robot, &s).unwrap();
         for c in curves::p6r_curves(&dims, &s) {
             assert!(!c.everywhere);
             traced[Family::ALL.iter().position(|f| *f == c.family).unwrap()] += c.segments.len();
@@ -200,7 +200,7 @@ fn the_map_is_the_same_with_and_without_threads() {
     let robot = p6r();
     let s = spec(&robot, [2, 3], [(-2.0, 2.0), (-1.5, 1.5)], [23, 17], (0.3, -0.2));
     let map = sweep::sweep(&robot, &s).unwrap();
-    let mut ev = Evaluator::new(&robot, &s);
+    let mut ev = Evaluator::new(&robot, &s).unwrap();
     for i in 0..23 {
         for j in 0..17 {
             let m = ev.at(s.axes[0].value(i), s.axes[1].value(j)).unwrap();
@@ -263,6 +263,9 @@ fn the_spec_is_refused_by_name() {
         g.axes[1].points = n;
         assert_eq!(g.validate(&robot), Err(SweepError::Grid(n)));
     }
+    let mut far = base.clone();
+    far.axes[0].joint = 7;
+    assert!(matches!(far.validate(&robot), Err(SweepError::Input(m)) if m.contains("joint index 7")));
     let mut nan = base.clone();
     nan.q[4] = f64::NAN;
     assert!(matches!(nan.validate(&robot), Err(SweepError::Input(_))));

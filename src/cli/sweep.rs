@@ -160,7 +160,7 @@ fn run_path(scene_path: &Path, names: [&str; 2], spec: &Spec, robot: &Robot) -> 
         postures: Vec::new(),
     };
     sim::run(&scene, Some(&mut rec))?;
-    let mut ev = Evaluator::new(robot, spec);
+    let mut ev = Evaluator::new(robot, spec)?;
     let mut closest = (f64::INFINITY, 0.0);
     for (k, q) in rec.postures.iter().enumerate() {
         let m = ev.at_posture(q)?;

@@ -158,6 +158,12 @@ impl Spec {
                 "the attachment is not a finite point on a link".into(),
             ));
         }
+        if let Some(axis) = self.axes.iter().find(|a| a.joint >= n) {
+            return Err(SweepError::Input(format!(
+                "joint index {} is not one of the chain's {n} moving joints",
+                axis.joint
+            )));
+        }
         let [a, b] = &self.axes;
         if a.joint == b.joint {
             return Err(SweepError::SameJoint(robot.joints[a.joint].name.clone()));
@@ -199,8 +205,14 @@ pub struct Evaluator<'r> {
 }
 
 impl<'r> Evaluator<'r> {
-    /// Buffers for `spec` (which must have passed [`Spec::validate`]).
-    pub fn new(robot: &'r Robot, spec: &'r Spec) -> Self {
+    /// Buffers for `spec`, checked against the robot ([`Spec::validate`]).
+    pub fn new(robot: &'r Robot, spec: &'r Spec) -> Result<Self, SweepError> {
+        spec.validate(robot)?;
+        Ok(Self::unchecked(robot, spec))
+    }
+
+    /// [`Evaluator::new`] for a spec already validated.
+    fn unchecked(robot: &'r Robot, spec: &'r Spec) -> Self {
         let (tx, ty) = spec.plane_angles;
         Evaluator {
             robot,
@@ -304,7 +316,7 @@ pub fn sweep(robot: &Robot, spec: &Spec) -> Result<Map, SweepError> {
         .zip(sigma_min.par_chunks_mut(bx.points))
         .enumerate()
         .try_for_each_init(
-            || Evaluator::new(robot, spec),
+            || Evaluator::unchecked(robot, spec),
             |ev, (i, (det_row, sigma_row))| {
                 let a = ax.value(i);
                 for (j, (d, s)) in det_row.iter_mut().zip(sigma_row.iter_mut()).enumerate() {
