@@ -364,6 +364,14 @@ impl Kernel {
         let n = self.n;
         let f = &mut self.f[..n * n];
         f.copy_from_slice(&self.a[..n * n]);
+        let fixed = match n {
+            6 => lu_fixed::<6>(f, &mut self.piv, &mut self.dinv),
+            7 => lu_fixed::<7>(f, &mut self.piv, &mut self.dinv),
+            _ => None,
+        };
+        if let Some(det) = fixed {
+            return det;
+        }
         let mut det = 1.0;
         for k in 0..n {
             let mut p = k;
@@ -462,6 +470,16 @@ impl Kernel {
         let (m, n) = (self.rows, self.n);
         let f = &mut self.f[..m * n];
         f.copy_from_slice(&self.a[..m * n]);
+        let (tau, dinv) = (&mut self.tau, &mut self.dinv);
+        let fixed = match (m, n) {
+            (6, 7) => lq_fixed::<6, 7>(f, tau, dinv),
+            (3, 7) => lq_fixed::<3, 7>(f, tau, dinv),
+            (3, 6) => lq_fixed::<3, 6>(f, tau, dinv),
+            _ => None,
+        };
+        if let Some(det) = fixed {
+            return det;
+        }
         let mut det = 1.0;
         for k in 0..m {
             let (top, bottom) = f.split_at_mut((k + 1) * n);
@@ -750,6 +768,88 @@ fn lq_apply(f: &[f64], tau: &[f64], dinv: &[f64], m: usize, n: usize, b: &[f64],
             *xi -= s * vi;
         }
     }
+}
+
+/// [`Kernel::lu`] for a size known at compile time (the same operations in the same order, so
+/// the same factor, with the loops unrolled); `None` if the slices do not have the size `N`.
+fn lu_fixed<const N: usize>(f: &mut [f64], piv: &mut [usize], dinv: &mut [f64]) -> Option<f64> {
+    let (rows, rest) = f.as_chunks_mut::<N>();
+    if !rest.is_empty() || piv.len() < N || dinv.len() < N {
+        return None;
+    }
+    let u = <&mut [[f64; N]; N]>::try_from(rows).ok()?;
+    let mut det = 1.0;
+    for k in 0..N {
+        let mut p = k;
+        for i in k + 1..N {
+            if u[i][k].abs() > u[p][k].abs() {
+                p = i;
+            }
+        }
+        piv[k] = p;
+        if p != k {
+            u.swap(p, k);
+            det = -det;
+        }
+        let d = u[k][k];
+        det *= d;
+        if d == 0.0 {
+            return Some(0.0);
+        }
+        dinv[k] = 1.0 / d;
+        let (top, bottom) = u.split_at_mut(k + 1);
+        let pivot = &top[k];
+        for row in bottom.iter_mut() {
+            let l = row[k] / d;
+            row[k] = l;
+            for (x, y) in row[k + 1..].iter_mut().zip(&pivot[k + 1..]) {
+                *x -= l * y;
+            }
+        }
+    }
+    Some(det)
+}
+
+/// [`Kernel::lq`] for sizes known at compile time (the free task solve of 7 joints, position
+/// tasks): the same operations in the same order, with the loops unrolled. `None` if the
+/// slices do not have the sizes.
+fn lq_fixed<const M: usize, const N: usize>(f: &mut [f64], tau: &mut [f64], dinv: &mut [f64]) -> Option<f64> {
+    let (rows, rest) = f.as_chunks_mut::<N>();
+    if !rest.is_empty() || tau.len() < M || dinv.len() < M {
+        return None;
+    }
+    let a = <&mut [[f64; N]; M]>::try_from(rows).ok()?;
+    let mut det = 1.0;
+    for k in 0..M {
+        let (top, bottom) = a.split_at_mut(k + 1);
+        let v = &mut top[k];
+        let alpha = v[k];
+        let tail = v[k + 1..].iter().map(|x| x * x).sum::<f64>().sqrt();
+        if tail == 0.0 {
+            tau[k] = 0.0;
+            dinv[k] = 1.0 / alpha;
+            det *= alpha.abs();
+            continue;
+        }
+        let beta = -alpha.signum() * (alpha * alpha + tail * tail).sqrt();
+        let beta = if beta == 0.0 { tail } else { beta };
+        let t = (beta - alpha) / beta;
+        tau[k] = t;
+        let scale = 1.0 / (alpha - beta);
+        v[k + 1..].iter_mut().for_each(|x| *x *= scale);
+        v[k] = beta;
+        dinv[k] = 1.0 / beta;
+        det *= beta.abs();
+        for row in bottom.iter_mut() {
+            let d: f64 = v[k + 1..].iter().zip(&row[k + 1..]).map(|(x, y)| x * y).sum();
+            let s = t * (row[k] + d);
+            row[k] -= s;
+            for (x, y) in row[k + 1..].iter_mut().zip(&v[k + 1..]) {
+                *x -= s * y;
+            }
+        }
+    }
+    Some(det)
 }
 
 /// [`Kernel`]'s LU solves for a size known at compile time (the common 6 and 7 joints), so

@@ -234,7 +234,21 @@ impl Prioritised {
 
     fn meets(&mut self, x0: &[f64]) -> bool {
         self.x.copy_from_slice(x0);
-        (0..self.len()).all(|i| self.violation(i, x0) <= 0.0)
+        self.all_met(x0)
+    }
+
+    /// Whether `x` meets every constraint ([`Prioritised::violation`] ≤ 0 for each), in one
+    /// pass over the rows.
+    fn all_met(&self, x: &[f64]) -> bool {
+        self.rows
+            .chunks_exact(self.n)
+            .zip(&self.bound)
+            .zip(&self.equality)
+            .all(|((a, &b), &equality)| {
+                let miss = b - dot(a, x);
+                let miss = if equality { miss.abs() } else { miss };
+                miss - FEASIBLE * (1.0 + b.abs()) <= 0.0
+            })
     }
 
     fn load(&mut self, task: &[f64], v: &[f64]) {
@@ -326,7 +340,7 @@ impl Prioritised {
                 .filter(|&(_, v)| v > 0.0)
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             match entering {
-                None => return (0..self.len()).all(|i| self.violation(i, &self.x) <= 0.0),
+                None => return self.all_met(&self.x),
                 Some((i, _)) => {
                     if self.active.len() >= n || !self.enter(i) {
                         if task > 0 {
