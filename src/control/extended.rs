@@ -102,13 +102,10 @@ pub fn normal_row(
 ) {
     // The reciprocal screw W = [p × n; n] acting on each joint screw [ω; v]: (p × n)·ω + n·v.
     let tau = p.cross(normal);
-    let body = robot.link(link).body;
-    for (j, o) in out.iter_mut().enumerate() {
-        *o = if j < body {
-            let s = k.screws.column(j);
-            tau.x * s[0] + tau.y * s[1] + tau.z * s[2] + normal.x * s[3] + normal.y * s[4] + normal.z * s[5]
-        } else {
-            0.0
-        };
+    let body = robot.link(link).body.min(out.len());
+    let (screws, _) = k.screws.as_slice().as_chunks::<6>();
+    for (o, s) in out[..body].iter_mut().zip(screws) {
+        *o = tau.x * s[0] + tau.y * s[1] + tau.z * s[2] + normal.x * s[3] + normal.y * s[4] + normal.z * s[5];
     }
+    out[body..].fill(0.0);
 }

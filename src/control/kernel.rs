@@ -752,6 +752,15 @@ impl Kernel {
 /// `x = Q [L⁻¹ b; 0]` for the LQ factor in `f` (row-major m × n, Householder vectors right of
 /// the diagonal) and its `tau`.
 fn lq_apply(f: &[f64], tau: &[f64], dinv: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]) {
+    let done = match (m, n) {
+        (6, 7) => lq_apply_fixed::<6, 7>(f, tau, dinv, b, x),
+        (3, 7) => lq_apply_fixed::<3, 7>(f, tau, dinv, b, x),
+        (3, 6) => lq_apply_fixed::<3, 6>(f, tau, dinv, b, x),
+        _ => false,
+    };
+    if done {
+        return;
+    }
     x.fill(0.0);
     for r in 0..m {
         let s = dot(&f[r * n..r * n + r], &x[..r]);
@@ -768,6 +777,44 @@ fn lq_apply(f: &[f64], tau: &[f64], dinv: &[f64], m: usize, n: usize, b: &[f64],
             *xi -= s * vi;
         }
     }
+}
+
+/// [`lq_apply`] for sizes known at compile time: the same operations in the same order, the
+/// loops unrolled. `false` (nothing done) if the slices do not have the sizes.
+fn lq_apply_fixed<const M: usize, const N: usize>(
+    f: &[f64],
+    tau: &[f64],
+    dinv: &[f64],
+    b: &[f64],
+    x: &mut [f64],
+) -> bool {
+    let (rows, _) = f.as_chunks::<N>();
+    let (Some(l), Some(tau), Some(dinv), Some(b), Ok(x)) = (
+        rows.first_chunk::<M>(),
+        tau.first_chunk::<M>(),
+        dinv.first_chunk::<M>(),
+        b.first_chunk::<M>(),
+        <&mut [f64; N]>::try_from(x),
+    ) else {
+        return false;
+    };
+    *x = [0.0; N];
+    for r in 0..M {
+        let s: f64 = l[r][..r].iter().zip(&x[..r]).map(|(a, b)| a * b).sum();
+        x[r] = (b[r] - s) * dinv[r];
+    }
+    for k in (0..M).rev() {
+        if tau[k] == 0.0 {
+            continue;
+        }
+        let v = &l[k][k + 1..];
+        let s = tau[k] * (x[k] + v.iter().zip(&x[k + 1..]).map(|(a, b)| a * b).sum::<f64>());
+        x[k] -= s;
+        for (xi, vi) in x[k + 1..].iter_mut().zip(v) {
+            *xi -= s * vi;
+        }
+    }
+    true
 }
 
 /// [`Kernel::lu`] for a size known at compile time (the same operations in the same order, so

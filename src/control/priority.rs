@@ -135,7 +135,7 @@ impl Prioritised {
     /// Adds the constraint `a q̇ ≥ bound` (or `= bound`) and returns `a`, zeroed, to be written.
     pub fn push(&mut self, bound: f64, equality: bool) -> &mut [f64] {
         let start = self.rows.len();
-        self.rows.resize(start + self.n, 0.0);
+        self.rows.extend(std::iter::repeat_n(0.0, self.n));
         self.bound.push(bound);
         self.equality.push(equality);
         self.aside.push(false);
