@@ -250,7 +250,10 @@ impl Kernel {
 
     fn solve_with(&mut self, policy: &Policy, report: bool) -> Result<Solved, usize> {
         let (m, n) = (self.rows, self.n);
-        if let Some(r) = (0..m).find(|&r| self.row(r).iter().any(|v| !v.is_finite())) {
+        // One pass over the matrix; the row is looked for only when something is not finite.
+        if !self.a[..m * n].iter().all(|v| v.is_finite())
+            && let Some(r) = (0..m).find(|&r| self.row(r).iter().any(|v| !v.is_finite()))
+        {
             return Err(r);
         }
         if self.b[..m].iter().any(|v| !v.is_finite()) {
