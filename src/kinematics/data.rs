@@ -19,6 +19,8 @@ pub struct Kinematics {
     /// Joint screws at the posture in the base frame (seed Eq. 5–6), one column per joint:
     /// the space Jacobian.
     pub screws: Matrix6xX<f64>,
+    /// The pose of every link in the base frame, `prefix[body] · zero_pose`, by [`LinkId`].
+    pub links: Vec<Pose>,
 }
 
 impl Robot {
@@ -28,6 +30,7 @@ impl Robot {
             q: vec![0.0; self.dof()],
             prefix: vec![Pose::identity(); self.dof() + 1],
             screws: Matrix6xX::zeros(self.dof()),
+            links: vec![Pose::identity(); self.links.len()],
         };
         self.update_unchecked(&vec![0.0; self.dof()], &mut k);
         k
@@ -63,6 +66,13 @@ impl Robot {
                 ),
             };
         }
+        // Links moved by a joint from `first` on; the others (first == 0 only after
+        // `workspace`, which passes 0) keep their pose.
+        for (pose, l) in k.links.iter_mut().zip(&self.links) {
+            if l.body > first || first == 0 {
+                *pose = k.prefix[l.body] * l.zero_pose;
+            }
+        }
     }
 
     /// Forward kinematics into a new workspace.
@@ -74,8 +84,7 @@ impl Robot {
 
     /// Pose of `link` in the base frame for the posture held in `k`.
     pub fn link_pose(&self, k: &Kinematics, link: LinkId) -> Pose {
-        let l = &self.links[link.0];
-        k.prefix[l.body] * l.zero_pose
+        k.links[link.0]
     }
 
     /// Pose of the tip link in the base frame.
