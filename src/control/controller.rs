@@ -271,7 +271,7 @@ impl Controller {
                     reason,
                 })?;
         let links = robot.links.len();
-        let data = robot.workspace();
+        let data = robot.workspace_with_link_poses();
         let mut c = Controller {
             redundancy: n - params.mask.count(),
             p6r: p6r::detect(&robot),

@@ -19,7 +19,9 @@ pub struct Kinematics {
     /// Joint screws at the posture in the base frame (seed Eq. 5–6), one column per joint:
     /// the space Jacobian.
     pub screws: Matrix6xX<f64>,
-    /// The pose of every link in the base frame, `prefix[body] · zero_pose`, by [`LinkId`].
+    /// The pose of every link in the base frame, `prefix[body] · zero_pose`, by [`LinkId`],
+    /// kept with the FK in a workspace made by [`Robot::workspace_with_link_poses`] (empty
+    /// otherwise: [`Robot::link_pose`] then multiplies on each call).
     pub links: Vec<Pose>,
 }
 
@@ -30,9 +32,18 @@ impl Robot {
             q: vec![0.0; self.dof()],
             prefix: vec![Pose::identity(); self.dof() + 1],
             screws: Matrix6xX::zeros(self.dof()),
-            links: vec![Pose::identity(); self.links.len()],
+            links: Vec::new(),
         };
         self.update_unchecked(&vec![0.0; self.dof()], &mut k);
+        k
+    }
+
+    /// A workspace that also keeps every link's pose with the FK: for callers that ask for
+    /// many link poses per posture (the controller: distances, chains, guards).
+    pub fn workspace_with_link_poses(&self) -> Kinematics {
+        let mut k = self.workspace();
+        k.links = vec![Pose::identity(); self.links.len()];
+        self.update_unchecked(&k.q.clone(), &mut k);
         k
     }
 
@@ -68,6 +79,7 @@ impl Robot {
         }
         // Links moved by a joint from `first` on; the others (first == 0 only after
         // `workspace`, which passes 0) keep their pose.
+        // (Nothing to do in a workspace without link poses: `links` is empty.)
         for (pose, l) in k.links.iter_mut().zip(&self.links) {
             if l.body > first || first == 0 {
                 *pose = k.prefix[l.body] * l.zero_pose;
@@ -84,7 +96,13 @@ impl Robot {
 
     /// Pose of `link` in the base frame for the posture held in `k`.
     pub fn link_pose(&self, k: &Kinematics, link: LinkId) -> Pose {
-        k.links[link.0]
+        match k.links.get(link.0) {
+            Some(pose) => *pose,
+            None => {
+                let l = &self.links[link.0];
+                k.prefix[l.body] * l.zero_pose
+            }
+        }
     }
 
     /// Pose of the tip link in the base frame.
