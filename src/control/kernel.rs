@@ -213,7 +213,7 @@ impl Kernel {
     /// with its row.
     pub fn monitor(&mut self, sigma_max: bool) -> Result<Monitor, usize> {
         let m = self.rows;
-        if let Some(r) = (0..m).find(|&r| self.row(r).iter().any(|v| !v.is_finite())) {
+        if let Some(r) = self.non_finite_row() {
             return Err(r);
         }
         let mut monitor = Monitor {
@@ -248,12 +248,18 @@ impl Kernel {
         Ok(monitor)
     }
 
+    /// The first row of the system with a non-finite entry: one pass over the matrix, the
+    /// row looked for only when something is not finite.
+    fn non_finite_row(&self) -> Option<usize> {
+        if self.matrix().iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        (0..self.rows).find(|&r| self.row(r).iter().any(|v| !v.is_finite()))
+    }
+
     fn solve_with(&mut self, policy: &Policy, report: bool) -> Result<Solved, usize> {
         let (m, n) = (self.rows, self.n);
-        // One pass over the matrix; the row is looked for only when something is not finite.
-        if !self.a[..m * n].iter().all(|v| v.is_finite())
-            && let Some(r) = (0..m).find(|&r| self.row(r).iter().any(|v| !v.is_finite()))
-        {
+        if let Some(r) = self.non_finite_row() {
             return Err(r);
         }
         if self.b[..m].iter().any(|v| !v.is_finite()) {

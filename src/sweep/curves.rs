@@ -4,7 +4,7 @@
 //! each crossed grid edge, so every traced point is a root of its factor to round-off.
 
 use crate::davies::p6r::{self, Dims, Family};
-use crate::sweep::Spec;
+use crate::sweep::{Axis, Spec};
 
 /// Grid points per axis on which the factors are traced (at least; the map's own grid when
 /// finer, up to [`MAX_RESOLUTION`]).
@@ -52,15 +52,10 @@ fn trace(dims: &Dims, family: Family, spec: &Spec) -> Curve {
     };
     let res = |points: usize| points.clamp(MIN_RESOLUTION, MAX_RESOLUTION);
     let (na, nb) = (res(ax.points), res(bx.points));
-    let at = |lo: f64, hi: f64, n: usize, i: usize| {
-        if i + 1 == n {
-            hi
-        } else {
-            lo + (hi - lo) * i as f64 / (n - 1) as f64
-        }
-    };
-    let va: Vec<f64> = (0..na).map(|i| at(ax.range.0, ax.range.1, na, i)).collect();
-    let vb: Vec<f64> = (0..nb).map(|j| at(bx.range.0, bx.range.1, nb, j)).collect();
+    // The same ranges as the map's, on the (finer) tracing grid.
+    let (ta, tb) = (Axis { points: na, ..ax }, Axis { points: nb, ..bx });
+    let va: Vec<f64> = (0..na).map(|i| ta.value(i)).collect();
+    let vb: Vec<f64> = (0..nb).map(|j| tb.value(j)).collect();
     let grid: Vec<f64> = va
         .iter()
         .flat_map(|&a| vb.iter().map(move |&b| (a, b)))
