@@ -129,17 +129,7 @@ enum Command {
     /// link; prints det(K N_sa), the singularity monitor, K's reciprocal screws, K N_sa, K N_p.
     Analyze {
         #[command(flatten)]
-        chain: ChainArgs,
-        /// Joint values in chain order, comma separated (radians, metres).
-        #[arg(long, allow_hyphen_values = true)]
-        q: String,
-        /// Plane angles θx,θy (rad): normal Rx(θx)·Ry(θy)·ẑ in the base frame.
-        #[arg(long, allow_hyphen_values = true)]
-        plane_angles: String,
-        /// Attachment LINK:x,y,z (point in the link's frame). Default for the P6R: link 3 at
-        /// the $4 axis (the seed's elbow).
-        #[arg(long, allow_hyphen_values = true)]
-        attach: Option<String>,
+        seed: SeedArgs,
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
@@ -320,23 +310,69 @@ fn parse_attach(robot: &Robot, text: &str) -> Result<(assur::kinematics::LinkId,
     Ok((robot.link_id(link)?, Vector3::new(p[0], p[1], p[2])))
 }
 
-fn analyze(chain: &ChainArgs, q: &str, plane: &str, attach: Option<&str>, json: bool) -> Result<()> {
-    let robot = chain.load()?;
-    let q = parse_list("--q", q)?;
-    check_len("--q", &q, &robot)?;
-    let angles = parse_list("--plane-angles", plane)?;
+/// The options of the seed's system (`analyze`, `sweep`): the chain, the posture, the plane,
+/// the attachment.
+#[derive(clap::Args)]
+struct SeedArgs {
+    #[command(flatten)]
+    chain: ChainArgs,
+    /// Joint values in chain order, comma separated (radians, metres); for `sweep`, the
+    /// values of the two swept joints are ignored.
+    #[arg(long, allow_hyphen_values = true)]
+    q: String,
+    /// Plane angles θx,θy (rad): normal Rx(θx)·Ry(θy)·ẑ in the base frame.
+    #[arg(long, allow_hyphen_values = true)]
+    plane_angles: String,
+    /// Attachment LINK:x,y,z of the plane chain (point in the link's frame). Default for the
+    /// P6R: link 3 at the $4 axis (the seed's elbow).
+    #[arg(long, allow_hyphen_values = true)]
+    attach: Option<String>,
+}
+
+/// The seed's system as the command line gives it: the robot, the posture, the plane angles,
+/// the attachment (the P6R's elbow by default), and the P6R's dimensions where the closed
+/// form of Eq. 31 holds (a P6R with the chain at the elbow).
+struct SeedSystem {
+    robot: Robot,
+    q: Vec<f64>,
+    angles: (f64, f64),
+    attach: (assur::kinematics::LinkId, Vector3<f64>),
+    closed: Option<p6r::Dims>,
+}
+
+fn seed_system(args: &SeedArgs) -> Result<SeedSystem> {
+    let owned = args.chain.load()?;
+    let robot = &owned;
+    let q = parse_list("--q", &args.q)?;
+    check_len("--q", &q, robot)?;
+    let angles = parse_list("--plane-angles", &args.plane_angles)?;
     if angles.len() != 2 {
         bail!("--plane-angles has {} values, expected θx,θy", angles.len());
     }
-    let (tx, ty) = (angles[0], angles[1]);
-    let dims = p6r::detect(&robot);
-    let (link, local_point) = match (attach, dims) {
-        (Some(a), _) => parse_attach(&robot, a)?,
-        (None, Some(_)) => p6r::elbow(&robot)?,
+    let dims = p6r::detect(robot);
+    let (link, local_point) = match (args.attach.as_deref(), dims) {
+        (Some(a), _) => parse_attach(robot, a)?,
+        (None, Some(_)) => p6r::elbow(robot)?,
         (None, None) => bail!("--attach LINK:x,y,z is required: `{}` is not the P6R", robot.name),
     };
-    let is_elbow = dims.is_some()
-        && p6r::elbow(&robot).is_ok_and(|(l, p)| l == link && (p - local_point).norm() < 1e-12);
+    let at_elbow = p6r::elbow(robot).is_ok_and(|(l, p)| l == link && (p - local_point).norm() < 1e-12);
+    Ok(SeedSystem {
+        robot: owned,
+        q,
+        angles: (angles[0], angles[1]),
+        attach: (link, local_point),
+        closed: dims.filter(|_| at_elbow),
+    })
+}
+
+fn analyze(seed: &SeedArgs, json: bool) -> Result<()> {
+    let SeedSystem {
+        robot,
+        q,
+        angles: (tx, ty),
+        attach: (link, local_point),
+        closed,
+    } = seed_system(seed)?;
     let collision = CollisionChain {
         link,
         local_point,
@@ -347,7 +383,7 @@ fn analyze(chain: &ChainArgs, q: &str, plane: &str, attach: Option<&str>, json: 
     sys.update(&robot, &k);
     let a = sys.analyze()?;
     let m = solver::monitor(&a.kn_sa);
-    let closed = dims.filter(|_| is_elbow).map(|d| {
+    let closed = closed.map(|d| {
         let q7: [f64; 7] = std::array::from_fn(|i| q[i]);
         (
             p6r::det_closed_form(&d, &q7, tx, ty),
@@ -599,6 +635,14 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::R
 #[cfg(feature = "rerun")]
 const FOOTER_MAX_STEPS: usize = 100_000;
 
+/// Creates (empties) an output file before the work, so that a bad path fails first.
+fn check_writable(path: Option<&std::path::Path>) -> Result<()> {
+    if let Some(p) = path {
+        std::fs::write(p, "").with_context(|| format!("cannot write {}", p.display()))?;
+    }
+    Ok(())
+}
+
 /// Why `scene` is refused under the step cap `max` (`--max-steps`), if it is.
 fn too_many_steps(scene: &Scene, max: u64) -> Option<String> {
     (sim::step_count(scene) as u64 > max).then(|| {
@@ -631,9 +675,7 @@ fn run_scene(
     }
     let steps = sim::step_count(&scene);
     // Output paths are checked before the run, not after it.
-    if let Some(j) = json.filter(|j| *j != std::path::Path::new("-")) {
-        std::fs::write(j, "").with_context(|| format!("cannot write {}", j.display()))?;
-    }
+    check_writable(json.filter(|j| *j != std::path::Path::new("-")))?;
     let show = !quiet && steps >= 2000 && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut progress = Progress(indicatif::ProgressBar::new(steps as u64 + 1));
     progress.0.set_style(
@@ -790,13 +832,7 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
 fn run(cli: Cli) -> Result<i32> {
     match cli.command {
         Command::Fk { chain, q, json } => fk(&chain, &q, json).map(|_| 0),
-        Command::Analyze {
-            chain,
-            q,
-            plane_angles,
-            attach,
-            json,
-        } => analyze(&chain, &q, &plane_angles, attach.as_deref(), json).map(|_| 0),
+        Command::Analyze { seed, json } => analyze(&seed, json).map(|_| 0),
         Command::Run {
             scene,
             json,

@@ -5,7 +5,6 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 
-use assur::davies::p6r;
 use assur::io::map_csv;
 use assur::io::plot::{self, Picture, Value};
 use assur::io::scene;
@@ -14,7 +13,7 @@ use assur::sim::{self, Observer, StepView};
 use assur::sweep::curves::{self, Curve};
 use assur::sweep::{self as map, Axis, Evaluator, Spec, SweepError};
 
-use super::{ChainArgs, parse_attach, parse_list};
+use super::{SeedArgs, SeedSystem, check_writable, parse_list, seed_system};
 
 /// The grid per joint when `--grid` is not given.
 const DEFAULT_GRID: usize = 256;
@@ -23,13 +22,7 @@ const DEFAULT_GRID: usize = 256;
 #[derive(clap::Args)]
 pub struct SweepArgs {
     #[command(flatten)]
-    chain: ChainArgs,
-    /// Posture of the joints not swept, in chain order (the swept joints' values are ignored).
-    #[arg(long, allow_hyphen_values = true)]
-    q: String,
-    /// Plane angles θx,θy (rad): normal Rx(θx)·Ry(θy)·ẑ in the base frame.
-    #[arg(long, allow_hyphen_values = true)]
-    plane_angles: String,
+    seed: SeedArgs,
     /// The two swept joints, A,B (names): A along the horizontal axis, B the vertical.
     #[arg(long)]
     joints: String,
@@ -40,10 +33,6 @@ pub struct SweepArgs {
     /// Grid points per joint: N (N × N) or NxM (N along A, M along B), 2 to 4096 each.
     #[arg(long)]
     grid: Option<String>,
-    /// Attachment LINK:x,y,z of the plane chain (point in the link's frame). Default for the
-    /// P6R: the seed's elbow.
-    #[arg(long, allow_hyphen_values = true)]
-    attach: Option<String>,
     /// Write the map as CSV (one row per cell).
     #[arg(long)]
     csv: Option<PathBuf>,
@@ -104,14 +93,6 @@ fn joint_index(robot: &Robot, name: &str) -> Result<usize, SweepError> {
                 .collect::<Vec<_>>()
                 .join(", "),
         })
-}
-
-/// Creates (empties) an output file before the work, so a bad path fails first.
-fn check_writable(path: Option<&Path>) -> Result<()> {
-    if let Some(p) = path {
-        std::fs::write(p, "").with_context(|| format!("cannot write {}", p.display()))?;
-    }
-    Ok(())
 }
 
 /// Records the two swept joints' values of every step of a run.
@@ -177,13 +158,13 @@ fn run_path(scene_path: &Path, names: [&str; 2], spec: &Spec, robot: &Robot) -> 
 
 /// `assur sweep`.
 pub fn sweep(args: &SweepArgs) -> Result<()> {
-    let robot = args.chain.load()?;
-    let q = parse_list("--q", &args.q)?;
-    super::check_len("--q", &q, &robot)?;
-    let angles = parse_list("--plane-angles", &args.plane_angles)?;
-    if angles.len() != 2 {
-        bail!("--plane-angles has {} values, expected θx,θy", angles.len());
-    }
+    let SeedSystem {
+        robot,
+        q,
+        angles,
+        attach,
+        closed,
+    } = seed_system(&args.seed)?;
     let names: Vec<&str> = args.joints.split(',').map(str::trim).collect();
     let [na, nb] = names[..] else {
         bail!("--joints `{}` is not A,B (two joint names)", args.joints);
@@ -197,14 +178,6 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
         Some(g) => parse_grid(g)?,
         None => (DEFAULT_GRID, DEFAULT_GRID),
     };
-    let dims = p6r::detect(&robot);
-    let (link, local_point) = match (args.attach.as_deref(), dims) {
-        (Some(a), _) => parse_attach(&robot, a)?,
-        (None, Some(_)) => p6r::elbow(&robot)?,
-        (None, None) => bail!("--attach LINK:x,y,z is required: `{}` is not the P6R", robot.name),
-    };
-    let at_elbow = p6r::elbow(&robot).is_ok_and(|(l, p)| l == link && (p - local_point).norm() < 1e-12);
-    let closed = dims.filter(|_| at_elbow);
     let spec = Spec {
         q,
         axes: [0, 1].map(|k| Axis {
@@ -212,8 +185,8 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
             range: ranges[k],
             points: [grid.0, grid.1][k],
         }),
-        plane_angles: (angles[0], angles[1]),
-        attach: (link, local_point),
+        plane_angles: angles,
+        attach,
     };
     spec.validate(&robot)?;
     for p in [&args.csv, &args.png, &args.rrd] {
@@ -278,8 +251,8 @@ pub fn sweep(args: &SweepArgs) -> Result<()> {
         "{} — {} over {na}, {nb}; plane θx = {:.3}, θy = {:.3}",
         robot.name,
         args.value.label(),
-        angles[0],
-        angles[1]
+        angles.0,
+        angles.1
     );
     let picture = Picture {
         map: &m,
