@@ -13,6 +13,15 @@ use assur::sim::{self, Observer, StepView, Summary};
 use common::crate_path;
 use rerun::log::{Chunk, LogMsg};
 
+/// Every message of a saved .rrd, each of which must decode.
+fn read_rrd(path: &std::path::Path) -> Vec<LogMsg> {
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    rerun::external::re_log_encoding::DecoderApp::decode_eager(file)
+        .unwrap()
+        .map(|m| m.expect("every message decodes"))
+        .collect()
+}
+
 /// Per entity: (static rows, temporal rows) for each component name.
 type Table = BTreeMap<String, BTreeMap<String, (usize, usize)>>;
 
@@ -150,12 +159,7 @@ fn saved_rrd_of_the_seed_scene_decodes_with_the_same_entities() {
     sim::run(&scene, Some(&mut logger)).unwrap();
     let steps = logger.logged_steps();
     logger.finish().unwrap();
-    let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());
-    let msgs: Vec<LogMsg> = rerun::external::re_log_encoding::DecoderApp::decode_eager(file)
-        .unwrap()
-        .map(|m| m.expect("every message decodes"))
-        .collect();
-    let t = tabulate(msgs);
+    let t = tabulate(read_rrd(&path));
     assert_eq!(steps, 1751);
     for l in &scene.robot.links {
         let e = format!("world/robot/{}", assur::io::log::entity_name(&l.name));
@@ -190,10 +194,7 @@ fn cli_saves_an_rrd_and_explains_a_missing_viewer() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());
-    let n = rerun::external::re_log_encoding::DecoderApp::decode_eager(file)
-        .unwrap()
-        .count();
+    let n = read_rrd(&path).len();
     assert!(n > 10, "{n} messages");
     std::fs::remove_file(&path).ok();
     // No `rerun` executable on PATH: a one-line error that says how to get it.
@@ -230,12 +231,7 @@ fn sweep_saves_its_map_as_an_image_and_two_tensors() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());
-    let msgs: Vec<LogMsg> = rerun::external::re_log_encoding::DecoderApp::decode_eager(file)
-        .unwrap()
-        .map(|m| m.expect("every message decodes"))
-        .collect();
-    let t = tabulate(msgs);
+    let t = tabulate(read_rrd(&path));
     assert_eq!(t["sweep/picture"]["Image:buffer"], (1, 0));
     for e in ["sweep/det", "sweep/sigma_min"] {
         assert_eq!(t[e]["Tensor:data"], (1, 0), "{e}");

@@ -42,6 +42,20 @@ fn tmp(name: &str) -> std::path::PathBuf {
     dir.join(name)
 }
 
+/// `assur sweep` of the shipped P6R at the seed's posture and plane, then `extra`.
+fn seed_sweep<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec![
+        "sweep",
+        "urdf/p6r.urdf",
+        "--q",
+        SEED_Q,
+        "--plane-angles",
+        SEED_PLANE,
+    ];
+    v.extend_from_slice(extra);
+    v
+}
+
 fn close(a: f64, b: f64, rel: f64, floor: f64) -> bool {
     (a - b).abs() <= rel * b.abs().max(floor)
 }
@@ -49,13 +63,7 @@ fn close(a: f64, b: f64, rel: f64, floor: f64) -> bool {
 #[test]
 fn sampled_cells_equal_analyze_json() {
     let csv = tmp("cells.csv");
-    let out = assur(&[
-        "sweep",
-        "urdf/p6r.urdf",
-        "--q",
-        SEED_Q,
-        "--plane-angles",
-        SEED_PLANE,
+    let out = assur(&seed_sweep(&[
         "--joints",
         "j3,j4",
         "--range",
@@ -64,7 +72,7 @@ fn sampled_cells_equal_analyze_json() {
         "9x7",
         "--csv",
         csv.to_str().unwrap(),
-    ]);
+    ]));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
@@ -214,13 +222,7 @@ fn the_map_is_the_same_with_and_without_threads() {
 #[test]
 fn the_png_decodes_with_the_expected_size() {
     let png_path = tmp("map.png");
-    let out = assur(&[
-        "sweep",
-        "urdf/p6r.urdf",
-        "--q",
-        SEED_Q,
-        "--plane-angles",
-        SEED_PLANE,
+    let out = assur(&seed_sweep(&[
         "--joints",
         "j2,j6",
         "--grid",
@@ -229,7 +231,7 @@ fn the_png_decodes_with_the_expected_size() {
         png_path.to_str().unwrap(),
         "--path",
         "scenes/p6r_plane.toml",
-    ]);
+    ]));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("40 × 30 cells"), "{stdout}");
@@ -292,48 +294,42 @@ fn refused(args: &[&str], needle: &str) {
 
 #[test]
 fn bad_command_lines_get_one_line_and_exit_2() {
-    let with = |extra: &[&'static str]| -> Vec<&'static str> {
-        let mut v = vec![
-            "sweep",
-            "urdf/p6r.urdf",
-            "--q",
-            SEED_Q,
-            "--plane-angles",
-            SEED_PLANE,
-        ];
-        v.extend_from_slice(extra);
-        v
-    };
     refused(
-        &with(&["--joints", "j3,elbow"]),
+        &seed_sweep(&["--joints", "j3,elbow"]),
         "joint `elbow` is not a moving joint",
     );
-    refused(&with(&["--joints", "j3"]), "--joints `j3` is not A,B");
-    refused(&with(&["--joints", "j3,j3"]), "must differ");
+    refused(&seed_sweep(&["--joints", "j3"]), "--joints `j3` is not A,B");
+    refused(&seed_sweep(&["--joints", "j3,j3"]), "must differ");
     refused(
-        &with(&["--joints", "j3,j4", "--range", "-5:1,0:1"]),
+        &seed_sweep(&["--joints", "j3,j4", "--range", "-5:1,0:1"]),
         "range -5:1 of joint `j3`",
     );
     refused(
-        &with(&["--joints", "j3,j4", "--range", "1:0,0:1"]),
+        &seed_sweep(&["--joints", "j3,j4", "--range", "1:0,0:1"]),
         "increasing range",
     );
     refused(
-        &with(&["--joints", "j3,j4", "--range", "0:1"]),
+        &seed_sweep(&["--joints", "j3,j4", "--range", "0:1"]),
         "is not lo:hi,lo:hi",
     );
     refused(
-        &with(&["--joints", "j3,j4", "--range", "0:nan,0:1"]),
+        &seed_sweep(&["--joints", "j3,j4", "--range", "0:nan,0:1"]),
         "not finite",
     );
-    refused(&with(&["--joints", "j3,j4", "--grid", "0"]), "grid of 0 points");
     refused(
-        &with(&["--joints", "j3,j4", "--grid", "8x5000"]),
+        &seed_sweep(&["--joints", "j3,j4", "--grid", "0"]),
+        "grid of 0 points",
+    );
+    refused(
+        &seed_sweep(&["--joints", "j3,j4", "--grid", "8x5000"]),
         "grid of 5000 points",
     );
-    refused(&with(&["--joints", "j3,j4", "--grid", "ten"]), "is not N or NxM");
     refused(
-        &with(&["--joints", "j3,j4", "--csv", "/nonexistent/dir/a.csv"]),
+        &seed_sweep(&["--joints", "j3,j4", "--grid", "ten"]),
+        "is not N or NxM",
+    );
+    refused(
+        &seed_sweep(&["--joints", "j3,j4", "--csv", "/nonexistent/dir/a.csv"]),
         "cannot write /nonexistent/dir/a.csv",
     );
     refused(
