@@ -28,22 +28,23 @@ pub struct Kinematics {
 impl Robot {
     /// A workspace sized for this robot, at the zero posture.
     pub fn workspace(&self) -> Kinematics {
-        let mut k = Kinematics {
-            q: vec![0.0; self.dof()],
-            prefix: vec![Pose::identity(); self.dof() + 1],
-            screws: Matrix6xX::zeros(self.dof()),
-            links: Vec::new(),
-        };
-        self.update_unchecked(&vec![0.0; self.dof()], &mut k);
-        k
+        self.new_workspace(0)
     }
 
     /// A workspace that also keeps every link's pose with the FK: for callers that ask for
     /// many link poses per posture (the controller: distances, chains, guards).
     pub fn workspace_with_link_poses(&self) -> Kinematics {
-        let mut k = self.workspace();
-        k.links = vec![Pose::identity(); self.links.len()];
-        self.update_unchecked(&k.q.clone(), &mut k);
+        self.new_workspace(self.links.len())
+    }
+
+    fn new_workspace(&self, link_poses: usize) -> Kinematics {
+        let mut k = Kinematics {
+            q: vec![0.0; self.dof()],
+            prefix: vec![Pose::identity(); self.dof() + 1],
+            screws: Matrix6xX::zeros(self.dof()),
+            links: vec![Pose::identity(); link_poses],
+        };
+        self.update_unchecked(&vec![0.0; self.dof()], &mut k);
         k
     }
 
