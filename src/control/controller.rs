@@ -1179,8 +1179,7 @@ fn guard(
             continue;
         }
         let q = k.q[i];
-        prio.push(-(q - lo) / a.guard_horizon, false)[i] = 1.0;
-        prio.push(-(hi - q) / a.guard_horizon, false)[i] = -1.0;
+        prio.push_box(i, -(q - lo) / a.guard_horizon, (hi - q) / a.guard_horizon);
     }
     let outcome = match status {
         Status::Regular => prio.solve(free.matrix(), free.rhs(), out, limits),

@@ -51,6 +51,9 @@ pub struct Prioritised {
     rows: Vec<f64>,
     bound: Vec<f64>,
     equality: Vec<bool>,
+    /// Joint-rate bounds `lo ≤ q̇_i ≤ hi` held as `(i, lo, hi)` until a solve needs them as
+    /// rows: the two constraints `e_i q̇ ≥ lo` and `−e_i q̇ ≥ −hi`, numbered after the rows.
+    boxes: Vec<(usize, f64, f64)>,
     /// Rows set aside in this solve (dependent on the working set).
     aside: Vec<bool>,
     /// Task rows (m × n) and rates, copied in for the solve.
@@ -76,6 +79,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// [`Prioritised::violation`] of the inequality `a q̇ ≥ bound` whose `a q̇` is `value`.
+fn inequality_miss(bound: f64, value: f64) -> f64 {
+    bound - value - FEASIBLE * (1.0 + bound.abs())
+}
+
 const TASK: usize = usize::MAX / 2;
 
 impl Prioritised {
@@ -86,6 +94,7 @@ impl Prioritised {
             rows: Vec::new(),
             bound: Vec::new(),
             equality: Vec::new(),
+            boxes: Vec::with_capacity(n),
             aside: Vec::new(),
             task: vec![0.0; n * n],
             rates: vec![0.0; n],
@@ -105,9 +114,10 @@ impl Prioritised {
         p
     }
 
-    /// Room for `capacity` constraint rows in all.
+    /// Room for `capacity` constraint rows in all (a box counting as two).
     pub fn reserve(&mut self, capacity: usize) {
         let more = capacity.saturating_sub(self.bound.len());
+        self.boxes.reserve(self.n.saturating_sub(self.boxes.len()));
         self.rows.reserve(more * self.n);
         self.bound.reserve(more);
         self.equality.reserve(more);
@@ -119,17 +129,36 @@ impl Prioritised {
         self.rows.clear();
         self.bound.clear();
         self.equality.clear();
+        self.boxes.clear();
         self.aside.clear();
     }
 
-    /// Constraints held.
+    /// Constraints held (a box counts as its two).
     pub fn len(&self) -> usize {
-        self.bound.len()
+        self.bound.len() + 2 * self.boxes.len()
     }
 
     /// Whether no constraint is held.
     pub fn is_empty(&self) -> bool {
-        self.bound.is_empty()
+        self.len() == 0
+    }
+
+    /// Adds the bounds `lower ≤ q̇_joint ≤ upper`: the constraints `e_joint q̇ ≥ lower` and
+    /// `−e_joint q̇ ≥ −upper`, numbered after every row pushed (push the boxes last). They
+    /// are checked without writing rows and become rows only when a solve needs them.
+    pub fn push_box(&mut self, joint: usize, lower: f64, upper: f64) {
+        self.boxes.push((joint, lower, upper));
+    }
+
+    /// The boxes written as rows, in their order (the constraints' numbering is unchanged).
+    fn write_boxes(&mut self) {
+        let boxes = std::mem::take(&mut self.boxes);
+        for &(i, lower, upper) in &boxes {
+            self.push(lower, false)[i] = 1.0;
+            self.push(-upper, false)[i] = -1.0;
+        }
+        self.boxes = boxes;
+        self.boxes.clear();
     }
 
     /// Adds the constraint `a q̇ ≥ bound` (or `= bound`) and returns `a`, zeroed, to be written.
@@ -163,6 +192,15 @@ impl Prioritised {
 
     /// By how much `x` misses constraint `i` (positive: violated; equalities both ways).
     pub fn violation(&self, i: usize, x: &[f64]) -> f64 {
+        let rows = self.bound.len();
+        if i >= rows {
+            let (j, lower, upper) = self.boxes[(i - rows) / 2];
+            return if (i - rows) % 2 == 0 {
+                inequality_miss(lower, x[j])
+            } else {
+                inequality_miss(-upper, -x[j])
+            };
+        }
         let miss = self.bound[i] - dot(self.row(i), x);
         let miss = if self.equality[i] { miss.abs() } else { miss };
         miss - FEASIBLE * (1.0 + self.bound[i].abs())
@@ -181,6 +219,7 @@ impl Prioritised {
         if self.meets(x0) {
             return Outcome::Exact;
         }
+        self.write_boxes();
         self.load(task, v);
         // 1. The task as equalities, the nearest rates to x₀: H = I, f = x₀.
         self.identity = true;
@@ -228,6 +267,7 @@ impl Prioritised {
         if self.meets(x0) {
             return Outcome::Exact;
         }
+        self.write_boxes();
         self.load(task, v);
         self.relaxed(v.len(), x0, lambda * lambda)
     }
@@ -238,7 +278,7 @@ impl Prioritised {
     }
 
     /// Whether `x` meets every constraint ([`Prioritised::violation`] ≤ 0 for each), in one
-    /// pass over the rows.
+    /// pass over the rows and the boxes.
     fn all_met(&self, x: &[f64]) -> bool {
         self.rows
             .chunks_exact(self.n)
@@ -248,6 +288,9 @@ impl Prioritised {
                 let miss = b - dot(a, x);
                 let miss = if equality { miss.abs() } else { miss };
                 miss - FEASIBLE * (1.0 + b.abs()) <= 0.0
+            })
+            && self.boxes.iter().all(|&(j, lower, upper)| {
+                inequality_miss(lower, x[j]) <= 0.0 && inequality_miss(-upper, -x[j]) <= 0.0
             })
     }
 
@@ -528,6 +571,37 @@ mod tests {
             o => panic!("{o:?}"),
         }
         assert!(p.x()[0] + p.x()[1] <= 0.4 + 1e-9);
+    }
+
+    /// A box is the two rows it stands for: the same outcome, rates and violations, whether
+    /// it binds or not (three joints, a one-row task, a guard row before the box).
+    #[test]
+    fn a_box_solves_as_its_two_rows() {
+        let task = [1.0, 1.0, 1.0];
+        let v = [1.0];
+        let x0 = [0.2, 0.5, 0.3];
+        let limits = [10.0; 3];
+        for upper in [1.0, 0.4, -0.2] {
+            let mut rows = Prioritised::new(3, 8);
+            let mut boxed = Prioritised::new(3, 8);
+            for p in [&mut rows, &mut boxed] {
+                p.push(-0.2, false).copy_from_slice(&[1.0, 0.0, -1.0]);
+            }
+            rows.push(-0.5, false)[1] = 1.0;
+            rows.push(-upper, false)[1] = -1.0;
+            boxed.push_box(1, -0.5, upper);
+            assert_eq!(rows.len(), boxed.len());
+            for i in 0..rows.len() {
+                assert_eq!(rows.violation(i, &x0), boxed.violation(i, &x0), "{upper} {i}");
+            }
+            let outcome = rows.solve(&task, &v, &x0, &limits);
+            assert_eq!(outcome, boxed.solve(&task, &v, &x0, &limits), "{upper}");
+            assert_eq!(rows.x(), boxed.x(), "{upper}");
+            assert_eq!(outcome == Outcome::Exact, upper >= 0.5, "{upper}: {outcome:?}");
+            for i in 0..rows.len() {
+                assert_eq!(rows.violation(i, rows.x()), boxed.violation(i, boxed.x()));
+            }
+        }
     }
 
     #[test]
