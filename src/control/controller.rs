@@ -178,7 +178,9 @@ pub struct Controller {
     p6r: Option<p6r::Dims>,
     /// The fixed attachment, resolved (None: the witness point).
     attach: Option<(LinkId, Vector3<f64>)>,
-    /// FK at the step's posture (kept for observers) and at the stages.
+    /// FK at the step's posture (kept for observers, with every link's pose: the distances
+    /// read them all) and at the stages (without: a stage reads only the few links of its
+    /// chains and guards, computed when read).
     data: Kinematics,
     stage_data: Kinematics,
     distances: Distances,
@@ -276,7 +278,7 @@ impl Controller {
             redundancy: n - params.mask.count(),
             p6r: p6r::detect(&robot),
             attach,
-            stage_data: data.clone(),
+            stage_data: robot.workspace(),
             data,
             distances: Distances::new(&shapes, 64),
             witnesses: Vec::with_capacity(16),
