@@ -478,6 +478,7 @@ impl Controller {
             target,
             &self.solvers.bias,
             &mut self.solvers.free,
+            false,
         )?;
         self.select_chains(obstacles);
         self.collect_guards(obstacles);
@@ -511,6 +512,11 @@ impl Controller {
         self.robot.check_vector("out", out)?;
         self.robot.update(q, &mut self.stage_data)?;
         rest_bias(&self.params, &self.rest, q, &mut self.solvers.bias);
+        // One chain making the extended system square: the free motion comes out of that
+        // system's own factor (see `deferred_chain`).
+        let defer = self.params.method == Method::Annihilator
+            && self.report.chains.len() == 1
+            && self.params.mask.count() + 1 == self.robot.dof();
         let free = free_solve(
             &self.robot,
             &self.params,
@@ -518,6 +524,7 @@ impl Controller {
             target,
             &self.solvers.bias,
             &mut self.solvers.free,
+            defer,
         )?;
         evaluate(
             &self.robot,
@@ -948,13 +955,17 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// The task alone at the posture in `k`: its pose error, its rates (feed-forward plus
-/// feedback) and the minimum-norm solution in `free`, the free motion of every pair.
+/// feedback) and the minimum-norm solution in `free`, the free motion of every pair —
+/// `solved` is `None` when that solution is deferred (the rows are written and regular by
+/// their carried bound; see `deferred_chain`).
 struct Free {
     error: screw::Screw,
     rates: [f64; 6],
-    solved: Solved,
+    solved: Option<Solved>,
 }
 
+/// Writes the task rows into `free` and solves them, unless `defer` and their carried bound
+/// already proves them regular (the solve would then be regular: the decision is the same).
 fn free_solve(
     robot: &Robot,
     params: &Params,
@@ -962,14 +973,24 @@ fn free_solve(
     target: &Target,
     bias: &[f64],
     free: &mut Kernel,
+    defer: bool,
 ) -> Result<Free, ControlError> {
     let error = screw::pose_error(&robot.tip_pose(k), &target.pose);
     let rates = task_rates_from_error(target, &error, params.gain);
     free.reset(params.mask.count());
     rows::task_rows(robot, k, &params.mask, TaskRows::PointVelocity, &rates, free);
-    let solved = solve_biased(free, bias, |f| f.solve_rates(&params.policy))
-        .map_err(|_| ControlError::NonFinite("task rows"))?;
+    let solved = if defer && free.carried_regular(&params.policy) {
+        None
+    } else {
+        Some(solve_free(params, bias, free)?)
+    };
     Ok(Free { error, rates, solved })
+}
+
+/// The minimum-norm (nearest to `bias`) solution of the task rows written in `free`.
+fn solve_free(params: &Params, bias: &[f64], free: &mut Kernel) -> Result<Solved, ControlError> {
+    solve_biased(free, bias, |f| f.solve_rates(&params.policy))
+        .map_err(|_| ControlError::NonFinite("task rows"))
 }
 
 /// The rest objective's rates `k (q_rest − q)` (zero when off, and for the baselines).
@@ -1022,13 +1043,78 @@ fn evaluate(
     out: &mut [f64],
     at_step: bool,
 ) -> Result<Evaluated, ControlError> {
-    let Free {
+    let Free { error, rates, solved } = free_part;
+    // A deferred free motion: the one chain's rates from the square system's own factor.
+    let deferred = match solved {
+        Some(_) => None,
+        None => deferred_chain(robot, params, k, &rates, dt, &report.chains, s, out)?,
+    };
+    let solved = match deferred {
+        Some(solved) => solved,
+        None => {
+            // Deferred, but the extended system is not regular: the free motion after all.
+            let solved_free = match solved {
+                Some(solved) => solved,
+                None => solve_free(params, &s.bias, &mut s.free)?,
+            };
+            solve_rates(
+                robot,
+                params,
+                k,
+                &mut report.chains,
+                dt,
+                &rates,
+                solved_free,
+                s,
+                out,
+                at_step,
+            )?
+        }
+    };
+    let mut outcome = Outcome::Exact;
+    let mut limits_binding = 0;
+    if params.method == Method::Annihilator {
+        (outcome, limits_binding) = guard(robot, params, k, report, dt, s, out, solved.status, at_step);
+    }
+    // Velocity limits: scale the whole rate vector so the task direction is kept.
+    let mut velocity_scale = None;
+    for (i, joint) in robot.joints.iter().enumerate() {
+        let s = joint.limits.velocity / out[i].abs();
+        if s < 1.0 && velocity_scale.is_none_or(|(_, best)| s < best) {
+            velocity_scale = Some((i, s));
+        }
+    }
+    if let Some((_, s)) = velocity_scale {
+        out.iter_mut().for_each(|v| *v *= s);
+    }
+    Ok(Evaluated {
+        solved,
         error,
-        rates,
-        solved: mut solved_free,
-    } = free_part;
+        velocity_scale,
+        outcome,
+        rates_norm: rates.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        limits_binding,
+    })
+}
+
+/// The rates at the posture in `k` from the free motion solved in `s.free` (`solved_free`)
+/// and the frozen chains, by the method of the parameters, into `out` (before the guards and
+/// the velocity limits). At the step, records each chain's `ż_c` and completes the monitor
+/// of the system that decides.
+#[allow(clippy::too_many_arguments)]
+fn solve_rates(
+    robot: &Robot,
+    params: &Params,
+    k: &Kinematics,
+    chains: &mut [Chain],
+    dt: f64,
+    rates: &[f64; 6],
+    mut solved_free: Solved,
+    s: &mut Solvers,
+    out: &mut [f64],
+    at_step: bool,
+) -> Result<Solved, ControlError> {
     let (free, full) = (&mut s.free, &mut s.full);
-    let chains = &mut report.chains;
     // The monitor is computed for the system that decides the step's rates, at the step only.
     if at_step && (params.method != Method::Annihilator || chains.is_empty()) {
         free.complete_monitor(&mut solved_free);
@@ -1062,19 +1148,13 @@ fn evaluate(
         Method::Annihilator => {
             let task_rows = params.mask.count();
             full.reset(task_rows + chains.len());
-            rows::task_rows(robot, k, &params.mask, TaskRows::Screw, &rates, full);
+            rows::task_rows(robot, k, &params.mask, TaskRows::Screw, rates, full);
             for (ci, c) in chains.iter_mut().enumerate() {
                 let (pt, d) = c.contact.at(robot, k, dt);
                 let r = task_rows + ci;
                 rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
                 let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
-                // The chain commands the attachment's normal velocity: ż_c plus the obstacle's
-                // own normal velocity.
-                // The chain's strength ramps with its authority (DESIGN §4): a weak chain asks
-                // for a blend of its law and the free rate (its pair keeps the last-resort
-                // guard, in `guard`).
-                let w = avoidance::strength(c.authority);
-                let z_rate = w * a.z_rate(d, d_dot_free) + (1.0 - w) * d_dot_free + c.contact.obstacle_rate;
+                let z_rate = chain_rate(a, c, d, d_dot_free);
                 full.rhs_mut()[r] = z_rate;
                 if at_step {
                     c.z_rate = z_rate;
@@ -1092,30 +1172,72 @@ fn evaluate(
             solved
         }
     };
-    let mut outcome = Outcome::Exact;
-    let mut limits_binding = 0;
-    if params.method == Method::Annihilator {
-        (outcome, limits_binding) = guard(robot, params, k, report, dt, s, out, solved.status, at_step);
+    Ok(solved)
+}
+
+/// The commanded normal rate of the attachment of chain `c` at distance `d` whose free motion
+/// changes the distance at `d_dot_free`: `ż_c` plus the obstacle's own normal velocity. The
+/// chain's strength ramps with its authority (DESIGN §4): a weak chain asks for a blend of
+/// its law and the free rate (its pair keeps the last-resort guard, in `guard`).
+fn chain_rate(a: &Avoidance, c: &Chain, d: f64, d_dot_free: f64) -> f64 {
+    let w = avoidance::strength(c.authority);
+    w * a.z_rate(d, d_dot_free) + (1.0 - w) * d_dot_free + c.contact.obstacle_rate
+}
+
+/// The rates of a stage whose one chain makes the extended system `A = [J; nᵀJ_p]` square,
+/// the free motion deferred (the task rows written in `s.free`, regular by their carried
+/// bound, so a free solve would have been regular). `A` is factored once: `x_p` solves it for
+/// the task with the chain at rest and `w = A⁻¹ e_c` for a unit chain rate, so `J w = 0`: `w`
+/// spans the task's null space. The free motion, the task's solution nearest to the rest
+/// bias, is `x_p + w wᵀ(bias − x_p)/|w|²`; from it the pair's free rate and `ż_c`
+/// ([`chain_rate`]), and the rates `x_p + w (ż_c − a_c x_p)/(a_c w)` (`a_c` the chain row):
+/// the rates of solving the free motion, then `A` with `ż_c` (Eq. 18), with one
+/// factorisation instead of two. `None` when `A` is not regular: the caller solves as usual.
+#[allow(clippy::too_many_arguments)]
+fn deferred_chain(
+    robot: &Robot,
+    params: &Params,
+    k: &Kinematics,
+    rates: &[f64; 6],
+    dt: f64,
+    chains: &[Chain],
+    s: &mut Solvers,
+    out: &mut [f64],
+) -> Result<Option<Solved>, ControlError> {
+    let Some(c) = chains.first() else {
+        return Ok(None);
+    };
+    let task_rows = params.mask.count();
+    let full = &mut s.full;
+    full.reset(task_rows + 1);
+    rows::task_rows(robot, k, &params.mask, TaskRows::Screw, rates, full);
+    let (pt, d) = c.contact.at(robot, k, dt);
+    rows::normal_row(
+        robot,
+        k,
+        c.contact.link,
+        &pt,
+        &c.contact.normal,
+        full.row_mut(task_rows),
+    );
+    full.rhs_mut()[task_rows] = 0.0;
+    let solved = full
+        .solve_rates(&params.policy)
+        .map_err(|_| ControlError::NonFinite("chain rows"))?;
+    let w = &mut s.gradient;
+    if solved.status != Status::Regular || !full.unit_solution(task_rows, w) {
+        return Ok(None);
     }
-    // Velocity limits: scale the whole rate vector so the task direction is kept.
-    let mut velocity_scale = None;
-    for (i, joint) in robot.joints.iter().enumerate() {
-        let s = joint.limits.velocity / out[i].abs();
-        if s < 1.0 && velocity_scale.is_none_or(|(_, best)| s < best) {
-            velocity_scale = Some((i, s));
-        }
-    }
-    if let Some((_, s)) = velocity_scale {
-        out.iter_mut().for_each(|v| *v *= s);
-    }
-    Ok(Evaluated {
-        solved,
-        error,
-        velocity_scale,
-        outcome,
-        rates_norm: rates.iter().map(|v| v * v).sum::<f64>().sqrt(),
-        limits_binding,
-    })
+    let (xp, row) = (full.x(), full.row(task_rows));
+    let along = (dot(w, &s.bias) - dot(w, xp)) / dot(w, w);
+    let (row_xp, row_w) = (dot(row, xp), dot(row, w));
+    let d_dot_free = row_xp + along * row_w - c.contact.obstacle_rate;
+    let z_rate = chain_rate(&params.avoidance, c, d, d_dot_free);
+    let scale = (z_rate - row_xp) / row_w;
+    out.iter_mut()
+        .zip(xp.iter().zip(w.iter()))
+        .for_each(|(o, (x, wi))| *o = x + scale * wi);
+    Ok(Some(solved))
 }
 
 /// The last-resort constraints of DESIGN §4 on the exact rates in `out`: the chains (the
@@ -1208,4 +1330,84 @@ fn guard(
     }
     let limits = (limit_rows..prio.len()).filter(|&i| binding(i)).count();
     (outcome, limits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::scene::{self, Scene};
+    use crate::sim::{self, Observer, StepView};
+
+    /// Every 40th step of a run with an active chain: its time, posture and obstacles.
+    #[derive(Default)]
+    struct ChainSteps(Vec<(f64, Vec<f64>, Vec<Obstacle>)>);
+
+    impl Observer for ChainSteps {
+        fn step(&mut self, _: &Scene, v: &StepView<'_>) {
+            if v.step.is_multiple_of(40) && !v.report.chains.is_empty() {
+                self.0.push((v.t, v.q.to_vec(), v.obstacles.to_vec()));
+            }
+        }
+    }
+
+    /// The stage rates with the free motion deferred to the extended system's factor equal
+    /// those of the two solves (free motion, then the extended system with its `ż_c`), at
+    /// postures of the seed's scene near the step's.
+    #[test]
+    fn a_deferred_free_motion_gives_the_rates_of_two_solves() {
+        let s = scene::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/p6r_plane.toml")).unwrap();
+        let mut seen = ChainSteps::default();
+        sim::run(&s, Some(&mut seen)).unwrap();
+        assert!(seen.0.len() >= 10, "{} steps with a chain", seen.0.len());
+        let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+        ctl.start(&s.q0).unwrap();
+        let n = ctl.robot.dof();
+        let (mut deferred, mut two) = (vec![0.0; n], vec![0.0; n]);
+        let mut compared = 0;
+        for (t, q, obstacles) in &seen.0 {
+            ctl.step(*t, q, &s.trajectory.sample(*t), obstacles).unwrap();
+            assert_eq!(ctl.report.chains.len(), 1);
+            let at = t + 0.005;
+            let q2: Vec<f64> = q
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v + 1e-3 * (i as f64 - 3.0))
+                .collect();
+            let target = s.trajectory.sample(at);
+            ctl.stage(at, &q2, &target, &mut deferred).unwrap();
+            // Deferred iff the free rows were regular by their carried bound (which a deferral
+            // leaves as it was).
+            if !ctl.solvers.free.carried_regular(&ctl.params.policy) {
+                continue;
+            }
+            let free = free_solve(
+                &ctl.robot,
+                &ctl.params,
+                &ctl.stage_data,
+                &target,
+                &ctl.solvers.bias,
+                &mut ctl.solvers.free,
+                false,
+            )
+            .unwrap();
+            evaluate(
+                &ctl.robot,
+                &ctl.params,
+                &ctl.stage_data,
+                &mut ctl.report,
+                at - ctl.step_time,
+                free,
+                &mut ctl.solvers,
+                &mut two,
+                false,
+            )
+            .unwrap();
+            let scale = two.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+            for (a, b) in deferred.iter().zip(&two) {
+                assert!((a - b).abs() <= 1e-12 * scale, "t = {t}: {deferred:?} vs {two:?}");
+            }
+            compared += 1;
+        }
+        assert!(compared >= 10, "{compared} deferred stages compared");
+    }
 }

@@ -336,21 +336,53 @@ impl Kernel {
         Ok(Solved { monitor, status })
     }
 
+    /// Whether the system written (not yet solved) is regular under `policy` by the lower
+    /// bound of σ_min carried from the last fresh bound alone (Weyl; one pass over the matrix,
+    /// no factor): a solve would then be regular without computing a new bound. `false`
+    /// says nothing (a solve may still find the system regular).
+    pub fn carried_regular(&self, policy: &Policy) -> bool {
+        let threshold = match *policy {
+            Policy::Damp { threshold, .. } | Policy::Stop { threshold } => threshold,
+        };
+        self.rows > 0 && self.carried_clears(threshold)
+    }
+
+    /// `out ← A⁻¹ e_r` for a square system the last solve factored: the solution for the unit
+    /// right-hand side of row `r`. `false` (nothing written) when there is no such factor.
+    pub fn unit_solution(&mut self, r: usize, out: &mut [f64]) -> bool {
+        let n = self.n;
+        if !(self.factored && self.rows == n && r < n && out.len() == n) {
+            return false;
+        }
+        self.t1.fill(0.0);
+        self.t1[r] = 1.0;
+        self.lu_apply();
+        out.copy_from_slice(&self.t1);
+        true
+    }
+
+    /// Whether the bound of σ_min carried from the reference clears `threshold`.
+    fn carried_clears(&self, threshold: f64) -> bool {
+        let (m, n) = (self.rows, self.n);
+        let r = &self.refs[m];
+        if r.lower <= threshold {
+            return false;
+        }
+        let drift = self.a[..m * n]
+            .iter()
+            .zip(&r.a[..m * n])
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            .sqrt();
+        r.lower - drift >= threshold
+    }
+
     /// Whether a guaranteed lower bound of σ_min clears `threshold`: the carried bound of the
     /// reference, else a fresh `1/‖S⁻¹‖_F` (which becomes the reference).
     fn bound_clears(&mut self, threshold: f64) -> bool {
-        let (m, n) = (self.rows, self.n);
-        let r = &self.refs[m];
-        if r.lower > threshold {
-            let drift = self.a[..m * n]
-                .iter()
-                .zip(&r.a[..m * n])
-                .map(|(x, y)| (x - y) * (x - y))
-                .sum::<f64>()
-                .sqrt();
-            if r.lower - drift >= threshold {
-                return true;
-            }
+        let m = self.rows;
+        if self.carried_clears(threshold) {
+            return true;
         }
         self.invert_s();
         let fresh = 1.0 / norm(&self.inv[..m * m]) * (1.0 - BOUND_MARGIN);

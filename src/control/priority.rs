@@ -195,7 +195,7 @@ impl Prioritised {
         let rows = self.bound.len();
         if i >= rows {
             let (j, lower, upper) = self.boxes[(i - rows) / 2];
-            return if (i - rows) % 2 == 0 {
+            return if (i - rows).is_multiple_of(2) {
                 inequality_miss(lower, x[j])
             } else {
                 inequality_miss(-upper, -x[j])
