@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::query;
-use parry3d_f64::shape::PolygonalFeature;
+use parry3d_f64::shape::{PolygonalFeature, SupportMap};
 
 use super::shape::{GeometryError, Obstacle, RobotGeometry, from_parry, to_parry};
 use crate::kinematics::{Kinematics, LinkId, Robot};
@@ -55,12 +55,32 @@ pub struct SelfPair {
     pub normal: Vector3<f64>,
 }
 
-/// Per-obstacle data computed once per pose: parry's pose and the bounding box.
+/// Per-obstacle data computed once per pose: parry's pose and the bounding box, or for a
+/// half-space its outward normal in the base frame.
 #[derive(Clone, Copy, Debug)]
 struct ObstacleCache {
     pose: Pose,
     parry: PPose,
     aabb: Option<Aabb>,
+    plane_normal: Option<PVec>,
+}
+
+/// The contact of the half-space through `origin` with outward unit normal `normal` (base
+/// frame) and a support-mapped collider at `pose`: the collider's deepest point toward the
+/// plane, its signed distance, and that point projected on the plane — parry's half-space
+/// query (`contact_halfspace_support_map`) written in the base frame, so that it needs
+/// neither the relative pose nor the dispatch. `None` beyond `cutoff`.
+fn plane_contact(
+    origin: PVec,
+    normal: PVec,
+    pose: &PPose,
+    shape: &dyn SupportMap,
+    cutoff: f64,
+) -> Option<query::Contact> {
+    let deepest = shape.support_point_toward(pose, -normal);
+    let distance = normal.dot(deepest - origin);
+    (distance <= cutoff)
+        .then(|| query::Contact::new(deepest - normal * distance, deepest, normal, -normal, distance))
 }
 
 /// The distance queries of a tick, in reusable buffers: collider poses and bounding boxes
@@ -136,10 +156,12 @@ impl Distances {
                 _ => {
                     let parry = to_parry(&obstacle.shape_pose());
                     let aabb = (!obstacle.is_plane()).then(|| obstacle.shape.compute_aabb(&parry));
+                    let plane_normal = obstacle.shape.as_halfspace().map(|h| parry.rotation * h.normal);
                     let c = ObstacleCache {
                         pose: obstacle.pose,
                         parry,
                         aabb,
+                        plane_normal,
                     };
                     self.obstacles[oi] = Some(c);
                     c
@@ -156,17 +178,22 @@ impl Distances {
                 {
                     continue;
                 }
-                let contact = query::contact(
-                    &cache.parry,
-                    obstacle.shape.as_ref(),
-                    &self.poses[ci],
-                    c.shape.as_ref(),
-                    cutoff,
-                )
-                .map_err(|_| GeometryError::Unsupported {
-                    link: robot.link(c.link).name.clone(),
-                    obstacle: obstacle.name.clone(),
-                })?;
+                let contact = match (cache.plane_normal, c.shape.as_support_map()) {
+                    (Some(normal), Some(map)) => {
+                        plane_contact(cache.parry.translation, normal, &self.poses[ci], map, cutoff)
+                    }
+                    _ => query::contact(
+                        &cache.parry,
+                        obstacle.shape.as_ref(),
+                        &self.poses[ci],
+                        c.shape.as_ref(),
+                        cutoff,
+                    )
+                    .map_err(|_| GeometryError::Unsupported {
+                        link: robot.link(c.link).name.clone(),
+                        obstacle: obstacle.name.clone(),
+                    })?,
+                };
                 let Some(h) = contact else {
                     continue;
                 };
@@ -321,4 +348,69 @@ pub fn shape_distance(a: &Obstacle, b: &Obstacle) -> Option<f64> {
     .ok()
     .flatten()
     .map(|c| c.dist)
+}
+
+#[cfg(test)]
+mod tests {
+    use parry3d_f64::math::Rotation;
+    use parry3d_f64::shape::SharedShape;
+
+    use super::*;
+
+    /// The base-frame half-space contact equals parry's own query (relative pose, dispatch,
+    /// back to the base frame) for boxes, cylinders, capsules, balls and a hull in tilted
+    /// planes, near and beyond the cutoff.
+    #[test]
+    fn the_plane_contact_is_parrys() {
+        let hull = SharedShape::convex_hull(&[
+            PVec::new(0.0, 0.0, 0.0),
+            PVec::new(0.3, 0.0, 0.05),
+            PVec::new(0.0, 0.2, 0.0),
+            PVec::new(0.05, 0.1, 0.4),
+            PVec::new(0.2, 0.2, 0.2),
+        ])
+        .unwrap();
+        let shapes = [
+            SharedShape::cuboid(0.1, 0.2, 0.05),
+            SharedShape::cylinder(0.2, 0.05),
+            SharedShape::capsule_z(0.15, 0.04),
+            SharedShape::ball(0.1),
+            hull,
+        ];
+        let plane = SharedShape::halfspace(PVec::Z);
+        let mut compared = 0;
+        for i in 0..200 {
+            let f = i as f64;
+            let plane_pose = PPose::from_parts(
+                PVec::new(0.1 * f.sin(), -0.2, 0.05 * f.cos()),
+                Rotation::from_scaled_axis(PVec::new(0.3 * (1.3 * f).sin(), -0.4 * (0.7 * f).cos(), 0.2)),
+            );
+            let pose = PPose::from_parts(
+                PVec::new(0.2 * (0.9 * f).cos(), 0.1 * f.sin(), 0.4 * (0.37 * f).sin()),
+                Rotation::from_scaled_axis(PVec::new((0.5 * f).sin(), 1.1 * (0.3 * f).cos(), 0.7 * f.sin())),
+            );
+            let shape = &shapes[i % shapes.len()];
+            let normal = plane_pose.rotation * plane.as_halfspace().unwrap().normal;
+            let ours = plane_contact(
+                plane_pose.translation,
+                normal,
+                &pose,
+                shape.as_support_map().unwrap(),
+                0.3,
+            );
+            let parrys = query::contact(&plane_pose, plane.as_ref(), &pose, shape.as_ref(), 0.3).unwrap();
+            match (ours, parrys) {
+                (Some(a), Some(b)) => {
+                    assert!((a.dist - b.dist).abs() < 1e-12, "{i}: {} vs {}", a.dist, b.dist);
+                    for (x, y) in [(a.point1, b.point1), (a.point2, b.point2), (a.normal1, b.normal1)] {
+                        assert!((x - y).length() < 1e-12, "{i}: {x:?} vs {y:?}");
+                    }
+                    compared += 1;
+                }
+                (None, None) => {}
+                (a, b) => panic!("{i}: {a:?} vs {b:?}"),
+            }
+        }
+        assert!(compared > 50, "{compared} contacts compared");
+    }
 }
