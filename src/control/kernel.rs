@@ -432,11 +432,12 @@ impl Kernel {
             if d == 0.0 {
                 return 0.0;
             }
-            self.dinv[k] = 1.0 / d;
+            let dk = 1.0 / d;
+            self.dinv[k] = dk;
             let (top, bottom) = f.split_at_mut((k + 1) * n);
             let pivot_row = &top[k * n..(k + 1) * n];
             for row in bottom.chunks_exact_mut(n) {
-                let l = row[k] / d;
+                let l = row[k] * dk;
                 row[k] = l;
                 for (x, y) in row[k + 1..].iter_mut().zip(&pivot_row[k + 1..]) {
                     *x -= l * y;
@@ -624,7 +625,8 @@ impl Kernel {
             if z.is_nan() || z <= 0.0 || z.is_infinite() {
                 break;
             }
-            v.iter_mut().zip(&self.t1[..m]).for_each(|(a, b)| *a = b / z);
+            let scale = 1.0 / z;
+            v.iter_mut().zip(&self.t1[..m]).for_each(|(a, b)| *a = b * scale);
             let second = z / first;
             if (second - first).abs() <= CONVERGED * second {
                 inv_norm = Some(second);
@@ -668,7 +670,8 @@ impl Kernel {
             if w.is_nan() || w <= 0.0 || w.is_infinite() {
                 break;
             }
-            v.iter_mut().for_each(|a| *a /= w);
+            let scale = 1.0 / w;
+            v.iter_mut().for_each(|a| *a *= scale);
             let second = w / first;
             if (second - first).abs() <= CONVERGED * second {
                 sigma_max = second;
@@ -884,11 +887,12 @@ fn lu_fixed<const N: usize>(f: &mut [f64], piv: &mut [usize], dinv: &mut [f64]) 
         if d == 0.0 {
             return Some(0.0);
         }
-        dinv[k] = 1.0 / d;
+        let dk = 1.0 / d;
+        dinv[k] = dk;
         let (top, bottom) = u.split_at_mut(k + 1);
         let pivot = &top[k];
         for row in bottom.iter_mut() {
-            let l = row[k] / d;
+            let l = row[k] * dk;
             row[k] = l;
             for (x, y) in row[k + 1..].iter_mut().zip(&pivot[k + 1..]) {
                 *x -= l * y;
