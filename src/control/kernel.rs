@@ -889,14 +889,15 @@ fn lu_fixed<const N: usize>(f: &mut [f64], piv: &mut [usize], dinv: &mut [f64]) 
         }
         let dk = 1.0 / d;
         dinv[k] = dk;
-        let (top, bottom) = u.split_at_mut(k + 1);
-        let pivot = &top[k];
-        for row in bottom.iter_mut() {
+        // The pivot row right of the diagonal, zeros elsewhere: each row below is updated
+        // over its whole length (unrolled), the entries left of column k + 1 unchanged.
+        let pivot: [f64; N] = std::array::from_fn(|j| if j > k { u[k][j] } else { 0.0 });
+        for row in u[k + 1..].iter_mut() {
             let l = row[k] * dk;
-            row[k] = l;
-            for (x, y) in row[k + 1..].iter_mut().zip(&pivot[k + 1..]) {
+            for (x, y) in row.iter_mut().zip(&pivot) {
                 *x -= l * y;
             }
+            row[k] = l;
         }
     }
     Some(det)

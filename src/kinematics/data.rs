@@ -113,7 +113,15 @@ impl Robot {
 
     /// Base-frame position of the point `local` given in the frame of `link`.
     pub fn point_on_link(&self, k: &Kinematics, link: LinkId, local: &Vector3<f64>) -> Vector3<f64> {
-        (self.link_pose(k, link) * Point3::from(*local)).coords
+        let p = Point3::from(*local);
+        match k.links.get(link.0) {
+            Some(pose) => (pose * p).coords,
+            // Two point transforms instead of composing the link's pose first.
+            None => {
+                let l = &self.links[link.0];
+                (k.prefix[l.body] * (l.zero_pose * p)).coords
+            }
+        }
     }
 
     /// The point Jacobian of the point `p` (base frame) carried by `link`: column `i` is the

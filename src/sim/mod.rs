@@ -123,6 +123,8 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
         let advanced = step < steps && !stopped;
         if advanced {
             q_next.copy_from_slice(&q);
+            // RK4's two middle stages share their time: the target is sampled once for both.
+            let mut sampled = (f64::NAN, target);
             integrate::step(
                 scene.integrator,
                 t,
@@ -130,7 +132,12 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
                 &mut q_next,
                 &mut stages,
                 &qdot,
-                |ts, qs, out| controller.stage(ts, qs, &scene.trajectory.sample(ts), out),
+                |ts, qs, out| {
+                    if sampled.0 != ts {
+                        sampled = (ts, scene.trajectory.sample(ts));
+                    }
+                    controller.stage(ts, qs, &sampled.1, out)
+                },
             )?;
             // Position limits: held, and reported when a joint first reaches one.
             held_before.copy_from_slice(&held);
