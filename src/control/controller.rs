@@ -1012,18 +1012,19 @@ fn solve_biased(
     solve: impl FnOnce(&mut Kernel) -> Result<Solved, usize>,
 ) -> Result<Solved, usize> {
     let biased = kernel.rows() < kernel.columns() && bias.iter().any(|&b| b != 0.0);
+    let mut shifts = [0.0; MAX_DOF];
+    let rows = kernel.rows();
     if biased {
-        for r in 0..kernel.rows() {
-            let shift = dot(kernel.row(r), bias);
-            kernel.rhs_mut()[r] -= shift;
+        for (r, shift) in shifts[..rows].iter_mut().enumerate() {
+            *shift = dot(kernel.row(r), bias);
+            kernel.rhs_mut()[r] -= *shift;
         }
     }
     let solved = solve(kernel);
     if biased {
         // The right-hand side back as the rows impose it (the prioritised solve reads it).
-        for r in 0..kernel.rows() {
-            let shift = dot(kernel.row(r), bias);
-            kernel.rhs_mut()[r] += shift;
+        for (b, shift) in kernel.rhs_mut().iter_mut().zip(&shifts[..rows]) {
+            *b += shift;
         }
         kernel.add_to_solution(bias);
     }
