@@ -161,6 +161,14 @@ struct Solvers {
     full: Kernel,
     prio: Prioritised,
     gradient: Vec<f64>,
+    /// The step's collision rows `nᵀJ_p` of the measured pairs at their witness points (one
+    /// row of `n` per pair, row-major) and whether each was written: the selection writes
+    /// them for its free-rate test, the step's chains and guards at those points reuse them.
+    pair_rows: Vec<f64>,
+    pair_row_set: Vec<bool>,
+    /// Per guard of the step: whether it is at its pair's own witness point (not another
+    /// witness of the pair).
+    guard_own_point: Vec<bool>,
     /// The joints' velocity limits.
     velocity_limits: Vec<f64>,
     /// The rest objective's rates `k (q_rest − q)` at the posture solved (zero when off).
@@ -292,6 +300,9 @@ impl Controller {
                 full: Kernel::new(n),
                 prio: Prioritised::new(n, 5 * n),
                 gradient: vec![0.0; n],
+                pair_rows: Vec::new(),
+                pair_row_set: Vec::new(),
+                guard_own_point: Vec::new(),
                 velocity_limits: robot.joints.iter().map(|j| j.limits.velocity).collect(),
                 bias: vec![0.0; n],
                 restore_rate: robot
@@ -363,6 +374,11 @@ impl Controller {
         self.per_obstacle
             .reserve(count.saturating_sub(self.per_obstacle.len()));
         self.solvers.prio.reserve(pairs + 3 * n);
+        let s = &mut self.solvers;
+        s.pair_rows.reserve((pairs * n).saturating_sub(s.pair_rows.len()));
+        s.pair_row_set.reserve(pairs.saturating_sub(s.pair_row_set.len()));
+        s.guard_own_point
+            .reserve((5 * pairs).saturating_sub(s.guard_own_point.len()));
         self.distances.reserve(count);
     }
 
@@ -587,8 +603,14 @@ impl Controller {
         let method = self.params.method;
         // The baseline and the seed's rule take the nearest pairs, whatever their row.
         let nearest = method == Method::GradientProjection || a.selection == Selection::Nearest;
+        let n = self.robot.dof();
+        let pairs = self.report.pairs.len();
+        self.solvers.pair_rows.clear();
+        self.solvers.pair_rows.resize(pairs * n, 0.0);
+        self.solvers.pair_row_set.clear();
+        self.solvers.pair_row_set.resize(pairs, false);
         if method != Method::Pseudoinverse {
-            for p in &self.report.pairs {
+            for (i, p) in self.report.pairs.iter().enumerate() {
                 let moving = self.robot.link(p.link).body > 0;
                 let attached = self.attach.is_none_or(|(link, _)| link == p.link);
                 if !(moving && attached && p.distance < a.reach()) {
@@ -601,8 +623,9 @@ impl Controller {
                         Some((link, local)) => self.robot.point_on_link(&self.data, link, &local),
                         None => p.point_on_link,
                     };
-                    let row = &mut self.solvers.gradient;
+                    let row = &mut self.solvers.pair_rows[i * n..(i + 1) * n];
                     rows::normal_row(&self.robot, &self.data, p.link, &point, &p.normal, row);
+                    self.solvers.pair_row_set[i] = true;
                     let obstacle_rate = p
                         .normal
                         .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
@@ -670,6 +693,7 @@ impl Controller {
         let avoidance = &self.params.avoidance;
         let law = |d: f64, d_dot_free: f64| avoidance.z_rate(d, d_dot_free);
         let free = &mut self.solvers.free;
+        let (pair_rows, pair_row_set) = (&self.solvers.pair_rows, &self.solvers.pair_row_set);
         let (basis, authority) = (&mut self.basis, &mut self.authority);
         let pairs = &self.report.pairs;
         self.params.avoidance.select(
@@ -688,7 +712,11 @@ impl Controller {
                 };
                 let n = robot.dof();
                 let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
-                rows::normal_row(robot, data, p.link, &point, &p.normal, row);
+                if pair_row_set[i] {
+                    row.copy_from_slice(&pair_rows[i * n..(i + 1) * n]);
+                } else {
+                    rows::normal_row(robot, data, p.link, &point, &p.normal, row);
+                }
                 let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
                 let obstacle_rate = p
                     .normal
@@ -730,6 +758,7 @@ impl Controller {
     /// annihilator method only: the baselines are left unguarded, to compare against).
     fn collect_guards(&mut self, obstacles: &[Obstacle]) {
         self.report.guards.clear();
+        self.solvers.guard_own_point.clear();
         if self.params.method != Method::Annihilator {
             return;
         }
@@ -748,6 +777,7 @@ impl Controller {
                 bound: self.params.avoidance.guard_bound(contact.distance) + contact.obstacle_rate,
                 binding: false,
             });
+            self.solvers.guard_own_point.push(true);
             // Near the safety distance, the pair's other witness points are guarded too (a
             // link side-on to a face: the nearest point jumps between its ends).
             let a = &self.params.avoidance;
@@ -764,6 +794,7 @@ impl Controller {
                         bound: self.params.avoidance.guard_bound(contact.distance) + contact.obstacle_rate,
                         binding: false,
                     });
+                    self.solvers.guard_own_point.push(false);
                 }
             }
         }
@@ -1155,7 +1186,11 @@ fn solve_rates(
             for (ci, c) in chains.iter_mut().enumerate() {
                 let (pt, d) = c.contact.at(robot, k, dt);
                 let r = task_rows + ci;
-                rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
+                // At the step, the chain's row is the one the selection wrote for its pair.
+                let cached = (&s.pair_rows[..], &s.pair_row_set[..]);
+                if !(at_step && pair_row(cached, c.contact.pair, full.row_mut(r))) {
+                    rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
+                }
                 let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
                 let z_rate = chain_rate(a, c, d, d_dot_free);
                 full.rhs_mut()[r] = z_rate;
@@ -1176,6 +1211,19 @@ fn solve_rates(
         }
     };
     Ok(solved)
+}
+
+/// Copies the step's row of pair `pair` from `(rows, written)` into `out` if the selection
+/// wrote it; `false` (nothing copied) otherwise.
+fn pair_row((rows, written): (&[f64], &[bool]), pair: usize, out: &mut [f64]) -> bool {
+    let n = out.len();
+    match rows.get(pair * n..(pair + 1) * n) {
+        Some(row) if written.get(pair) == Some(&true) => {
+            out.copy_from_slice(row);
+            true
+        }
+        _ => false,
+    }
 }
 
 /// The commanded normal rate of the attachment of chain `c` at distance `d` whose free motion
@@ -1261,6 +1309,8 @@ fn guard(
     at_step: bool,
 ) -> (Outcome, usize) {
     let (free, full, prio, gradient) = (&s.free, &s.full, &mut s.prio, &mut s.gradient);
+    let pair_rows = (&s.pair_rows[..], &s.pair_row_set[..]);
+    let own_point = &s.guard_own_point;
     let restore_rate = s.restore_rate;
     let limits = &s.velocity_limits;
     let a = &params.avoidance;
@@ -1285,10 +1335,13 @@ fn guard(
     // (|row| ~ L) may be pushed out at about v_min |row|, one that no joint moves, or hardly
     // (a shoulder turning above a table: |row| ≪ L), is only kept from going deeper instead
     // of taking the whole task with it.
-    for g in &report.guards {
+    for (gi, g) in report.guards.iter().enumerate() {
         let (pt, d) = g.contact.at(robot, k, dt);
         let row = prio.push(a.guard_bound(d) + g.contact.obstacle_rate, false);
-        rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
+        // At the step, a guard at its pair's own point has the row the selection wrote.
+        if !(at_step && own_point[gi] && pair_row(pair_rows, g.contact.pair, row)) {
+            rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
+        }
         prio.cap_last(restore_rate);
     }
     for g in &report.self_guards {
