@@ -566,17 +566,20 @@ impl Controller {
     /// The contact of pair `i` at the witness points of `p` (the pair's own, or another of
     /// its witnesses).
     fn contact_at(&self, i: usize, p: Pair, obstacles: &[Obstacle]) -> Contact {
-        let (link, local) = match self.attach {
-            Some(fixed) if fixed.0 == p.link => fixed,
+        let (link, local, attachment) = match self.attach {
+            Some((link, local)) if link == p.link => {
+                (link, local, self.robot.point_on_link(&self.data, link, &local))
+            }
+            // The witness point itself, carried by the link.
             _ => (
                 p.link,
                 self.robot
                     .link_pose(&self.data, p.link)
                     .inverse_transform_point(&p.point_on_link.into())
                     .coords,
+                p.point_on_link,
             ),
         };
-        let attachment = self.robot.point_on_link(&self.data, link, &local);
         let obstacle_rate = p
             .normal
             .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
