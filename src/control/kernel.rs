@@ -527,15 +527,15 @@ impl Kernel {
             let (top, bottom) = f.split_at_mut((k + 1) * n);
             let v = &mut top[k * n..];
             let alpha = v[k];
-            let tail = norm(&v[k + 1..]);
-            if tail == 0.0 {
+            let tail2 = dot(&v[k + 1..], &v[k + 1..]);
+            if tail2 == 0.0 {
                 self.tau[k] = 0.0;
                 self.dinv[k] = 1.0 / alpha;
                 det *= alpha.abs();
                 continue;
             }
-            let beta = -alpha.signum() * (alpha * alpha + tail * tail).sqrt();
-            let beta = if beta == 0.0 { tail } else { beta };
+            let beta = -alpha.signum() * (alpha * alpha + tail2).sqrt();
+            let beta = if beta == 0.0 { tail2.sqrt() } else { beta };
             let tau = (beta - alpha) / beta;
             self.tau[k] = tau;
             let scale = 1.0 / (alpha - beta);
@@ -917,15 +917,15 @@ fn lq_fixed<const M: usize, const N: usize>(f: &mut [f64], tau: &mut [f64], dinv
         let (top, bottom) = a.split_at_mut(k + 1);
         let v = &mut top[k];
         let alpha = v[k];
-        let tail = v[k + 1..].iter().map(|x| x * x).sum::<f64>().sqrt();
-        if tail == 0.0 {
+        let tail2 = v[k + 1..].iter().map(|x| x * x).sum::<f64>();
+        if tail2 == 0.0 {
             tau[k] = 0.0;
             dinv[k] = 1.0 / alpha;
             det *= alpha.abs();
             continue;
         }
-        let beta = -alpha.signum() * (alpha * alpha + tail * tail).sqrt();
-        let beta = if beta == 0.0 { tail } else { beta };
+        let beta = -alpha.signum() * (alpha * alpha + tail2).sqrt();
+        let beta = if beta == 0.0 { tail2.sqrt() } else { beta };
         let t = (beta - alpha) / beta;
         tau[k] = t;
         let scale = 1.0 / (alpha - beta);
