@@ -31,7 +31,7 @@ use thiserror::Error;
 use crate::control::avoidance::{self, Avoidance, Selection};
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::kernel::{Kernel, MAX_DOF, Solved};
-use crate::control::priority::{Outcome, Prioritised};
+use crate::control::priority::{self, Outcome, Prioritised};
 pub use crate::control::report::{Chain, Contact, Event, Guard, Regime, Report, SelfGuard};
 use crate::control::self_collision::{self, SelfCollision};
 use crate::control::task::{Target, task_rates_from_error};
@@ -1216,6 +1216,120 @@ fn solve_rates(
     Ok(solved)
 }
 
+/// The last-resort constraint of chain `c` at the posture in `k`, `dt` after the step, whose
+/// extended-system right-hand side is `rhs`: `(bound, equality)` of `nᵀJ_p q̇ ≥ bound` (or
+/// `= bound`). A chain weakened by its authority ramp is held by its pair's guard only; the
+/// damper's by its cap line; the other laws' as the equality they command.
+fn chain_constraint(
+    params: &Params,
+    robot: &Robot,
+    k: &Kinematics,
+    dt: f64,
+    c: &Chain,
+    rhs: f64,
+) -> (f64, bool) {
+    let a = &params.avoidance;
+    let (_, d) = c.contact.at(robot, k, dt);
+    if avoidance::strength(c.authority) < 1.0 {
+        (a.guard_bound(d) + c.contact.obstacle_rate, false)
+    } else if a.law == crate::control::avoidance::Law::Damper {
+        (a.cap(d) + c.contact.obstacle_rate, false)
+    } else {
+        (rhs, true)
+    }
+}
+
+/// Whether the rates `x` meet every constraint of [`guard`] (chains, guards, self guards,
+/// position limits) as the prioritised solve tests them, without writing the rows of the
+/// guards: `nᵀJ_p x` of a point `p` on a link is `n·(V + Ω × p)` for the link's twist
+/// `[Ω; V] = Σ x_j S_j` over the joints that move it (one pass over the screws for all
+/// links). A guard whose bound is a push back out (capped by its row's norm) has its row
+/// written into `scratch` (`n` long).
+#[allow(clippy::too_many_arguments)]
+fn met_without_rows(
+    robot: &Robot,
+    params: &Params,
+    k: &Kinematics,
+    report: &Report,
+    dt: f64,
+    full: &Kernel,
+    restore_rate: f64,
+    scratch: &mut [f64],
+    x: &[f64],
+) -> bool {
+    let a = &params.avoidance;
+    let n = robot.dof();
+    let task_rows = params.mask.count();
+    // twists[b]: the twist of body b under x.
+    let mut twists = [[0.0; 6]; MAX_DOF + 1];
+    let (screws, _) = k.screws.as_slice().as_chunks::<6>();
+    for (j, (s, xj)) in screws.iter().zip(x).enumerate() {
+        let mut t = twists[j];
+        t.iter_mut().zip(s).for_each(|(t, s)| *t += xj * s);
+        twists[j + 1] = t;
+    }
+    let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
+        let t = &twists[robot.link(link).body.min(n)];
+        let (w, v) = (Vector3::new(t[0], t[1], t[2]), Vector3::new(t[3], t[4], t[5]));
+        normal.dot(&(v + w.cross(p)))
+    };
+    let capped = |bound: f64, row: &[f64]| {
+        if bound > 0.0 {
+            bound.min(restore_rate * row.iter().map(|v| v * v).sum::<f64>())
+        } else {
+            bound
+        }
+    };
+    for (ci, c) in report.chains.iter().enumerate() {
+        let (bound, equality) = chain_constraint(params, robot, k, dt, c, full.rhs()[task_rows + ci]);
+        if !priority::is_met(bound, equality, dot(full.row(task_rows + ci), x)) {
+            return false;
+        }
+    }
+    for g in &report.guards {
+        let (pt, d) = g.contact.at(robot, k, dt);
+        let bound = a.guard_bound(d) + g.contact.obstacle_rate;
+        let met = if bound > 0.0 {
+            rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, scratch);
+            priority::is_met(capped(bound, scratch), false, dot(scratch, x))
+        } else {
+            priority::is_met(bound, false, rate(g.contact.link, &pt, &g.contact.normal))
+        };
+        if !met {
+            return false;
+        }
+    }
+    for g in &report.self_guards {
+        let (pa, pb, d) = g.at(robot, k);
+        let bound = a.guard_bound_above(d, a.self_safety_distance);
+        let met = if bound > 0.0 {
+            let mut other = [0.0; MAX_DOF];
+            rows::normal_row(robot, k, g.a, &pa, &g.normal, scratch);
+            rows::normal_row(robot, k, g.b, &pb, &g.normal, &mut other[..n]);
+            scratch.iter_mut().zip(&other).for_each(|(r, x)| *r -= x);
+            priority::is_met(capped(bound, scratch), false, dot(scratch, x))
+        } else {
+            priority::is_met(
+                bound,
+                false,
+                rate(g.a, &pa, &g.normal) - rate(g.b, &pb, &g.normal),
+            )
+        };
+        if !met {
+            return false;
+        }
+    }
+    robot.joints.iter().enumerate().all(|(i, j)| {
+        let (lo, hi) = (j.limits.lower, j.limits.upper);
+        if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+            return true;
+        }
+        let q = k.q[i];
+        priority::is_met(-(q - lo) / a.guard_horizon, false, x[i])
+            && priority::is_met(-((hi - q) / a.guard_horizon), false, -x[i])
+    })
+}
+
 /// Copies the step's row of pair `pair` from `(rows, written)` into `out` if the selection
 /// wrote it; `false` (nothing copied) otherwise.
 fn pair_row((rows, written): (&[f64], &[bool]), pair: usize, out: &mut [f64]) -> bool {
@@ -1311,25 +1425,73 @@ fn guard(
     status: Status,
     at_step: bool,
 ) -> (Outcome, usize) {
-    let (free, full, prio, gradient) = (&s.free, &s.full, &mut s.prio, &mut s.gradient);
+    if met_without_rows(
+        robot,
+        params,
+        k,
+        report,
+        dt,
+        &s.full,
+        s.restore_rate,
+        &mut s.gradient,
+        out,
+    ) {
+        // Nothing binds: the rates stay as solved (the prioritised solve would return them).
+        if at_step {
+            report.guards.iter_mut().for_each(|g| g.binding = false);
+            report.self_guards.iter_mut().for_each(|g| g.binding = false);
+        }
+        return (Outcome::Exact, 0);
+    }
+    let limit_rows = write_constraints(robot, params, k, report, dt, s, at_step);
+    let (free, prio, limits) = (&s.free, &mut s.prio, &s.velocity_limits);
+    let outcome = match status {
+        Status::Regular => prio.solve(free.matrix(), free.rhs(), out, limits),
+        // Near a singular posture the task is only met in the least-squares sense, with the
+        // solver's damping.
+        Status::Damped { damping } => prio.solve_relaxed(free.matrix(), free.rhs(), out, damping),
+        // Stopped: no motion.
+        Status::Singular => Outcome::Exact,
+    };
+    if outcome != Outcome::Exact {
+        out.copy_from_slice(prio.x());
+    }
+    let x = prio.x();
+    let binding = |i: usize| outcome != Outcome::Exact && prio.violation(i, x) > -1e-7;
+    if at_step {
+        let first = report.chains.len();
+        for (gi, g) in report.guards.iter_mut().enumerate() {
+            g.binding = binding(first + gi);
+        }
+        let first = first + report.guards.len();
+        for (gi, g) in report.self_guards.iter_mut().enumerate() {
+            g.binding = binding(first + gi);
+        }
+    }
+    let limits = (limit_rows..prio.len()).filter(|&i| binding(i)).count();
+    (outcome, limits)
+}
+
+/// The constraints of [`guard`] written into `s.prio` (cleared first), in their order: the
+/// chains, the guards, the self guards, then the position limits as boxes. Returns the index
+/// of the first limit constraint.
+fn write_constraints(
+    robot: &Robot,
+    params: &Params,
+    k: &Kinematics,
+    report: &Report,
+    dt: f64,
+    s: &mut Solvers,
+    at_step: bool,
+) -> usize {
+    let (full, prio, gradient) = (&s.full, &mut s.prio, &mut s.gradient);
     let pair_rows = (&s.pair_rows[..], &s.pair_row_set[..]);
-    let own_point = &s.guard_own_point;
-    let restore_rate = s.restore_rate;
-    let limits = &s.velocity_limits;
+    let (own_point, restore_rate) = (&s.guard_own_point, s.restore_rate);
     let a = &params.avoidance;
     let task_rows = params.mask.count();
     prio.clear();
-    let damper = a.law == crate::control::avoidance::Law::Damper;
     for (ci, c) in report.chains.iter().enumerate() {
-        let (_, d) = c.contact.at(robot, k, dt);
-        let (bound, equality) = if avoidance::strength(c.authority) < 1.0 {
-            // A chain weakened by its authority ramp is held by its pair's guard only.
-            (a.guard_bound(d) + c.contact.obstacle_rate, false)
-        } else if damper {
-            (a.cap(d) + c.contact.obstacle_rate, false)
-        } else {
-            (full.rhs()[task_rows + ci], true)
-        };
+        let (bound, equality) = chain_constraint(params, robot, k, dt, c, full.rhs()[task_rows + ci]);
         prio.push(bound, equality)
             .copy_from_slice(full.row(task_rows + ci));
     }
@@ -1364,31 +1526,7 @@ fn guard(
         let q = k.q[i];
         prio.push_box(i, -(q - lo) / a.guard_horizon, (hi - q) / a.guard_horizon);
     }
-    let outcome = match status {
-        Status::Regular => prio.solve(free.matrix(), free.rhs(), out, limits),
-        // Near a singular posture the task is only met in the least-squares sense, with the
-        // solver's damping.
-        Status::Damped { damping } => prio.solve_relaxed(free.matrix(), free.rhs(), out, damping),
-        // Stopped: no motion.
-        Status::Singular => Outcome::Exact,
-    };
-    if outcome != Outcome::Exact {
-        out.copy_from_slice(prio.x());
-    }
-    let x = prio.x();
-    let binding = |i: usize| outcome != Outcome::Exact && prio.violation(i, x) > -1e-7;
-    if at_step {
-        let first = report.chains.len();
-        for (gi, g) in report.guards.iter_mut().enumerate() {
-            g.binding = binding(first + gi);
-        }
-        let first = first + report.guards.len();
-        for (gi, g) in report.self_guards.iter_mut().enumerate() {
-            g.binding = binding(first + gi);
-        }
-    }
-    let limits = (limit_rows..prio.len()).filter(|&i| binding(i)).count();
-    (outcome, limits)
+    limit_rows
 }
 
 #[cfg(test)]
@@ -1407,6 +1545,79 @@ mod tests {
                 self.0.push((v.t, v.q.to_vec(), v.obstacles.to_vec()));
             }
         }
+    }
+
+    /// Every 25th step of a run with a chain or a guard.
+    #[derive(Default)]
+    struct GuardedSteps(Vec<(f64, Vec<f64>, Vec<Obstacle>)>);
+
+    impl Observer for GuardedSteps {
+        fn step(&mut self, _: &Scene, v: &StepView<'_>) {
+            let r = v.report;
+            let guarded = !(r.chains.is_empty() && r.guards.is_empty() && r.self_guards.is_empty());
+            if v.step.is_multiple_of(25) && guarded {
+                self.0.push((v.t, v.q.to_vec(), v.obstacles.to_vec()));
+            }
+        }
+    }
+
+    /// The check without rows says "met" exactly when the prioritised solve, given the rows
+    /// written out, returns the rates unchanged: at guarded steps of three scenes (chains,
+    /// guards with witness points, self guards, position limits), for the step's rates and
+    /// rates pushed toward and across the constraints.
+    #[test]
+    fn the_check_without_rows_agrees_with_the_prioritised_solve() {
+        let (mut met, mut missed) = (0, 0);
+        for name in ["p6r_plane", "iiwa_boxes_spheres", "iiwa_self_collision"] {
+            let path = format!("{}/scenes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+            let s = scene::load(&path).unwrap();
+            let mut seen = GuardedSteps::default();
+            sim::run(&s, Some(&mut seen)).unwrap();
+            assert!(seen.0.len() >= 5, "{name}: {} guarded steps", seen.0.len());
+            let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+            ctl.start(&s.q0).unwrap();
+            let n = ctl.robot.dof();
+            for (t, q, obstacles) in &seen.0 {
+                let qdot = ctl
+                    .step(*t, q, &s.trajectory.sample(*t), obstacles)
+                    .unwrap()
+                    .qdot
+                    .to_vec();
+                for trial in 0..40 {
+                    let f = trial as f64;
+                    let x: Vec<f64> = (0..n)
+                        .map(|j| qdot[j] * (1.0 + 0.02 * f) + 0.01 * f * ((j as f64 + 1.0) * (f + 0.3)).sin())
+                        .collect();
+                    let s_ = &mut ctl.solvers;
+                    let quick = met_without_rows(
+                        &ctl.robot,
+                        &ctl.params,
+                        &ctl.data,
+                        &ctl.report,
+                        0.0,
+                        &s_.full,
+                        s_.restore_rate,
+                        &mut s_.gradient,
+                        &x,
+                    );
+                    write_constraints(&ctl.robot, &ctl.params, &ctl.data, &ctl.report, 0.0, s_, true);
+                    let solved = s_
+                        .prio
+                        .solve(s_.free.matrix(), s_.free.rhs(), &x, &s_.velocity_limits);
+                    assert_eq!(
+                        quick,
+                        solved == Outcome::Exact,
+                        "{name} t = {t}, trial {trial}: {solved:?}"
+                    );
+                    if quick {
+                        met += 1;
+                    } else {
+                        missed += 1;
+                    }
+                }
+            }
+        }
+        assert!(met >= 100 && missed >= 100, "{met} met, {missed} not");
     }
 
     /// The stage rates with the free motion deferred to the extended system's factor equal

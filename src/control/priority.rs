@@ -84,6 +84,15 @@ fn inequality_miss(bound: f64, value: f64) -> f64 {
     bound - value - FEASIBLE * (1.0 + bound.abs())
 }
 
+/// Whether a constraint `a q̇ ≥ bound` (or `= bound`) whose `a q̇` is `value` is met, as
+/// [`Prioritised::solve`] tests it (for a caller that checks constraints without writing
+/// their rows).
+pub fn is_met(bound: f64, equality: bool, value: f64) -> bool {
+    let miss = bound - value;
+    let miss = if equality { miss.abs() } else { miss };
+    miss - FEASIBLE * (1.0 + bound.abs()) <= 0.0
+}
+
 const TASK: usize = usize::MAX / 2;
 
 impl Prioritised {
