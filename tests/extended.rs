@@ -142,3 +142,34 @@ fn other_masks_are_left_to_the_general_solver() {
     assert!(!extended::supports(&mask));
     assert!(extended::supports(&TaskMask::POSE) && extended::supports(&TaskMask::POSITION));
 }
+
+/// A pair's normal rate from the links' twists equals its collision row times the rates, for
+/// every link of random P6Rs at random postures, points, normals and rates.
+#[test]
+fn normal_rates_from_body_twists_equal_the_rows_times_the_rates() {
+    let mut rng = Rng::new(91);
+    for _ in 0..200 {
+        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
+        let x: Vec<f64> = (0..robot.dof()).map(|_| rng.uniform(-2.0, 2.0)).collect();
+        let mut twists = [[0.0; 6]; assur::control::kernel::MAX_DOF + 1];
+        extended::body_twists(&k, &x, &mut twists);
+        let mut row = vec![0.0; robot.dof()];
+        for link in 0..robot.links.len() {
+            let link = LinkId(link);
+            let p = Vector3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(0.0, 1.5),
+            );
+            let n = Unit::new_normalize(Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.5));
+            extended::normal_row(&robot, &k, link, &p, &n, &mut row);
+            let by_row: f64 = row.iter().zip(&x).map(|(a, b)| a * b).sum();
+            let by_twist = extended::normal_rate(&robot, &twists, link, &p, &n);
+            assert!(
+                (by_row - by_twist).abs() <= 1e-12 * (1.0 + by_row.abs()),
+                "{by_row} vs {by_twist}"
+            );
+        }
+    }
+}

@@ -161,14 +161,6 @@ struct Solvers {
     full: Kernel,
     prio: Prioritised,
     gradient: Vec<f64>,
-    /// The step's collision rows `nᵀJ_p` of the measured pairs at their witness points (one
-    /// row of `n` per pair, row-major) and whether each was written: the selection writes
-    /// them for its free-rate test, the step's chains and guards at those points reuse them.
-    pair_rows: Vec<f64>,
-    pair_row_set: Vec<bool>,
-    /// Per guard of the step: whether it is at its pair's own witness point (not another
-    /// witness of the pair).
-    guard_own_point: Vec<bool>,
     /// The joints' velocity limits.
     velocity_limits: Vec<f64>,
     /// The rest objective's rates `k (q_rest − q)` at the posture solved (zero when off).
@@ -300,9 +292,6 @@ impl Controller {
                 full: Kernel::new(n),
                 prio: Prioritised::new(n, 5 * n),
                 gradient: vec![0.0; n],
-                pair_rows: Vec::new(),
-                pair_row_set: Vec::new(),
-                guard_own_point: Vec::new(),
                 velocity_limits: robot.joints.iter().map(|j| j.limits.velocity).collect(),
                 bias: vec![0.0; n],
                 restore_rate: robot
@@ -374,11 +363,6 @@ impl Controller {
         self.per_obstacle
             .reserve(count.saturating_sub(self.per_obstacle.len()));
         self.solvers.prio.reserve(pairs + 3 * n);
-        let s = &mut self.solvers;
-        s.pair_rows.reserve((pairs * n).saturating_sub(s.pair_rows.len()));
-        s.pair_row_set.reserve(pairs.saturating_sub(s.pair_row_set.len()));
-        s.guard_own_point
-            .reserve((5 * pairs).saturating_sub(s.guard_own_point.len()));
         self.distances.reserve(count);
     }
 
@@ -606,14 +590,11 @@ impl Controller {
         let method = self.params.method;
         // The baseline and the seed's rule take the nearest pairs, whatever their row.
         let nearest = method == Method::GradientProjection || a.selection == Selection::Nearest;
-        let n = self.robot.dof();
-        let pairs = self.report.pairs.len();
-        self.solvers.pair_rows.clear();
-        self.solvers.pair_rows.resize(pairs * n, 0.0);
-        self.solvers.pair_row_set.clear();
-        self.solvers.pair_row_set.resize(pairs, false);
         if method != Method::Pseudoinverse {
-            for (i, p) in self.report.pairs.iter().enumerate() {
+            // The links' twists under the free motion: each pair's free rate without its row.
+            let mut twists = [[0.0; 6]; MAX_DOF + 1];
+            rows::body_twists(&self.data, self.solvers.free.x(), &mut twists);
+            for p in &self.report.pairs {
                 let moving = self.robot.link(p.link).body > 0;
                 let attached = self.attach.is_none_or(|(link, _)| link == p.link);
                 if !(moving && attached && p.distance < a.reach()) {
@@ -626,13 +607,10 @@ impl Controller {
                         Some((link, local)) => self.robot.point_on_link(&self.data, link, &local),
                         None => p.point_on_link,
                     };
-                    let row = &mut self.solvers.pair_rows[i * n..(i + 1) * n];
-                    rows::normal_row(&self.robot, &self.data, p.link, &point, &p.normal, row);
-                    self.solvers.pair_row_set[i] = true;
                     let obstacle_rate = p
                         .normal
                         .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
-                    dot(row, self.solvers.free.x()) - obstacle_rate
+                    rows::normal_rate(&self.robot, &twists, p.link, &point, &p.normal) - obstacle_rate
                 };
                 self.urgency.push(a.urgency(p.distance, nearest, d_dot_free));
             }
@@ -696,7 +674,6 @@ impl Controller {
         let avoidance = &self.params.avoidance;
         let law = |d: f64, d_dot_free: f64| avoidance.z_rate(d, d_dot_free);
         let free = &mut self.solvers.free;
-        let (pair_rows, pair_row_set) = (&self.solvers.pair_rows, &self.solvers.pair_row_set);
         let (basis, authority) = (&mut self.basis, &mut self.authority);
         let pairs = &self.report.pairs;
         self.params.avoidance.select(
@@ -715,11 +692,7 @@ impl Controller {
                 };
                 let n = robot.dof();
                 let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
-                if pair_row_set[i] {
-                    row.copy_from_slice(&pair_rows[i * n..(i + 1) * n]);
-                } else {
-                    rows::normal_row(robot, data, p.link, &point, &p.normal, row);
-                }
+                rows::normal_row(robot, data, p.link, &point, &p.normal, row);
                 let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
                 let obstacle_rate = p
                     .normal
@@ -761,7 +734,6 @@ impl Controller {
     /// annihilator method only: the baselines are left unguarded, to compare against).
     fn collect_guards(&mut self, obstacles: &[Obstacle]) {
         self.report.guards.clear();
-        self.solvers.guard_own_point.clear();
         if self.params.method != Method::Annihilator {
             return;
         }
@@ -780,7 +752,6 @@ impl Controller {
                 bound: self.params.avoidance.guard_bound(contact.distance) + contact.obstacle_rate,
                 binding: false,
             });
-            self.solvers.guard_own_point.push(true);
             // Near the safety distance, the pair's other witness points are guarded too (a
             // link side-on to a face: the nearest point jumps between its ends).
             let a = &self.params.avoidance;
@@ -797,7 +768,6 @@ impl Controller {
                         bound: self.params.avoidance.guard_bound(contact.distance) + contact.obstacle_rate,
                         binding: false,
                     });
-                    self.solvers.guard_own_point.push(false);
                 }
             }
         }
@@ -1189,11 +1159,7 @@ fn solve_rates(
             for (ci, c) in chains.iter_mut().enumerate() {
                 let (pt, d) = c.contact.at(robot, k, dt);
                 let r = task_rows + ci;
-                // At the step, the chain's row is the one the selection wrote for its pair.
-                let cached = (&s.pair_rows[..], &s.pair_row_set[..]);
-                if !(at_step && pair_row(cached, c.contact.pair, full.row_mut(r))) {
-                    rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
-                }
+                rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
                 let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
                 let z_rate = chain_rate(a, c, d, d_dot_free);
                 full.rhs_mut()[r] = z_rate;
@@ -1260,18 +1226,10 @@ fn met_without_rows(
     let a = &params.avoidance;
     let n = robot.dof();
     let task_rows = params.mask.count();
-    // twists[b]: the twist of body b under x.
     let mut twists = [[0.0; 6]; MAX_DOF + 1];
-    let (screws, _) = k.screws.as_slice().as_chunks::<6>();
-    for (j, (s, xj)) in screws.iter().zip(x).enumerate() {
-        let mut t = twists[j];
-        t.iter_mut().zip(s).for_each(|(t, s)| *t += xj * s);
-        twists[j + 1] = t;
-    }
+    rows::body_twists(k, x, &mut twists);
     let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
-        let t = &twists[robot.link(link).body.min(n)];
-        let (w, v) = (Vector3::new(t[0], t[1], t[2]), Vector3::new(t[3], t[4], t[5]));
-        normal.dot(&(v + w.cross(p)))
+        rows::normal_rate(robot, &twists, link, p, normal)
     };
     let capped = |bound: f64, row: &[f64]| {
         if bound > 0.0 {
@@ -1328,19 +1286,6 @@ fn met_without_rows(
         priority::is_met(-(q - lo) / a.guard_horizon, false, x[i])
             && priority::is_met(-((hi - q) / a.guard_horizon), false, -x[i])
     })
-}
-
-/// Copies the step's row of pair `pair` from `(rows, written)` into `out` if the selection
-/// wrote it; `false` (nothing copied) otherwise.
-fn pair_row((rows, written): (&[f64], &[bool]), pair: usize, out: &mut [f64]) -> bool {
-    let n = out.len();
-    match rows.get(pair * n..(pair + 1) * n) {
-        Some(row) if written.get(pair) == Some(&true) => {
-            out.copy_from_slice(row);
-            true
-        }
-        _ => false,
-    }
 }
 
 /// The commanded normal rate of the attachment of chain `c` at distance `d` whose free motion
@@ -1443,7 +1388,7 @@ fn guard(
         }
         return (Outcome::Exact, 0);
     }
-    let limit_rows = write_constraints(robot, params, k, report, dt, s, at_step);
+    let limit_rows = write_constraints(robot, params, k, report, dt, s);
     let (free, prio, limits) = (&s.free, &mut s.prio, &s.velocity_limits);
     let outcome = match status {
         Status::Regular => prio.solve(free.matrix(), free.rhs(), out, limits),
@@ -1482,11 +1427,9 @@ fn write_constraints(
     report: &Report,
     dt: f64,
     s: &mut Solvers,
-    at_step: bool,
 ) -> usize {
     let (full, prio, gradient) = (&s.full, &mut s.prio, &mut s.gradient);
-    let pair_rows = (&s.pair_rows[..], &s.pair_row_set[..]);
-    let (own_point, restore_rate) = (&s.guard_own_point, s.restore_rate);
+    let restore_rate = s.restore_rate;
     let a = &params.avoidance;
     let task_rows = params.mask.count();
     prio.clear();
@@ -1500,13 +1443,10 @@ fn write_constraints(
     // (|row| ~ L) may be pushed out at about v_min |row|, one that no joint moves, or hardly
     // (a shoulder turning above a table: |row| ≪ L), is only kept from going deeper instead
     // of taking the whole task with it.
-    for (gi, g) in report.guards.iter().enumerate() {
+    for g in &report.guards {
         let (pt, d) = g.contact.at(robot, k, dt);
         let row = prio.push(a.guard_bound(d) + g.contact.obstacle_rate, false);
-        // At the step, a guard at its pair's own point has the row the selection wrote.
-        if !(at_step && own_point[gi] && pair_row(pair_rows, g.contact.pair, row)) {
-            rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
-        }
+        rows::normal_row(robot, k, g.contact.link, &pt, &g.contact.normal, row);
         prio.cap_last(restore_rate);
     }
     for g in &report.self_guards {
@@ -1600,7 +1540,7 @@ mod tests {
                         &mut s_.gradient,
                         &x,
                     );
-                    write_constraints(&ctl.robot, &ctl.params, &ctl.data, &ctl.report, 0.0, s_, true);
+                    write_constraints(&ctl.robot, &ctl.params, &ctl.data, &ctl.report, 0.0, s_);
                     let solved = s_
                         .prio
                         .solve(s_.free.matrix(), s_.free.rhs(), &x, &s_.velocity_limits);

@@ -109,3 +109,30 @@ pub fn normal_row(
     }
     out[body..].fill(0.0);
 }
+
+/// The links' twists `[Ω; V]` under the joint rates `x` at the posture in `k`: `twists[b] =
+/// Σ_{j<b} x_j S_j`, the twist of a link on body `b` (moved by the joints before it), for
+/// `b` in `0..=x.len()` (`twists` at least that long). One pass over the joint screws.
+pub fn body_twists(k: &Kinematics, x: &[f64], twists: &mut [[f64; 6]]) {
+    let (screws, _) = k.screws.as_slice().as_chunks::<6>();
+    let mut t = [0.0; 6];
+    twists[0] = t;
+    for ((s, xj), out) in screws.iter().zip(x).zip(&mut twists[1..]) {
+        t.iter_mut().zip(s).for_each(|(t, s)| *t += xj * s);
+        *out = t;
+    }
+}
+
+/// [`normal_row`] times the rates the `twists` of [`body_twists`] were made of, without the
+/// row: the normal velocity `n·(V + Ω × p)` of the point `p` (base frame) carried by `link`.
+pub fn normal_rate(
+    robot: &Robot,
+    twists: &[[f64; 6]],
+    link: LinkId,
+    p: &Vector3<f64>,
+    normal: &Vector3<f64>,
+) -> f64 {
+    let t = &twists[robot.link(link).body.min(twists.len() - 1)];
+    let (w, v) = (Vector3::new(t[0], t[1], t[2]), Vector3::new(t[3], t[4], t[5]));
+    normal.dot(&(v + w.cross(p)))
+}
