@@ -1198,7 +1198,7 @@ fn chain_constraint(
     let (_, d) = c.contact.at(robot, k, dt);
     if avoidance::strength(c.authority) < 1.0 {
         (a.guard_bound(d) + c.contact.obstacle_rate, false)
-    } else if a.law == crate::control::avoidance::Law::Damper {
+    } else if a.law == avoidance::Law::Damper {
         (a.cap(d) + c.contact.obstacle_rate, false)
     } else {
         (rhs, true)
@@ -1231,13 +1231,8 @@ fn met_without_rows(
     let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
         rows::normal_rate(robot, &twists, link, p, normal)
     };
-    let capped = |bound: f64, row: &[f64]| {
-        if bound > 0.0 {
-            bound.min(restore_rate * row.iter().map(|v| v * v).sum::<f64>())
-        } else {
-            bound
-        }
-    };
+    // A push back out, capped as `Prioritised::cap_last` caps it.
+    let capped = |bound: f64, row: &[f64]| bound.min(restore_rate * row.iter().map(|v| v * v).sum::<f64>());
     for (ci, c) in report.chains.iter().enumerate() {
         let (bound, equality) = chain_constraint(params, robot, k, dt, c, full.rhs()[task_rows + ci]);
         if !priority::is_met(bound, equality, dot(full.row(task_rows + ci), x)) {
@@ -1350,6 +1345,8 @@ fn deferred_chain(
     out.iter_mut()
         .zip(xp.iter().zip(w.iter()))
         .for_each(|(o, (x, wi))| *o = x + scale * wi);
+    // The right-hand side the rates solve, as the guards read it (an equality chain's bound).
+    full.rhs_mut()[task_rows] = z_rate;
     Ok(Some(solved))
 }
 
@@ -1565,7 +1562,16 @@ mod tests {
     /// postures of the seed's scene near the step's.
     #[test]
     fn a_deferred_free_motion_gives_the_rates_of_two_solves() {
-        let s = scene::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/p6r_plane.toml")).unwrap();
+        for law in [avoidance::Law::Damper, avoidance::Law::Track] {
+            deferred_equals_two_solves(law);
+        }
+    }
+
+    /// [`a_deferred_free_motion_gives_the_rates_of_two_solves`] for one law (the track law's
+    /// chain is an equality among the guards' constraints).
+    fn deferred_equals_two_solves(law: avoidance::Law) {
+        let mut s = scene::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/p6r_plane.toml")).unwrap();
+        s.params.avoidance.law = law;
         let mut seen = ChainSteps::default();
         sim::run(&s, Some(&mut seen)).unwrap();
         assert!(seen.0.len() >= 10, "{} steps with a chain", seen.0.len());
@@ -1614,10 +1620,13 @@ mod tests {
             .unwrap();
             let scale = two.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
             for (a, b) in deferred.iter().zip(&two) {
-                assert!((a - b).abs() <= 1e-12 * scale, "t = {t}: {deferred:?} vs {two:?}");
+                assert!(
+                    (a - b).abs() <= 1e-12 * scale,
+                    "{law:?} t = {t}: {deferred:?} vs {two:?}"
+                );
             }
             compared += 1;
         }
-        assert!(compared >= 10, "{compared} deferred stages compared");
+        assert!(compared >= 10, "{law:?}: {compared} deferred stages compared");
     }
 }
