@@ -293,14 +293,11 @@ impl Prioritised {
             .chunks_exact(self.n)
             .zip(&self.bound)
             .zip(&self.equality)
-            .all(|((a, &b), &equality)| {
-                let miss = b - dot(a, x);
-                let miss = if equality { miss.abs() } else { miss };
-                miss - FEASIBLE * (1.0 + b.abs()) <= 0.0
-            })
-            && self.boxes.iter().all(|&(j, lower, upper)| {
-                inequality_miss(lower, x[j]) <= 0.0 && inequality_miss(-upper, -x[j]) <= 0.0
-            })
+            .all(|((a, &b), &equality)| is_met(b, equality, dot(a, x)))
+            && self
+                .boxes
+                .iter()
+                .all(|&(j, lower, upper)| is_met(lower, false, x[j]) && is_met(-upper, false, -x[j]))
     }
 
     fn load(&mut self, task: &[f64], v: &[f64]) {
