@@ -1472,30 +1472,42 @@ mod tests {
     use crate::io::scene::{self, Scene};
     use crate::sim::{self, Observer, StepView};
 
-    /// Every 40th step of a run with an active chain: its time, posture and obstacles.
-    #[derive(Default)]
-    struct ChainSteps(Vec<(f64, Vec<f64>, Vec<Obstacle>)>);
+    /// A step of a run: its time, posture and obstacles.
+    type Sampled = (f64, Vec<f64>, Vec<Obstacle>);
 
-    impl Observer for ChainSteps {
+    /// Every `every`-th step of a run whose report `keep` accepts.
+    struct Steps {
+        every: usize,
+        keep: fn(&Report) -> bool,
+        seen: Vec<Sampled>,
+    }
+
+    impl Observer for Steps {
         fn step(&mut self, _: &Scene, v: &StepView<'_>) {
-            if v.step.is_multiple_of(40) && !v.report.chains.is_empty() {
-                self.0.push((v.t, v.q.to_vec(), v.obstacles.to_vec()));
+            if v.step.is_multiple_of(self.every) && (self.keep)(v.report) {
+                self.seen.push((v.t, v.q.to_vec(), v.obstacles.to_vec()));
             }
         }
     }
 
-    /// Every 25th step of a run with a chain or a guard.
-    #[derive(Default)]
-    struct GuardedSteps(Vec<(f64, Vec<f64>, Vec<Obstacle>)>);
-
-    impl Observer for GuardedSteps {
-        fn step(&mut self, _: &Scene, v: &StepView<'_>) {
-            let r = v.report;
-            let guarded = !(r.chains.is_empty() && r.guards.is_empty() && r.self_guards.is_empty());
-            if v.step.is_multiple_of(25) && guarded {
-                self.0.push((v.t, v.q.to_vec(), v.obstacles.to_vec()));
-            }
-        }
+    /// The steps of the run of `s` that [`Steps`] keeps (at least `least` of them), and a
+    /// controller for the scene started at its first posture, to replay them.
+    fn replay(
+        s: &Scene,
+        every: usize,
+        keep: fn(&Report) -> bool,
+        least: usize,
+    ) -> (Vec<Sampled>, Controller) {
+        let mut steps = Steps {
+            every,
+            keep,
+            seen: Vec::new(),
+        };
+        sim::run(s, Some(&mut steps)).unwrap();
+        assert!(steps.seen.len() >= least, "{} steps kept", steps.seen.len());
+        let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+        ctl.start(&s.q0).unwrap();
+        (steps.seen, ctl)
     }
 
     /// The check without rows says "met" exactly when the prioritised solve, given the rows
@@ -1508,13 +1520,12 @@ mod tests {
         for name in ["p6r_plane", "iiwa_boxes_spheres", "iiwa_self_collision"] {
             let path = format!("{}/scenes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
             let s = scene::load(&path).unwrap();
-            let mut seen = GuardedSteps::default();
-            sim::run(&s, Some(&mut seen)).unwrap();
-            assert!(seen.0.len() >= 5, "{name}: {} guarded steps", seen.0.len());
-            let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
-            ctl.start(&s.q0).unwrap();
+            // Every 25th step with a chain or a guard.
+            let guarded =
+                |r: &Report| !(r.chains.is_empty() && r.guards.is_empty() && r.self_guards.is_empty());
+            let (seen, mut ctl) = replay(&s, 25, guarded, 5);
             let n = ctl.robot.dof();
-            for (t, q, obstacles) in &seen.0 {
+            for (t, q, obstacles) in &seen {
                 let qdot = ctl
                     .step(*t, q, &s.trajectory.sample(*t), obstacles)
                     .unwrap()
@@ -1572,15 +1583,12 @@ mod tests {
     fn deferred_equals_two_solves(law: avoidance::Law) {
         let mut s = scene::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/p6r_plane.toml")).unwrap();
         s.params.avoidance.law = law;
-        let mut seen = ChainSteps::default();
-        sim::run(&s, Some(&mut seen)).unwrap();
-        assert!(seen.0.len() >= 10, "{} steps with a chain", seen.0.len());
-        let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
-        ctl.start(&s.q0).unwrap();
+        // Every 40th step with an active chain.
+        let (seen, mut ctl) = replay(&s, 40, |r| !r.chains.is_empty(), 10);
         let n = ctl.robot.dof();
         let (mut deferred, mut two) = (vec![0.0; n], vec![0.0; n]);
         let mut compared = 0;
-        for (t, q, obstacles) in &seen.0 {
+        for (t, q, obstacles) in &seen {
             ctl.step(*t, q, &s.trajectory.sample(*t), obstacles).unwrap();
             assert_eq!(ctl.report.chains.len(), 1);
             let at = t + 0.005;
