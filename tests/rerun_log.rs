@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use assur::io::log::RerunLogger;
 use assur::io::scene::{self, Scene};
 use assur::sim::{self, Observer, StepView, Summary};
-use common::crate_path;
+use common::{assur, crate_path};
 use rerun::log::{Chunk, LogMsg};
 
 /// Every message of a saved .rrd, each of which must decode.
@@ -180,19 +180,15 @@ fn saved_rrd_of_the_seed_scene_decodes_with_the_same_entities() {
 #[test]
 fn cli_saves_an_rrd_and_explains_a_missing_viewer() {
     let path = std::env::temp_dir().join(format!("assur-cli-{}.rrd", std::process::id()));
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
-        .args([
-            "run",
-            "scenes/p6r_plane.toml",
-            "--quiet",
-            "--log-every",
-            "10",
-            "--rrd",
-        ])
-        .arg(&path)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
+    let out = assur(&[
+        "run",
+        "scenes/p6r_plane.toml",
+        "--quiet",
+        "--log-every",
+        "10",
+        "--rrd",
+        path.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let n = read_rrd(&path).len();
     assert!(n > 10, "{n} messages");
@@ -212,24 +208,20 @@ fn cli_saves_an_rrd_and_explains_a_missing_viewer() {
 #[test]
 fn sweep_saves_its_map_as_an_image_and_two_tensors() {
     let path = std::env::temp_dir().join(format!("assur-sweep-{}.rrd", std::process::id()));
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
-        .args([
-            "sweep",
-            "urdf/p6r.urdf",
-            "--q",
-            "0,0.3,1.2,-1.6,0.1,0.9,0",
-            "--plane-angles",
-            "1.5707963267948966,0.15",
-            "--joints",
-            "j3,j4",
-            "--grid",
-            "30x20",
-            "--rrd",
-        ])
-        .arg(&path)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
+    let out = assur(&[
+        "sweep",
+        "urdf/p6r.urdf",
+        "--q",
+        "0,0.3,1.2,-1.6,0.1,0.9,0",
+        "--plane-angles",
+        "1.5707963267948966,0.15",
+        "--joints",
+        "j3,j4",
+        "--grid",
+        "30x20",
+        "--rrd",
+        path.to_str().unwrap(),
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let t = tabulate(read_rrd(&path));
     assert_eq!(t["sweep/picture"]["Image:buffer"], (1, 0));
