@@ -173,3 +173,64 @@ fn normal_rates_from_body_twists_equal_the_rows_times_the_rates() {
         }
     }
 }
+
+/// The bound that lets a deferred stage skip the free rows: the point-velocity layout's
+/// σ_min is at least `point_velocity_factor` times the σ_min of the square system the task's
+/// screw rows make with any chain row (interlacing), and the factor is `σ_min(T)` exactly.
+#[test]
+fn the_point_velocity_factor_bounds_the_free_rows_by_the_extended_system() {
+    let sv = |rows: &[f64], m: usize, n: usize| {
+        let s = DMatrix::from_row_slice(m, n, rows).singular_values();
+        s.iter().copied().fold(f64::MAX, f64::min)
+    };
+    let mut rng = Rng::new(17);
+    for _ in 0..200 {
+        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
+        let n = robot.dof();
+        let task = [0.0; 6];
+        let (mut pv, mut full) = (Kernel::new(n), Kernel::new(n));
+        pv.reset(6);
+        extended::task_rows(
+            &robot,
+            &k,
+            &TaskMask::POSE,
+            TaskRows::PointVelocity,
+            &task,
+            &mut pv,
+        );
+        full.reset(7);
+        extended::task_rows(&robot, &k, &TaskMask::POSE, TaskRows::Screw, &task, &mut full);
+        let link = LinkId((rng.next_u64() % robot.links.len() as u64) as usize);
+        let p = Vector3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(0.0, 1.5),
+        );
+        let normal = Unit::new_normalize(Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.5));
+        extended::normal_row(&robot, &k, link, &p, &normal, full.row_mut(6));
+        let tip = robot.tip_pose(&k).translation.vector;
+        let factor = extended::point_velocity_factor(&TaskMask::POSE, &tip);
+        let (free_min, full_min) = (sv(pv.matrix(), 6, n), sv(full.matrix(), 7, n));
+        assert!(
+            free_min >= factor * full_min * (1.0 - 1e-12),
+            "{free_min} < {factor} × {full_min}"
+        );
+        // T [ω; v] = [v − p × ω; ω] as a matrix: its smallest singular value is the factor.
+        let mut t = DMatrix::zeros(6, 6);
+        let skew = tip.cross_matrix();
+        for r in 0..3 {
+            for c in 0..3 {
+                t[(r, c)] = -skew[(r, c)];
+            }
+            t[(r, r + 3)] = 1.0;
+            t[(r + 3, r)] = 1.0;
+        }
+        let t_min = t.singular_values().iter().copied().fold(f64::MAX, f64::min);
+        assert!((t_min - factor).abs() <= 1e-12, "σ_min(T) {t_min} vs {factor}");
+    }
+    assert_eq!(
+        extended::point_velocity_factor(&TaskMask::POSITION, &Vector3::new(3.0, 0.0, 1.0)),
+        1.0
+    );
+}

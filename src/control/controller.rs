@@ -168,6 +168,10 @@ struct Solvers {
     /// The slowest finite velocity limit (at most 10 rad/s) over the chain's length: a guard
     /// asks a pair to be pushed back out at most at this times |row|² (see `guard`).
     restore_rate: f64,
+    /// Whether `free` holds the task rows at the posture evaluated (a deferred stage writes
+    /// them only when it needs them), and whether the last evaluation was deferred.
+    free_written: bool,
+    deferred: bool,
 }
 
 /// The controller (see the module docs).
@@ -302,6 +306,8 @@ impl Controller {
                     .fold(f64::INFINITY, f64::min)
                     .min(10.0)
                     / self_collision::chain_length(&robot),
+                free_written: false,
+                deferred: false,
             },
             rest: vec![0.0; n],
             rest_set: false,
@@ -478,8 +484,7 @@ impl Controller {
             &self.params,
             &self.data,
             target,
-            &self.solvers.bias,
-            &mut self.solvers.free,
+            &mut self.solvers,
             false,
         )?;
         self.select_chains(obstacles);
@@ -524,8 +529,7 @@ impl Controller {
             &self.params,
             &self.stage_data,
             target,
-            &self.solvers.bias,
-            &mut self.solvers.free,
+            &mut self.solvers,
             defer,
         )?;
         evaluate(
@@ -961,36 +965,52 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// The task alone at the posture in `k`: its pose error, its rates (feed-forward plus
-/// feedback) and the minimum-norm solution in `free`, the free motion of every pair —
-/// `solved` is `None` when that solution is deferred (the rows are written and regular by
-/// their carried bound; see `deferred_chain`).
+/// feedback) and the minimum-norm solution in `s.free`, the free motion of every pair —
+/// `solved` is `None` when that solution is deferred (see `deferred_chain`; the rows are
+/// then written only when needed, [`free_rows`]).
 struct Free {
     error: screw::Screw,
     rates: [f64; 6],
     solved: Option<Solved>,
 }
 
-/// Writes the task rows into `free` and solves them, unless `defer` and their carried bound
-/// already proves them regular (the solve would then be regular: the decision is the same).
+/// The task's error and rates at the posture in `k`, and unless `defer`, its rows written into
+/// `s.free` and solved.
 fn free_solve(
     robot: &Robot,
     params: &Params,
     k: &Kinematics,
     target: &Target,
-    bias: &[f64],
-    free: &mut Kernel,
+    s: &mut Solvers,
     defer: bool,
 ) -> Result<Free, ControlError> {
     let error = screw::pose_error(&robot.tip_pose(k), &target.pose);
     let rates = task_rates_from_error(target, &error, params.gain);
-    free.reset(params.mask.count());
-    rows::task_rows(robot, k, &params.mask, TaskRows::PointVelocity, &rates, free);
-    let solved = if defer && free.carried_regular(&params.policy) {
+    s.free_written = false;
+    let solved = if defer {
         None
     } else {
-        Some(solve_free(params, bias, free)?)
+        free_rows(robot, params, k, &rates, s);
+        Some(solve_free(params, &s.bias, &mut s.free)?)
     };
     Ok(Free { error, rates, solved })
+}
+
+/// Writes the task rows for the task rates `rates` at the posture in `k` into `s.free`,
+/// unless they already are.
+fn free_rows(robot: &Robot, params: &Params, k: &Kinematics, rates: &[f64; 6], s: &mut Solvers) {
+    if !s.free_written {
+        s.free.reset(params.mask.count());
+        rows::task_rows(
+            robot,
+            k,
+            &params.mask,
+            TaskRows::PointVelocity,
+            rates,
+            &mut s.free,
+        );
+        s.free_written = true;
+    }
 }
 
 /// The minimum-norm (nearest to `bias`) solution of the task rows written in `free`.
@@ -1056,13 +1076,17 @@ fn evaluate(
         Some(_) => None,
         None => deferred_chain(robot, params, k, &rates, dt, &report.chains, s, out)?,
     };
+    s.deferred = deferred.is_some();
     let solved = match deferred {
         Some(solved) => solved,
         None => {
             // Deferred, but the extended system is not regular: the free motion after all.
             let solved_free = match solved {
                 Some(solved) => solved,
-                None => solve_free(params, &s.bias, &mut s.free)?,
+                None => {
+                    free_rows(robot, params, k, &rates, s);
+                    solve_free(params, &s.bias, &mut s.free)?
+                }
             };
             solve_rates(
                 robot,
@@ -1081,7 +1105,18 @@ fn evaluate(
     let mut outcome = Outcome::Exact;
     let mut limits_binding = 0;
     if params.method == Method::Annihilator {
-        (outcome, limits_binding) = guard(robot, params, k, report, dt, s, out, solved.status, at_step);
+        (outcome, limits_binding) = guard(
+            robot,
+            params,
+            k,
+            report,
+            dt,
+            &rates,
+            s,
+            out,
+            solved.status,
+            at_step,
+        );
     }
     // Velocity limits: scale the whole rate vector so the task direction is kept.
     let mut velocity_scale = None;
@@ -1293,8 +1328,11 @@ fn chain_rate(a: &Avoidance, c: &Chain, d: f64, d_dot_free: f64) -> f64 {
 }
 
 /// The rates of a stage whose one chain makes the extended system `A = [J; nᵀJ_p]` square,
-/// the free motion deferred (the task rows written in `s.free`, regular by their carried
-/// bound, so a free solve would have been regular). `A` is factored once: `x_p` solves it for
+/// the free motion deferred. The task rows alone are regular when `A` is (a free solve would
+/// then have been regular, the decision is the same): by Cauchy's interlacing `σ_min(J) ≥
+/// σ_min(A)`, and the free layout's rows are `T J` with `σ_min(T)` bounded
+/// ([`rows::point_velocity_factor`]); where that bound does not clear the threshold, the free
+/// rows are written and their carried bound decides. `A` is factored once: `x_p` solves it for
 /// the task with the chain at rest and `w = A⁻¹ e_c` for a unit chain rate, so `J w = 0`: `w`
 /// spans the task's null space. The free motion, the task's solution nearest to the rest
 /// bias, is `x_p + w wᵀ(bias − x_p)/|w|²`; from it the pair's free rate and `ż_c`
@@ -1332,8 +1370,18 @@ fn deferred_chain(
     let solved = full
         .solve_rates(&params.policy)
         .map_err(|_| ControlError::NonFinite("chain rows"))?;
-    let w = &mut s.gradient;
-    if solved.status != Status::Regular || !full.unit_solution(task_rows, w) {
+    if solved.status != Status::Regular {
+        return Ok(None);
+    }
+    let threshold = params.policy.threshold();
+    let tip = robot.tip_pose(k).translation.vector;
+    let free_regular = full.proven_sigma_min() * rows::point_velocity_factor(&params.mask, &tip) >= threshold
+        || {
+            free_rows(robot, params, k, rates, s);
+            s.free.carried_regular(&params.policy)
+        };
+    let (full, w) = (&mut s.full, &mut s.gradient);
+    if !free_regular || !full.unit_solution(task_rows, w) {
         return Ok(None);
     }
     let (xp, row) = (full.x(), full.row(task_rows));
@@ -1362,6 +1410,7 @@ fn guard(
     k: &Kinematics,
     report: &mut Report,
     dt: f64,
+    rates: &[f64; 6],
     s: &mut Solvers,
     out: &mut [f64],
     status: Status,
@@ -1386,6 +1435,7 @@ fn guard(
         return (Outcome::Exact, 0);
     }
     let limit_rows = write_constraints(robot, params, k, report, dt, s);
+    free_rows(robot, params, k, rates, s);
     let (free, prio, limits) = (&s.free, &mut s.prio, &s.velocity_limits);
     let outcome = match status {
         Status::Regular => prio.solve(free.matrix(), free.rhs(), out, limits),
@@ -1599,9 +1649,7 @@ mod tests {
                 .collect();
             let target = s.trajectory.sample(at);
             ctl.stage(at, &q2, &target, &mut deferred).unwrap();
-            // Deferred iff the free rows were regular by their carried bound (which a deferral
-            // leaves as it was).
-            if !ctl.solvers.free.carried_regular(&ctl.params.policy) {
+            if !ctl.solvers.deferred {
                 continue;
             }
             let free = free_solve(
@@ -1609,8 +1657,7 @@ mod tests {
                 &ctl.params,
                 &ctl.stage_data,
                 &target,
-                &ctl.solvers.bias,
-                &mut ctl.solvers.free,
+                &mut ctl.solvers,
                 false,
             )
             .unwrap();

@@ -89,6 +89,19 @@ pub fn task_rows(
     }
 }
 
+/// A lower bound of `σ_min(J_pv) / σ_min(J_s)`, the task rows in [`TaskRows::PointVelocity`]
+/// over the same rows in [`TaskRows::Screw`], for the tip point `p` (base frame): the point
+/// velocity layout is `J_pv = T J_s` with `T [ω; v] = [v − p × ω; ω]`, whose smallest singular
+/// value is `2 / (√(|p|² + 4) + |p|)` (1 along `p`; `(√(r² + 4) ∓ r)/2` across it). A position
+/// task's two layouts are the same rows: 1.
+pub fn point_velocity_factor(mask: &TaskMask, p: &Vector3<f64>) -> f64 {
+    if mask.count() < 6 {
+        return 1.0;
+    }
+    let r = p.norm();
+    2.0 / ((r * r + 4.0).sqrt() + r)
+}
+
 /// The collision row `nᵀ J_p` of a chain attached at `p` (base frame) on `link` with unit
 /// normal `normal` (Eq. 22, the reciprocal screw `[p × n; n]` applied to the joint screws),
 /// into `out` (one entry per joint; zero for the joints after the link).

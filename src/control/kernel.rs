@@ -78,6 +78,8 @@ pub struct Kernel {
     t1: Vec<f64>,
     t2: Vec<f64>,
     x: Vec<f64>,
+    /// The lower bound of σ_min that proved the last solve regular (`-∞` when none did).
+    proven: f64,
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -116,6 +118,7 @@ impl Kernel {
             t1: vec![0.0; n],
             t2: vec![0.0; n],
             x: vec![0.0; n],
+            proven: f64::NEG_INFINITY,
         }
     }
 
@@ -128,6 +131,7 @@ impl Kernel {
     pub fn reset(&mut self, rows: usize) {
         assert!(rows <= self.n, "more rows than joints");
         self.rows = rows;
+        self.proven = f64::NEG_INFINITY;
         self.a[..rows * self.n].fill(0.0);
         self.b[..rows].fill(0.0);
     }
@@ -267,6 +271,7 @@ impl Kernel {
         }
         self.x.fill(0.0);
         self.factored = false;
+        self.proven = f64::NEG_INFINITY;
         if m == 0 {
             let monitor = Monitor {
                 det: 1.0,
@@ -282,9 +287,7 @@ impl Kernel {
         }
         let det = if m == n { self.lu() } else { self.lq() };
         self.factored = det != 0.0 && det.is_finite();
-        let threshold = match *policy {
-            Policy::Damp { threshold, .. } | Policy::Stop { threshold } => threshold,
-        };
+        let threshold = policy.threshold();
         let mut monitor = Monitor {
             det,
             sigma_min: f64::NAN,
@@ -341,9 +344,7 @@ impl Kernel {
     /// no factor): a solve would then be regular without computing a new bound. `false`
     /// says nothing (a solve may still find the system regular).
     pub fn carried_regular(&self, policy: &Policy) -> bool {
-        let threshold = match *policy {
-            Policy::Damp { threshold, .. } | Policy::Stop { threshold } => threshold,
-        };
+        let threshold = policy.threshold();
         self.rows > 0 && self.carried_clears(threshold)
     }
 
@@ -363,10 +364,17 @@ impl Kernel {
 
     /// Whether the bound of σ_min carried from the reference clears `threshold`.
     fn carried_clears(&self, threshold: f64) -> bool {
+        self.carried_lower(threshold) >= threshold
+    }
+
+    /// The lower bound of σ_min carried from the reference (Weyl: its bound less the
+    /// Frobenius distance to it), or `-∞` when the reference's own bound does not clear
+    /// `threshold` (the distance is then not computed).
+    fn carried_lower(&self, threshold: f64) -> f64 {
         let (m, n) = (self.rows, self.n);
         let r = &self.refs[m];
         if r.lower <= threshold {
-            return false;
+            return f64::NEG_INFINITY;
         }
         let drift = self.a[..m * n]
             .iter()
@@ -374,14 +382,17 @@ impl Kernel {
             .map(|(x, y)| (x - y) * (x - y))
             .sum::<f64>()
             .sqrt();
-        r.lower - drift >= threshold
+        r.lower - drift
     }
 
     /// Whether a guaranteed lower bound of σ_min clears `threshold`: the carried bound of the
-    /// reference, else a fresh `1/‖S⁻¹‖_F` (which becomes the reference).
+    /// reference, else a fresh `1/‖S⁻¹‖_F` (which becomes the reference). The bound is kept
+    /// in `proven`.
     fn bound_clears(&mut self, threshold: f64) -> bool {
         let m = self.rows;
-        if self.carried_clears(threshold) {
+        let carried = self.carried_lower(threshold);
+        if carried >= threshold {
+            self.proven = carried;
             return true;
         }
         self.invert_s();
@@ -390,7 +401,14 @@ impl Kernel {
             return false;
         }
         self.set_reference(fresh);
+        self.proven = fresh;
         true
+    }
+
+    /// A guaranteed lower bound of σ_min of the system the last solve found regular by a
+    /// bound (`-∞` when it did not: singular, damped, or regular by the SVD only).
+    pub fn proven_sigma_min(&self) -> f64 {
+        self.proven
     }
 
     fn set_reference(&mut self, lower: f64) {
