@@ -23,6 +23,9 @@ pub struct Kinematics {
     /// kept with the FK in a workspace made by [`Robot::workspace_with_link_poses`] (empty
     /// otherwise: [`Robot::link_pose`] then multiplies on each call).
     pub links: Vec<Pose>,
+    /// The tip link and its pose, kept with every FK (the task reads it several times per
+    /// posture).
+    tip: (LinkId, Pose),
 }
 
 impl Robot {
@@ -43,6 +46,7 @@ impl Robot {
             prefix: vec![Pose::identity(); self.dof() + 1],
             screws: Matrix6xX::zeros(self.dof()),
             links: vec![Pose::identity(); link_poses],
+            tip: (self.tip, Pose::identity()),
         };
         self.update_unchecked(&vec![0.0; self.dof()], &mut k);
         k
@@ -86,6 +90,7 @@ impl Robot {
                 *pose = k.prefix[l.body] * l.zero_pose;
             }
         }
+        k.tip = (self.tip, self.link_pose_of(k, self.tip));
     }
 
     /// Forward kinematics into a new workspace.
@@ -97,6 +102,14 @@ impl Robot {
 
     /// Pose of `link` in the base frame for the posture held in `k`.
     pub fn link_pose(&self, k: &Kinematics, link: LinkId) -> Pose {
+        if k.tip.0 == link {
+            return k.tip.1;
+        }
+        self.link_pose_of(k, link)
+    }
+
+    /// [`Robot::link_pose`] from the stored link poses or the joint prefix.
+    fn link_pose_of(&self, k: &Kinematics, link: LinkId) -> Pose {
         match k.links.get(link.0) {
             Some(pose) => *pose,
             None => {
