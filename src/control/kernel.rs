@@ -86,6 +86,19 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
 
+/// Whether every entry is finite: `x · 0` is 0 for a finite `x` and NaN otherwise, summed
+/// in four lanes without an early exit (the loop vectorises).
+fn all_finite(v: &[f64]) -> bool {
+    let (v4, rest) = v.as_chunks::<4>();
+    let mut sums = [0.0; 4];
+    for x in v4 {
+        for i in 0..4 {
+            sums[i] += x[i] * 0.0;
+        }
+    }
+    sums.iter().sum::<f64>() + rest.iter().map(|x| x * 0.0).sum::<f64>() == 0.0
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -255,7 +268,7 @@ impl Kernel {
     /// The first row of the system with a non-finite entry: one pass over the matrix, the
     /// row looked for only when something is not finite.
     fn non_finite_row(&self) -> Option<usize> {
-        if self.matrix().iter().all(|v| v.is_finite()) {
+        if all_finite(self.matrix()) {
             return None;
         }
         (0..self.rows).find(|&r| self.row(r).iter().any(|v| !v.is_finite()))
@@ -376,12 +389,19 @@ impl Kernel {
         if r.lower <= threshold {
             return f64::NEG_INFINITY;
         }
-        let drift = self.a[..m * n]
-            .iter()
-            .zip(&r.a[..m * n])
-            .map(|(x, y)| (x - y) * (x - y))
-            .sum::<f64>()
-            .sqrt();
+        // Four running sums (the loop vectorises), then the rest.
+        let (a, b) = (&self.a[..m * n], &r.a[..m * n]);
+        let (a4, a_rest) = a.as_chunks::<4>();
+        let (b4, b_rest) = b.as_chunks::<4>();
+        let mut sums = [0.0; 4];
+        for (x, y) in a4.iter().zip(b4) {
+            for i in 0..4 {
+                let d = x[i] - y[i];
+                sums[i] += d * d;
+            }
+        }
+        let rest: f64 = a_rest.iter().zip(b_rest).map(|(x, y)| (x - y) * (x - y)).sum();
+        let drift = (sums.iter().sum::<f64>() + rest).sqrt();
         r.lower - drift
     }
 
