@@ -25,11 +25,27 @@ pub struct SelfCollision {
     /// since (it is measured again when none is left); the posture it was last updated at.
     slack: Vec<f64>,
     q: Vec<f64>,
-    moved: Vec<f64>,
     measured: bool,
-    /// A bound on the distance of any collider point from any joint axis behind it, at every
-    /// posture: the chain's length plus the farthest collider from its body's joint.
-    lever: f64,
+    /// Per candidate, the bodies of its colliders (`lo < hi`) and how far the points of the
+    /// collider on `hi` can be from the point of the joint that moves that body.
+    spans: Vec<Span>,
+    /// `along[j]`: a bound on the chain's length from joint 0's point to joint `j`'s, at
+    /// every posture (joint points are rigidly apart across a revolute joint; a prismatic one
+    /// adds its stroke).
+    along: Vec<f64>,
+    /// Prefix sums over the joints of `|Δq_j|` for the revolute ones, of `|Δq_j| along[j]`,
+    /// and of `|Δq_j|` for the prismatic ones (see `SelfCollision::closing`).
+    turned: Vec<f64>,
+    turned_along: Vec<f64>,
+    slid: Vec<f64>,
+}
+
+/// The bodies a candidate pair spans and the reach of its distal collider.
+#[derive(Clone, Copy, Debug)]
+struct Span {
+    lo: usize,
+    hi: usize,
+    reach: f64,
 }
 
 impl SelfCollision {
@@ -43,14 +59,54 @@ impl SelfCollision {
         let n = robot.dof();
         Ok(SelfCollision {
             slack: vec![0.0; candidates.len()],
+            spans: candidates
+                .iter()
+                .map(|&(a, b)| span(robot, shapes, a, b))
+                .collect(),
             candidates,
             // With a list of disabled pairs, nothing is dropped at the start.
             pruned: avoidance.disabled_pairs.is_some(),
             q: vec![0.0; n],
-            moved: vec![0.0; n + 1],
             measured: false,
-            lever: lever_bound(robot, shapes),
+            along: along_bounds(robot),
+            turned: vec![0.0; n + 1],
+            turned_along: vec![0.0; n + 1],
+            slid: vec![0.0; n + 1],
         })
+    }
+
+    /// The prefix sums of [`SelfCollision::closing`] for the motion from the posture last
+    /// measured to `q`.
+    fn moved_to(&mut self, robot: &Robot, q: &[f64]) {
+        for (j, joint) in robot.joints.iter().enumerate() {
+            let d = (q[j] - self.q[j]).abs();
+            let (turn, slide) = match joint.kind {
+                JointKind::Revolute => (d, 0.0),
+                JointKind::Prismatic => (0.0, d),
+            };
+            self.turned[j + 1] = self.turned[j] + turn;
+            self.turned_along[j + 1] = self.turned_along[j] + turn * self.along[j];
+            self.slid[j + 1] = self.slid[j] + slide;
+        }
+    }
+
+    /// How much the colliders of candidate `i` can have approached since the last call: only
+    /// the joints `lo..hi` between their bodies move one relative to the other. A revolute
+    /// joint `j` moves each point of the distal collider by at most `|Δθ_j|` times its
+    /// distance from the joint's point, at most `along[hi − 1] − along[j] + reach`; a
+    /// prismatic joint by `|Δd_j|`. With a margin of one half for the path between the steps;
+    /// infinite before the first measurement.
+    fn closing(&self, i: usize) -> f64 {
+        if !self.measured {
+            return f64::INFINITY;
+        }
+        let Span { lo, hi, reach } = self.spans[i];
+        let between = |v: &[f64]| v[hi] - v[lo];
+        let c = 1.5
+            * ((self.along[hi - 1] + reach) * between(&self.turned) - between(&self.turned_along)
+                + between(&self.slid));
+        // An unbounded stroke inside the span: always measured.
+        if c.is_nan() { f64::INFINITY } else { c }
     }
 
     /// The candidate collider pairs still checked.
@@ -79,44 +135,21 @@ impl SelfCollision {
         // distance, and the slack below makes sure a pair closing fast is measured before it
         // gets there.
         let reach = a.self_safety_distance + SELF_BAND * (a.influence_distance - a.safety_distance);
-        // How much two colliders can have approached since the last call: only the joints
-        // between their bodies move one relative to the other, each point by at most |Δθ|
-        // times a lever arm no longer than `lever`, or by |Δd| for a prismatic joint (with a
-        // margin of one half for the path between the steps). `moved[j]` sums that over
-        // joints 0..j.
-        let moved = &mut self.moved;
-        if self.measured {
-            let mut sum = 0.0;
-            for (j, joint) in robot.joints.iter().enumerate() {
-                let lever = if joint.kind == JointKind::Prismatic {
-                    1.0
-                } else {
-                    self.lever
-                };
-                sum += 1.5 * (q[j] - self.q[j]).abs() * lever;
-                moved[j + 1] = sum;
-            }
-        } else {
-            moved.fill(f64::INFINITY);
-            moved[0] = 0.0;
-        }
+        self.moved_to(robot, q);
+        let mut slack = std::mem::take(&mut self.slack);
+        let measured = distances.measure_self(
+            robot,
+            shapes,
+            &self.candidates,
+            reach,
+            |i| self.closing(i),
+            &mut slack,
+            out,
+        );
+        self.slack = slack;
+        measured?;
         self.q.copy_from_slice(q);
         self.measured = true;
-        let candidates = &self.candidates;
-        let closing = |i: usize| {
-            let (ca, cb) = candidates[i];
-            let (ba, bb) = (
-                robot.link(shapes.colliders[ca].link).body,
-                robot.link(shapes.colliders[cb].link).body,
-            );
-            let (lo, hi) = (ba.min(bb), ba.max(bb));
-            if moved[hi].is_infinite() {
-                f64::INFINITY
-            } else {
-                moved[hi] - moved[lo]
-            }
-        };
-        distances.measure_self(robot, shapes, candidates, reach, closing, &mut self.slack, out)?;
         if !self.pruned {
             self.pruned = true;
             let floor = a.self_safety_distance;
@@ -126,6 +159,7 @@ impl SelfCollision {
                 if p.distance < floor {
                     self.candidates.remove(p.candidate);
                     self.slack.remove(p.candidate);
+                    self.spans.remove(p.candidate);
                     out.remove(i);
                 }
             }
@@ -161,23 +195,41 @@ pub fn chain_length(robot: &Robot) -> f64 {
     length.max(0.1)
 }
 
-/// A lever-arm bound valid at every posture (see `Controller::self_lever`): joint points
-/// are rigidly apart along the chain, and a collider is rigid with its body's joint (or the
-/// base origin).
-fn lever_bound(robot: &Robot, shapes: &RobotGeometry) -> f64 {
-    let farthest = shapes
-        .colliders
-        .iter()
-        .map(|c| {
-            let link = robot.link(c.link);
-            let joint_point = match link.body {
-                0 => Vector3::zeros(),
-                b => robot.joints[b - 1].point,
-            };
-            (link.zero_pose.translation.vector - joint_point).norm() + c.reach()
-        })
-        .fold(0.0, f64::max);
-    chain_length(robot) + farthest
+/// `along[j]` of [`SelfCollision`]: the chain's length from joint 0's point to joint `j`'s,
+/// bounded at every posture (a prismatic joint adds its largest stroke; infinite without
+/// limits).
+fn along_bounds(robot: &Robot) -> Vec<f64> {
+    let mut along = vec![0.0; robot.dof()];
+    for j in 1..robot.dof() {
+        let prev = &robot.joints[j - 1];
+        along[j] = along[j - 1] + (robot.joints[j].point - prev.point).norm() + stroke(prev);
+    }
+    along
+}
+
+/// The largest displacement a prismatic joint's limits allow (0 for a revolute joint).
+fn stroke(j: &crate::kinematics::Joint) -> f64 {
+    match j.kind {
+        JointKind::Revolute => 0.0,
+        JointKind::Prismatic => j.limits.lower.abs().max(j.limits.upper.abs()),
+    }
+}
+
+/// The span of the candidate pair of colliders `a`, `b`: their bodies, and a bound on the
+/// distance of the distal collider's points from the point of its body's joint (rigid with
+/// the body across a revolute joint; a prismatic one adds its stroke).
+fn span(robot: &Robot, shapes: &RobotGeometry, a: usize, b: usize) -> Span {
+    let body = |c: usize| robot.link(shapes.colliders[c].link).body;
+    let (lo, hi) = (body(a).min(body(b)), body(a).max(body(b)));
+    let distal = if body(a) == hi { a } else { b };
+    let c = &shapes.colliders[distal];
+    let joint = &robot.joints[hi - 1];
+    let origin = robot.link(c.link).zero_pose.translation.vector;
+    Span {
+        lo,
+        hi,
+        reach: (origin - joint.point).norm() + c.reach() + stroke(joint),
+    }
 }
 
 /// Collider pairs for self-collision. Links on the same body never move relative to each
@@ -213,4 +265,82 @@ fn self_candidates(
         }
     }
     Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::scene;
+    use crate::world::from_parry;
+
+    /// The bound of `closing` (without its margin of one half) holds for the motion of the
+    /// distal collider of every candidate pair relative to the other collider's link (which
+    /// bounds how much their distance can shrink): the corners of its bounding box, between
+    /// random postures of the P6R (a rail, then six revolute joints) and the iiwa, over moves
+    /// from a hundredth of a radian to half a radian.
+    #[test]
+    fn the_closing_bound_holds_between_postures() {
+        let mut seed = 7_u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let (mut checked, mut tight) = (0, 0.0_f64);
+        for name in ["p6r_plane.toml", "iiwa_boxes_spheres.toml"] {
+            let s = scene::load(format!("{}/scenes/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+            let (robot, shapes) = (&s.robot, &s.geometry);
+            let mut a = s.params.avoidance.clone();
+            a.self_collision = true;
+            a.disabled_pairs = None;
+            let mut sc = SelfCollision::new(robot, shapes, &a).unwrap();
+            // The corners of the distal collider's box in the frame of the other's link.
+            let corners = |q: &[f64], (ca, cb): (usize, usize)| {
+                let k = robot.forward(q).unwrap();
+                let body = |c: usize| robot.link(shapes.colliders[c].link).body;
+                let (near, far) = if body(ca) < body(cb) { (ca, cb) } else { (cb, ca) };
+                let col = &shapes.colliders[far];
+                let relative = robot.link_pose(&k, shapes.colliders[near].link).inverse()
+                    * robot.link_pose(&k, col.link)
+                    * col.local;
+                let aabb = col.shape.compute_local_aabb();
+                let (lo, hi) = (from_parry(aabb.mins), from_parry(aabb.maxs));
+                (0..8)
+                    .map(|c| {
+                        let pick = |bit: usize, l: f64, h: f64| if c & bit == 0 { l } else { h };
+                        let x = Vector3::new(pick(1, lo.x, hi.x), pick(2, lo.y, hi.y), pick(4, lo.z, hi.z));
+                        relative * nalgebra::Point3::from(x)
+                    })
+                    .collect::<Vec<_>>()
+            };
+            for _ in 0..40 {
+                let q1: Vec<f64> = robot
+                    .joints
+                    .iter()
+                    .map(|j| uniform(j.limits.lower.max(-2.5), j.limits.upper.min(2.5)))
+                    .collect();
+                let size = uniform(0.01, 0.5);
+                let q2: Vec<f64> = q1.iter().map(|v| v + size * uniform(-1.0, 1.0)).collect();
+                sc.q.copy_from_slice(&q1);
+                sc.measured = true;
+                sc.moved_to(robot, &q2);
+                for (i, &pair) in sc.candidates.iter().enumerate() {
+                    let bound = sc.closing(i) / 1.5;
+                    for (x1, x2) in corners(&q1, pair).iter().zip(corners(&q2, pair)) {
+                        let moved = (x2 - x1).norm();
+                        assert!(
+                            moved <= bound * (1.0 + 1e-9) + 1e-12,
+                            "{name} pair {pair:?}: a corner moved {moved} > bound {bound}"
+                        );
+                        tight = tight.max(moved / bound);
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked} corners checked");
+        // Not vacuous: some corner moves by more than half its bound.
+        assert!(tight > 0.5, "the largest motion is {tight} of its bound");
+    }
 }
