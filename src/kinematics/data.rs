@@ -3,7 +3,7 @@
 //! (Eq. 5–6, the space Jacobian), point Jacobians and velocities. [`Robot::update`] overwrites
 //! a [`Kinematics`] without allocating.
 
-use nalgebra::{Matrix3xX, Matrix6xX, Point3, Vector3};
+use nalgebra::{Matrix3xX, Matrix6xX, Point3, Rotation3, Translation3, Unit, Vector3};
 
 use super::model::{JointKind, KinematicsError, LinkId, Robot};
 use crate::spatial::screw::{self, Pose, Screw};
@@ -26,6 +26,39 @@ pub struct Kinematics {
     /// The tip link and its pose, kept with every FK (the task reads it several times per
     /// posture).
     tip: (LinkId, Pose),
+}
+
+/// `before · A(θ)` for a revolute joint with unit axis `s` through `s0` (Eq. 3–4). An axis
+/// along a base axis `±e_k` (as Pinocchio's RX/RY/RZ joints) turns two columns of the
+/// rotation and adds the displacement's translation `(I − R) s0` in their plane: 18 products
+/// instead of the 63 of composing Rodrigues' matrix; other axes go through
+/// [`screw::displacement`].
+fn turned(before: &Pose, s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64) -> Pose {
+    let Some((k, sign)) = aligned(s) else {
+        return before * screw::displacement(s, s0, theta, 0.0);
+    };
+    let (st, ct) = theta.sin_cos();
+    let st = sign * st;
+    // The columns a, b after k in cyclic order: R_k e_a = c e_a + s e_b, R_k e_b = −s e_a + c e_b.
+    let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+    let r = before.rotation.matrix();
+    let (ra, rb) = (r.column(a), r.column(b));
+    let mut m = *r;
+    m.set_column(a, &(ra * ct + rb * st));
+    m.set_column(b, &(rb * ct - ra * st));
+    // (I − R_k) s0 has no component along k.
+    let vt = 1.0 - ct;
+    let (pa, pb) = (s0[a], s0[b]);
+    let (ua, ub) = (vt * pa + st * pb, vt * pb - st * pa);
+    let t = before.translation.vector + ra * ua + rb * ub;
+    Pose::from_parts(Translation3::from(t), Rotation3::from_matrix_unchecked(m))
+}
+
+/// `Some((k, ±1))` when the unit axis is exactly `±e_k`.
+fn aligned(s: &Unit<Vector3<f64>>) -> Option<(usize, f64)> {
+    let k = (0..3).find(|&k| s[k].abs() == 1.0)?;
+    let others_zero = (0..3).all(|i| i == k || s[i] == 0.0);
+    others_zero.then(|| (k, s[k]))
 }
 
 impl Robot {
@@ -74,7 +107,7 @@ impl Robot {
             let before = k.prefix[i];
             k.screws.set_column(i, &screw::transform_twist(&before, &j.screw));
             k.prefix[i + 1] = match j.kind {
-                JointKind::Revolute => before * screw::displacement(&j.axis, &j.point, q[i], 0.0),
+                JointKind::Revolute => turned(&before, &j.axis, &j.point, q[i]),
                 // A pure translation along the axis (Eq. 3 with θ = 0): no rotation to compose.
                 JointKind::Prismatic => Pose::from_parts(
                     (before.translation.vector + before.rotation * (j.axis.into_inner() * q[i])).into(),
@@ -184,5 +217,52 @@ impl Robot {
         self.check_vector("qdot", qdot)?;
         let body = self.links[self.tip.0].body;
         Ok((0..body).fold(Screw::zeros(), |acc, i| acc + k.screws.column(i) * qdot[i]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    /// The turn about an axis along `±e_k` is the general displacement composed with the pose
+    /// before it, for every base axis and sign, over random poses, angles and axis points; a
+    /// tilted axis takes the general path.
+    #[test]
+    fn an_aligned_axis_turns_as_the_general_displacement() {
+        let mut seed = 3_u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let mut compared = 0;
+        for _ in 0..200 {
+            let rotation =
+                UnitQuaternion::from_euler_angles(uniform(-3.0, 3.0), uniform(-1.5, 1.5), uniform(-3.0, 3.0));
+            let before = Pose::from_parts(
+                Translation3::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(-1.0, 1.0)),
+                rotation.to_rotation_matrix(),
+            );
+            let s0 = Vector3::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(-1.0, 1.0));
+            let theta = uniform(-7.0, 7.0);
+            for k in 0..3 {
+                for sign in [1.0, -1.0] {
+                    let mut axis = Vector3::zeros();
+                    axis[k] = sign;
+                    let s = Unit::new_unchecked(axis);
+                    assert_eq!(aligned(&s), Some((k, sign)));
+                    let fast = turned(&before, &s, &s0, theta);
+                    let general = before * screw::displacement(&s, &s0, theta, 0.0);
+                    let rot = (fast.rotation.matrix() - general.rotation.matrix()).abs().max();
+                    let tr = (fast.translation.vector - general.translation.vector).norm();
+                    assert!(rot < 1e-14 && tr < 1e-14, "k {k} sign {sign}: {rot} {tr}");
+                    compared += 1;
+                }
+            }
+        }
+        assert_eq!(compared, 1200);
+        assert_eq!(aligned(&Unit::new_normalize(Vector3::new(1e-16, 1.0, 0.0))), None);
     }
 }
