@@ -788,7 +788,7 @@ impl Controller {
             &self.shapes,
             &self.data.q,
             &self.params.avoidance,
-            &mut self.distances,
+            &self.distances,
             &mut self.report.self_pairs,
         )?;
         if self.params.method != Method::Annihilator {

@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use crate::control::avoidance::Avoidance;
 use crate::control::controller::ControlError;
 use crate::kinematics::{JointKind, Robot};
-use crate::world::{Distances, GeometryError, RobotGeometry, SelfPair};
+use crate::world::{Distances, GeometryError, RobotGeometry, SELF_LOOKAHEAD, SelfPair};
 
 /// Self pairs are measured (and guarded) within `self_safety_distance + SELF_BAND (d_i −
 /// d_s)` (1 cm above it by default); beyond, their slack decides when they are measured again.
@@ -15,29 +15,46 @@ const SELF_BAND: f64 = 0.1;
 
 /// The candidate collider pairs and their temporal coherence. Allocation-free after
 /// [`SelfCollision::new`].
+///
+/// Temporal coherence, exact: a candidate measured beyond the cutoff gets a budget, how far
+/// beyond it was (up to [`SELF_LOOKAHEAD`]), and is measured again once the bound on how much
+/// its colliders can have approached since (`SelfCollision::approach`, summed step by step)
+/// uses the budget up. The bounds are kept as running sums, so a candidate's use since its
+/// last measurement is one difference; and one bound for all candidates per step gives each a
+/// deadline on its running sum, so that a step before the earliest deadline checks none.
 #[derive(Clone, Debug)]
 pub struct SelfCollision {
     /// Collider pairs checked (links two joints apart or more, or what an SRDF leaves);
     /// those closer than the self safety distance at the first posture are dropped then.
     candidates: Vec<(usize, usize)>,
     pruned: bool,
-    /// Per candidate, how far beyond the cutoff it was, less how much it can have closed
-    /// since (it is measured again when none is left); the posture it was last updated at.
-    slack: Vec<f64>,
-    q: Vec<f64>,
-    measured: bool,
     /// Per candidate, the bodies of its colliders (`lo < hi`) and how far the points of the
     /// collider on `hi` can be from the point of the joint that moves that body.
     spans: Vec<Span>,
+    /// Per candidate: its budget, its running bound when last measured, and the deadline on
+    /// `all` after which it is checked again.
+    budget: Vec<f64>,
+    since: Vec<f64>,
+    deadline: Vec<f64>,
+    /// The earliest deadline.
+    next: f64,
+    /// The posture of the last call, and whether there was one.
+    q: Vec<f64>,
+    measured: bool,
     /// `along[j]`: a bound on the chain's length from joint 0's point to joint `j`'s, at
     /// every posture (joint points are rigidly apart across a revolute joint; a prismatic one
     /// adds its stroke).
     along: Vec<f64>,
-    /// Prefix sums over the joints of `|Δq_j|` for the revolute ones, of `|Δq_j| along[j]`,
-    /// and of `|Δq_j|` for the prismatic ones (see `SelfCollision::closing`).
+    /// `along` of the last joint plus the largest reach of a distal collider: the lever of
+    /// the bound for all candidates.
+    lever: f64,
+    /// Running sums over the steps of the prefix sums over the joints of `|Δq_j|` for the
+    /// revolute ones, of `|Δq_j| along[j]`, and of `|Δq_j|` for the prismatic ones (see
+    /// `SelfCollision::approach`); and of the bound for all candidates.
     turned: Vec<f64>,
     turned_along: Vec<f64>,
     slid: Vec<f64>,
+    all: f64,
 }
 
 /// The bodies a candidate pair spans and the reach of its distal collider.
@@ -57,55 +74,66 @@ impl SelfCollision {
             Vec::new()
         };
         let n = robot.dof();
+        let spans: Vec<Span> = candidates
+            .iter()
+            .map(|&(a, b)| span(robot, shapes, a, b))
+            .collect();
+        let along = along_bounds(robot);
+        let reach = spans.iter().map(|s| s.reach).fold(0.0, f64::max);
         Ok(SelfCollision {
-            slack: vec![0.0; candidates.len()],
-            spans: candidates
-                .iter()
-                .map(|&(a, b)| span(robot, shapes, a, b))
-                .collect(),
+            budget: vec![0.0; candidates.len()],
+            since: vec![0.0; candidates.len()],
+            deadline: vec![0.0; candidates.len()],
+            next: 0.0,
+            spans,
             candidates,
             // With a list of disabled pairs, nothing is dropped at the start.
             pruned: avoidance.disabled_pairs.is_some(),
             q: vec![0.0; n],
             measured: false,
-            along: along_bounds(robot),
+            lever: along.last().copied().unwrap_or(0.0) + reach,
+            along,
             turned: vec![0.0; n + 1],
             turned_along: vec![0.0; n + 1],
             slid: vec![0.0; n + 1],
+            all: 0.0,
         })
     }
 
-    /// The prefix sums of [`SelfCollision::closing`] for the motion from the posture last
-    /// measured to `q`.
+    /// Adds the motion from the posture of the last call to `q` to the running sums.
     fn moved_to(&mut self, robot: &Robot, q: &[f64]) {
+        let (mut turned, mut turned_along, mut slid) = (0.0, 0.0, 0.0);
         for (j, joint) in robot.joints.iter().enumerate() {
             let d = (q[j] - self.q[j]).abs();
-            let (turn, slide) = match joint.kind {
-                JointKind::Revolute => (d, 0.0),
-                JointKind::Prismatic => (0.0, d),
-            };
-            self.turned[j + 1] = self.turned[j] + turn;
-            self.turned_along[j + 1] = self.turned_along[j] + turn * self.along[j];
-            self.slid[j + 1] = self.slid[j] + slide;
+            match joint.kind {
+                JointKind::Revolute => {
+                    turned += d;
+                    turned_along += d * self.along[j];
+                }
+                JointKind::Prismatic => slid += d,
+            }
+            self.turned[j + 1] += turned;
+            self.turned_along[j + 1] += turned_along;
+            self.slid[j + 1] += slid;
         }
+        let all = 1.5 * (self.lever * turned + slid);
+        self.all += if all.is_nan() { f64::INFINITY } else { all };
     }
 
-    /// How much the colliders of candidate `i` can have approached since the last call: only
-    /// the joints `lo..hi` between their bodies move one relative to the other. A revolute
-    /// joint `j` moves each point of the distal collider by at most `|Δθ_j|` times its
-    /// distance from the joint's point, at most `along[hi − 1] − along[j] + reach`; a
-    /// prismatic joint by `|Δd_j|`. With a margin of one half for the path between the steps;
-    /// infinite before the first measurement.
-    fn closing(&self, i: usize) -> f64 {
-        if !self.measured {
-            return f64::INFINITY;
-        }
+    /// The running bound of candidate `i`: summed over the steps, how much its colliders can
+    /// have approached. Only the joints `lo..hi` between their bodies move one relative to
+    /// the other. A revolute joint `j` moves each point of the distal collider by at most
+    /// `|Δθ_j|` times its distance from the joint's point, at most
+    /// `along[hi − 1] − along[j] + reach`; a prismatic joint by `|Δd_j|`. With a margin of
+    /// one half for the path between the steps; never more per step than the bound for all
+    /// candidates, `1.5 (lever Σ|Δθ| + Σ|Δd|)`. Infinite with an unbounded stroke inside the
+    /// span.
+    fn approach(&self, i: usize) -> f64 {
         let Span { lo, hi, reach } = self.spans[i];
         let between = |v: &[f64]| v[hi] - v[lo];
         let c = 1.5
             * ((self.along[hi - 1] + reach) * between(&self.turned) - between(&self.turned_along)
                 + between(&self.slid));
-        // An unbounded stroke inside the span: always measured.
         if c.is_nan() { f64::INFINITY } else { c }
     }
 
@@ -123,7 +151,7 @@ impl SelfCollision {
         shapes: &RobotGeometry,
         q: &[f64],
         a: &Avoidance,
-        distances: &mut Distances,
+        distances: &Distances,
         out: &mut Vec<SelfPair>,
     ) -> Result<(), GeometryError> {
         out.clear();
@@ -132,24 +160,18 @@ impl SelfCollision {
         }
         // A self pair is measured (and guarded) within a tenth of the damper's band above its
         // own safety distance: its guard binds only within a few control periods of that
-        // distance, and the slack below makes sure a pair closing fast is measured before it
+        // distance, and the budgets make sure a pair closing fast is measured before it
         // gets there.
-        let reach = a.self_safety_distance + SELF_BAND * (a.influence_distance - a.safety_distance);
-        self.moved_to(robot, q);
-        let mut slack = std::mem::take(&mut self.slack);
-        let measured = distances.measure_self(
-            robot,
-            shapes,
-            &self.candidates,
-            reach,
-            |i| self.closing(i),
-            &mut slack,
-            out,
-        );
-        self.slack = slack;
-        measured?;
+        let cutoff = a.self_safety_distance + SELF_BAND * (a.influence_distance - a.safety_distance);
+        let first = !self.measured;
+        if !first {
+            self.moved_to(robot, q);
+        }
         self.q.copy_from_slice(q);
         self.measured = true;
+        if first || self.all >= self.next {
+            self.scan(robot, shapes, distances, cutoff, first, out)?;
+        }
         if !self.pruned {
             self.pruned = true;
             let floor = a.self_safety_distance;
@@ -157,22 +179,60 @@ impl SelfCollision {
             for i in (0..out.len()).rev() {
                 let p = out[i];
                 if p.distance < floor {
+                    for v in [&mut self.budget, &mut self.since, &mut self.deadline] {
+                        v.remove(p.candidate);
+                    }
                     self.candidates.remove(p.candidate);
-                    self.slack.remove(p.candidate);
                     self.spans.remove(p.candidate);
                     out.remove(i);
                 }
             }
-            self.slack.fill(0.0);
-            distances.measure_self(
-                robot,
-                shapes,
-                &self.candidates,
-                reach,
-                |_| 0.0,
-                &mut self.slack,
-                out,
-            )?;
+            out.clear();
+            self.scan(robot, shapes, distances, cutoff, true, out)?;
+        }
+        Ok(())
+    }
+
+    /// Measures the candidates whose budget is used up (`every`: all of them) into `out`,
+    /// renews their budgets and the deadlines.
+    fn scan(
+        &mut self,
+        robot: &Robot,
+        shapes: &RobotGeometry,
+        distances: &Distances,
+        cutoff: f64,
+        every: bool,
+        out: &mut Vec<SelfPair>,
+    ) -> Result<(), GeometryError> {
+        self.next = f64::INFINITY;
+        for (i, &pair) in self.candidates.iter().enumerate() {
+            if !every && self.all < self.deadline[i] {
+                self.next = self.next.min(self.deadline[i]);
+                continue;
+            }
+            let now = self.approach(i);
+            let used = now - self.since[i];
+            // A pair within the cutoff (no budget) is measured at every step, whatever the
+            // rounding of `used`.
+            if !every && self.budget[i] > 0.0 && used < self.budget[i] {
+                // Not yet: the rest of the budget is a later deadline.
+                self.deadline[i] = self.all + (self.budget[i] - used);
+                self.next = self.next.min(self.deadline[i]);
+                continue;
+            }
+            let contact = distances.self_contact(robot, shapes, i, pair, cutoff)?;
+            self.budget[i] = match contact {
+                Some(p) => {
+                    if p.distance < cutoff {
+                        out.push(p);
+                    }
+                    (p.distance - cutoff).max(0.0)
+                }
+                None => SELF_LOOKAHEAD,
+            };
+            self.since[i] = now;
+            self.deadline[i] = self.all + self.budget[i];
+            self.next = self.next.min(self.deadline[i]);
         }
         Ok(())
     }
@@ -273,7 +333,7 @@ mod tests {
     use crate::io::scene;
     use crate::world::from_parry;
 
-    /// The bound of `closing` (without its margin of one half) holds for the motion of the
+    /// The bound of `approach` (without its margin of one half) holds for the motion of the
     /// distal collider of every candidate pair relative to the other collider's link (which
     /// bounds how much their distance can shrink): the corners of its bounding box, between
     /// random postures of the P6R (a rail, then six revolute joints) and the iiwa, over moves
@@ -322,11 +382,18 @@ mod tests {
                     .collect();
                 let size = uniform(0.01, 0.5);
                 let q2: Vec<f64> = q1.iter().map(|v| v + size * uniform(-1.0, 1.0)).collect();
+                let before: Vec<f64> = (0..sc.candidates.len()).map(|i| sc.approach(i)).collect();
+                let all_before = sc.all;
                 sc.q.copy_from_slice(&q1);
-                sc.measured = true;
                 sc.moved_to(robot, &q2);
+                let all = sc.all - all_before;
                 for (i, &pair) in sc.candidates.iter().enumerate() {
-                    let bound = sc.closing(i) / 1.5;
+                    let bound = (sc.approach(i) - before[i]) / 1.5;
+                    // The bound for all candidates bounds each (the deadlines rely on it).
+                    assert!(
+                        sc.approach(i) - before[i] <= all * (1.0 + 1e-12),
+                        "{name} pair {pair:?}"
+                    );
                     for (x1, x2) in corners(&q1, pair).iter().zip(corners(&q2, pair)) {
                         let moved = (x2 - x1).norm();
                         assert!(
@@ -342,5 +409,62 @@ mod tests {
         assert!(checked > 10_000, "{checked} corners checked");
         // Not vacuous: some corner moves by more than half its bound.
         assert!(tight > 0.5, "the largest motion is {tight} of its bound");
+    }
+
+    /// The postures of a run, step by step.
+    struct Postures(Vec<Vec<f64>>);
+
+    impl crate::sim::Observer for Postures {
+        fn step(&mut self, _: &crate::io::scene::Scene, v: &crate::sim::StepView<'_>) {
+            self.0.push(v.q.to_vec());
+        }
+    }
+
+    /// The temporal coherence is exact: at every step of two runs with self pairs near the
+    /// cutoff (the iiwa driving a link into its base, and the iiwa scene under the
+    /// pseudoinverse, whose pair sits just inside the cutoff while the arm comes to rest),
+    /// the pairs reported are those of measuring every candidate, while most checks are
+    /// skipped.
+    #[test]
+    fn the_scheduled_pairs_are_those_of_measuring_every_candidate() {
+        use crate::control::controller::Method;
+        let (mut reported, mut measured, mut skipped) = (0, 0, 0);
+        for (name, method) in [
+            ("iiwa_self_collision.toml", None),
+            ("iiwa_boxes_spheres.toml", Some(Method::Pseudoinverse)),
+        ] {
+            let mut s = scene::load(format!("{}/scenes/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+            if let Some(m) = method {
+                s.params.method = m;
+            }
+            let mut postures = Postures(Vec::new());
+            crate::sim::run(&s, Some(&mut postures)).unwrap();
+            let (robot, shapes, a) = (&s.robot, &s.geometry, &s.params.avoidance);
+            let mut sc = SelfCollision::new(robot, shapes, a).unwrap();
+            let mut distances = Distances::new(shapes, 0);
+            let mut k = robot.workspace_with_link_poses();
+            let cutoff = a.self_safety_distance + SELF_BAND * (a.influence_distance - a.safety_distance);
+            let (mut out, mut placed) = (Vec::new(), Vec::new());
+            for q in &postures.0 {
+                robot.update(q, &mut k).unwrap();
+                distances
+                    .measure(robot, &k, shapes, &[], 1.0, &mut placed)
+                    .unwrap();
+                sc.measure(robot, shapes, q, a, &distances, &mut out).unwrap();
+                let every: Vec<SelfPair> = sc
+                    .candidates()
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, &pair)| distances.self_contact(robot, shapes, i, pair, cutoff).unwrap())
+                    .filter(|p| p.distance < cutoff)
+                    .collect();
+                assert_eq!(out, every, "{name}");
+                reported += out.len();
+                measured += sc.candidates().len();
+                skipped += sc.deadline.iter().filter(|&&d| sc.all < d).count();
+            }
+        }
+        assert!(reported > 500, "{reported} pairs reported");
+        assert!(skipped * 2 > measured, "{skipped} of {measured} checks skipped");
     }
 }

@@ -43,7 +43,7 @@ pub struct SelfPair {
     pub a: LinkId,
     /// The second link.
     pub b: LinkId,
-    /// Index of the candidate in the list given to [`Distances::measure_self`].
+    /// Index of the candidate in the caller's list (see [`Distances::self_contact`]).
     pub candidate: usize,
     /// Signed distance (negative in penetration).
     pub distance: f64,
@@ -220,61 +220,40 @@ impl Distances {
         Ok(())
     }
 
-    /// The pairs of colliders `candidates` (indices into [`RobotGeometry::colliders`]) within
-    /// `cutoff` of each other, into `out` (cleared first). Call after [`Distances::measure`]
-    /// at the same posture (it places the colliders).
-    ///
-    /// Temporal coherence, exact: `slack[i]` is how far candidate `i` was beyond `cutoff`
-    /// when last measured, less `closing(i)`, the caller's bound on how much its two
-    /// colliders can have approached since; a candidate with slack left is not measured.
-    /// A measured one gets its slack back (up to [`SELF_LOOKAHEAD`] beyond the cutoff).
-    #[allow(clippy::too_many_arguments)]
-    pub fn measure_self(
-        &mut self,
+    /// The contact of the pair of colliders `(ca, cb)` (indices into
+    /// [`RobotGeometry::colliders`], candidate `candidate` of the caller's list) when they are
+    /// within `cutoff + SELF_LOOKAHEAD` of each other, at the posture of the last
+    /// [`Distances::measure`] (which places the colliders). The caller keeps the temporal
+    /// coherence (`SelfCollision`).
+    pub fn self_contact(
+        &self,
         robot: &Robot,
         geometry: &RobotGeometry,
-        candidates: &[(usize, usize)],
+        candidate: usize,
+        (ca, cb): (usize, usize),
         cutoff: f64,
-        closing: impl Fn(usize) -> f64,
-        slack: &mut [f64],
-        out: &mut Vec<SelfPair>,
-    ) -> Result<(), GeometryError> {
-        out.clear();
-        for (i, &(ca, cb)) in candidates.iter().enumerate() {
-            slack[i] -= closing(i);
-            if slack[i] > 0.0 {
-                continue;
-            }
-            let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
-            let contact = query::contact(
-                &self.poses[cb],
-                b.shape.as_ref(),
-                &self.poses[ca],
-                a.shape.as_ref(),
-                cutoff + SELF_LOOKAHEAD,
-            )
-            .map_err(|_| GeometryError::Unsupported {
-                link: robot.link(a.link).name.clone(),
-                obstacle: robot.link(b.link).name.clone(),
-            })?;
-            let Some(h) = contact else {
-                slack[i] = SELF_LOOKAHEAD;
-                continue;
-            };
-            slack[i] = (h.dist - cutoff).max(0.0);
-            if h.dist < cutoff {
-                out.push(SelfPair {
-                    a: a.link,
-                    b: b.link,
-                    candidate: i,
-                    distance: h.dist,
-                    point_a: from_parry(h.point2),
-                    point_b: from_parry(h.point1),
-                    normal: from_parry(h.normal1),
-                });
-            }
-        }
-        Ok(())
+    ) -> Result<Option<SelfPair>, GeometryError> {
+        let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
+        let contact = query::contact(
+            &self.poses[cb],
+            b.shape.as_ref(),
+            &self.poses[ca],
+            a.shape.as_ref(),
+            cutoff + SELF_LOOKAHEAD,
+        )
+        .map_err(|_| GeometryError::Unsupported {
+            link: robot.link(a.link).name.clone(),
+            obstacle: robot.link(b.link).name.clone(),
+        })?;
+        Ok(contact.map(|h| SelfPair {
+            a: a.link,
+            b: b.link,
+            candidate,
+            distance: h.dist,
+            point_a: from_parry(h.point2),
+            point_b: from_parry(h.point1),
+            normal: from_parry(h.normal1),
+        }))
     }
 
     /// The other witness points of a measured pair (DESIGN §4: a link side-on to a face has
