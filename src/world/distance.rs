@@ -1,7 +1,7 @@
 //! Signed link–obstacle distances with witness points and normals, the quantity that drives
 //! `z_c`: a reusable [`Distances`] with its broadphase, and one-off helpers.
 
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::query;
@@ -71,16 +71,24 @@ struct ObstacleCache {
 /// query (`contact_halfspace_support_map`) written in the base frame, so that it needs
 /// neither the relative pose nor the dispatch. `None` beyond `cutoff`.
 fn plane_contact(
-    origin: PVec,
-    normal: PVec,
-    pose: &PPose,
+    origin: &Vector3<f64>,
+    normal: &Vector3<f64>,
+    frame: &Pose,
     shape: &dyn SupportMap,
     cutoff: f64,
 ) -> Option<query::Contact> {
-    let deepest = shape.support_point_toward(pose, -normal);
-    let distance = normal.dot(deepest - origin);
-    (distance <= cutoff)
-        .then(|| query::Contact::new(deepest - normal * distance, deepest, normal, -normal, distance))
+    // The support point toward −n in the collider's frame, carried to the base frame by the
+    // collider's pose as a matrix (no quaternion).
+    let local_dir = frame.rotation.inverse_transform_vector(&-normal);
+    let local = shape.local_support_point_toward(PVec::new(local_dir.x, local_dir.y, local_dir.z));
+    let deepest = frame * Point3::new(local.x, local.y, local.z);
+    let distance = normal.dot(&(deepest.coords - origin));
+    let to_p = |v: Vector3<f64>| PVec::new(v.x, v.y, v.z);
+    (distance <= cutoff).then(|| {
+        let n = to_p(*normal);
+        let deepest = to_p(deepest.coords);
+        query::Contact::new(deepest - n * distance, deepest, n, -n, distance)
+    })
 }
 
 /// The distance queries of a tick, in reusable buffers: collider poses and bounding boxes
@@ -90,6 +98,9 @@ fn plane_contact(
 /// own penetration query may allocate when a convex pair overlaps).
 #[derive(Clone, Debug, Default)]
 pub struct Distances {
+    /// The colliders' poses in the base frame; parry's (`poses`) only when a bounded
+    /// obstacle needs them (the half-space contact reads `frames`).
+    frames: Vec<Pose>,
     poses: Vec<PPose>,
     boxes: Vec<Aabb>,
     obstacles: Vec<Option<ObstacleCache>>,
@@ -104,6 +115,7 @@ impl Distances {
     /// Buffers for `geometry` and `obstacles` obstacles.
     pub fn new(geometry: &RobotGeometry, obstacles: usize) -> Self {
         let mut d = Distances {
+            frames: Vec::with_capacity(geometry.colliders.len()),
             poses: Vec::with_capacity(geometry.colliders.len()),
             boxes: Vec::with_capacity(geometry.colliders.len()),
             obstacles: Vec::new(),
@@ -130,21 +142,25 @@ impl Distances {
         out: &mut Vec<Pair>,
     ) -> Result<(), GeometryError> {
         out.clear();
+        self.frames.clear();
         self.poses.clear();
         self.boxes.clear();
         for c in &geometry.colliders {
-            self.poses.push(to_parry(&(robot.link_pose(k, c.link) * c.local)));
+            self.frames.push(robot.link_pose(k, c.link) * c.local);
         }
-        if self.poses.is_empty() {
+        if self.frames.is_empty() {
             return Ok(());
         }
-        // Bounding boxes only when some obstacle is bounded (planes are always queried).
+        // parry's poses and bounding boxes only when some obstacle is bounded (planes are
+        // always queried).
         let mut all: Option<Aabb> = None;
         if obstacles.iter().any(|o| !o.is_plane()) {
-            for (c, p) in geometry.colliders.iter().zip(&self.poses) {
-                let b = c.shape.compute_aabb(p);
+            for (c, f) in geometry.colliders.iter().zip(&self.frames) {
+                let p = to_parry(f);
+                let b = c.shape.compute_aabb(&p);
                 all = Some(all.map_or(b, |a| a.merged(&b)));
                 self.boxes.push(b);
+                self.poses.push(p);
             }
         }
         if self.obstacles.len() < obstacles.len() {
@@ -179,9 +195,13 @@ impl Distances {
                     continue;
                 }
                 let contact = match (cache.plane_normal, c.shape.as_support_map()) {
-                    (Some(normal), Some(map)) => {
-                        plane_contact(cache.parry.translation, normal, &self.poses[ci], map, cutoff)
-                    }
+                    (Some(normal), Some(map)) => plane_contact(
+                        &from_parry(cache.parry.translation),
+                        &from_parry(normal),
+                        &self.frames[ci],
+                        map,
+                        cutoff,
+                    ),
                     _ => query::contact(
                         &cache.parry,
                         obstacle.shape.as_ref(),
@@ -235,9 +255,9 @@ impl Distances {
     ) -> Result<Option<SelfPair>, GeometryError> {
         let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
         let contact = query::contact(
-            &self.poses[cb],
+            &to_parry(&self.frames[cb]),
             b.shape.as_ref(),
-            &self.poses[ca],
+            &to_parry(&self.frames[ca]),
             a.shape.as_ref(),
             cutoff + SELF_LOOKAHEAD,
         )
@@ -273,8 +293,8 @@ impl Distances {
         prediction: f64,
         out: &mut Vec<Pair>,
     ) {
-        let (Some(pose), Some(collider), Some(Some(cache)), Some(obstacle)) = (
-            self.poses.get(pair.collider),
+        let (Some(frame), Some(collider), Some(Some(cache)), Some(obstacle)) = (
+            self.frames.get(pair.collider),
             geometry.colliders.get(pair.collider),
             self.obstacles.get(pair.obstacle),
             obstacles.get(pair.obstacle),
@@ -285,6 +305,7 @@ impl Distances {
         let Some((map, border)) = collider.shape.as_polygonal_feature_map() else {
             return;
         };
+        let pose = to_parry(frame);
         let mut feature = PolygonalFeature::default();
         map.local_support_feature(pose.rotation.inverse() * -n, &mut feature);
         for v in &feature.vertices[..feature.num_vertices.min(4)] {
@@ -364,16 +385,17 @@ mod tests {
                 PVec::new(0.1 * f.sin(), -0.2, 0.05 * f.cos()),
                 Rotation::from_scaled_axis(PVec::new(0.3 * (1.3 * f).sin(), -0.4 * (0.7 * f).cos(), 0.2)),
             );
-            let pose = PPose::from_parts(
-                PVec::new(0.2 * (0.9 * f).cos(), 0.1 * f.sin(), 0.4 * (0.37 * f).sin()),
-                Rotation::from_scaled_axis(PVec::new((0.5 * f).sin(), 1.1 * (0.3 * f).cos(), 0.7 * f.sin())),
+            let frame = Pose::new(
+                Vector3::new(0.2 * (0.9 * f).cos(), 0.1 * f.sin(), 0.4 * (0.37 * f).sin()),
+                Vector3::new((0.5 * f).sin(), 1.1 * (0.3 * f).cos(), 0.7 * f.sin()),
             );
+            let pose = to_parry(&frame);
             let shape = &shapes[i % shapes.len()];
             let normal = plane_pose.rotation * plane.as_halfspace().unwrap().normal;
             let ours = plane_contact(
-                plane_pose.translation,
-                normal,
-                &pose,
+                &from_parry(plane_pose.translation),
+                &from_parry(normal),
+                &frame,
                 shape.as_support_map().unwrap(),
                 0.3,
             );
