@@ -59,7 +59,8 @@ pub fn task_rows(
     let rows = mask.count();
     let pose = rows == 6;
     let a = kernel.matrix_mut();
-    for (j, s) in k.screws.column_iter().take(tip_body).enumerate() {
+    let (screws, _) = k.screws.as_slice().as_chunks::<6>();
+    for (j, s) in screws.iter().take(tip_body).enumerate() {
         let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
         let column = match (pose, layout) {
             (true, TaskRows::Screw) => [s[0], s[1], s[2], s[3], s[4], s[5]],
