@@ -165,12 +165,17 @@ pub fn log(pose: &Pose) -> Screw {
 pub fn log_rotation(r: &Rotation3<f64>) -> Vector3<f64> {
     let m = r.matrix();
     let cos = ((m.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
-    let theta = cos.acos();
     let vee = Vector3::new(
         m[(2, 1)] - m[(1, 2)],
         m[(0, 2)] - m[(2, 0)],
         m[(1, 0)] - m[(0, 1)],
     );
+    // θ < √(2 · 4.9e-13) < 1e-6 above this cosine: the small-angle branch below, without
+    // the arccosine (a tracked task's error is there at every step).
+    if cos > 1.0 - 4.9e-13 {
+        return 0.5 * vee;
+    }
+    let theta = cos.acos();
     if theta < 1e-6 {
         return 0.5 * vee;
     }
@@ -227,6 +232,21 @@ pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The logarithm of small rotations, across the cosine test that skips the arccosine
+    /// (θ ≈ 1e-6) and the small-angle branch: the rotation vector back, to its round-off.
+    #[test]
+    fn small_rotations_log_to_their_rotation_vector() {
+        let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+        for e in 0..60 {
+            let theta = 1e-9 * 10f64.powf(e as f64 / 10.0);
+            let w = axis * theta;
+            let back = log_rotation(&Rotation3::from_scaled_axis(w));
+            // The small-angle branch's error is O(θ³); the cosine's round-off O(ε/θ).
+            let tolerance = theta * theta * theta + 1e-16;
+            assert!((back - w).norm() <= tolerance, "θ = {theta}: {back:?} vs {w:?}");
+        }
+    }
 
     #[test]
     fn eq4_matches_rodrigues() {
