@@ -1121,9 +1121,12 @@ fn evaluate(
     // Velocity limits: scale the whole rate vector so the task direction is kept.
     let mut velocity_scale = None;
     for (i, joint) in robot.joints.iter().enumerate() {
-        let s = joint.limits.velocity / out[i].abs();
-        if s < 1.0 && velocity_scale.is_none_or(|(_, best)| s < best) {
-            velocity_scale = Some((i, s));
+        // Only a rate beyond its limit is divided (`s < 1` exactly then).
+        if out[i].abs() > joint.limits.velocity {
+            let s = joint.limits.velocity / out[i].abs();
+            if s < 1.0 && velocity_scale.is_none_or(|(_, best)| s < best) {
+                velocity_scale = Some((i, s));
+            }
         }
     }
     if let Some((_, s)) = velocity_scale {
