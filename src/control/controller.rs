@@ -172,6 +172,8 @@ struct Solvers {
     /// them only when it needs them), and whether the last evaluation was deferred.
     free_written: bool,
     deferred: bool,
+    /// Each chain's distance at the posture evaluated (for the guards' check).
+    chain_distance: Vec<f64>,
 }
 
 /// The controller (see the module docs).
@@ -308,6 +310,7 @@ impl Controller {
                     / self_collision::chain_length(&robot),
                 free_written: false,
                 deferred: false,
+                chain_distance: vec![0.0; n],
             },
             rest: vec![0.0; n],
             rest_set: false,
@@ -1196,6 +1199,7 @@ fn solve_rates(
             rows::task_rows(robot, k, &params.mask, TaskRows::Screw, rates, full);
             for (ci, c) in chains.iter_mut().enumerate() {
                 let (pt, d) = c.contact.at(robot, k, dt);
+                s.chain_distance[ci] = d;
                 let r = task_rows + ci;
                 rows::normal_row(robot, k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
                 let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
@@ -1220,20 +1224,12 @@ fn solve_rates(
     Ok(solved)
 }
 
-/// The last-resort constraint of chain `c` at the posture in `k`, `dt` after the step, whose
+/// The last-resort constraint of chain `c` at distance `d` (at the posture evaluated), whose
 /// extended-system right-hand side is `rhs`: `(bound, equality)` of `nᵀJ_p q̇ ≥ bound` (or
 /// `= bound`). A chain weakened by its authority ramp is held by its pair's guard only; the
 /// damper's by its cap line; the other laws' as the equality they command.
-fn chain_constraint(
-    params: &Params,
-    robot: &Robot,
-    k: &Kinematics,
-    dt: f64,
-    c: &Chain,
-    rhs: f64,
-) -> (f64, bool) {
+fn chain_constraint(params: &Params, c: &Chain, d: f64, rhs: f64) -> (f64, bool) {
     let a = &params.avoidance;
-    let (_, d) = c.contact.at(robot, k, dt);
     if avoidance::strength(c.authority) < 1.0 {
         (a.guard_bound(d) + c.contact.obstacle_rate, false)
     } else if a.law == avoidance::Law::Damper {
@@ -1257,6 +1253,7 @@ fn met_without_rows(
     report: &Report,
     dt: f64,
     full: &Kernel,
+    chain_distance: &[f64],
     restore_rate: f64,
     scratch: &mut [f64],
     x: &[f64],
@@ -1272,7 +1269,7 @@ fn met_without_rows(
     // A push back out, capped as `Prioritised::cap_last` caps it.
     let capped = |bound: f64, row: &[f64]| bound.min(restore_rate * row.iter().map(|v| v * v).sum::<f64>());
     for (ci, c) in report.chains.iter().enumerate() {
-        let (bound, equality) = chain_constraint(params, robot, k, dt, c, full.rhs()[task_rows + ci]);
+        let (bound, equality) = chain_constraint(params, c, chain_distance[ci], full.rhs()[task_rows + ci]);
         if !priority::is_met(bound, equality, dot(full.row(task_rows + ci), x)) {
             return false;
         }
@@ -1361,6 +1358,7 @@ fn deferred_chain(
     full.reset(task_rows + 1);
     rows::task_rows(robot, k, &params.mask, TaskRows::Screw, rates, full);
     let (pt, d) = c.contact.at(robot, k, dt);
+    s.chain_distance[0] = d;
     rows::normal_row(
         robot,
         k,
@@ -1426,6 +1424,7 @@ fn guard(
         report,
         dt,
         &s.full,
+        &s.chain_distance,
         s.restore_rate,
         &mut s.gradient,
         out,
@@ -1484,7 +1483,7 @@ fn write_constraints(
     let task_rows = params.mask.count();
     prio.clear();
     for (ci, c) in report.chains.iter().enumerate() {
-        let (bound, equality) = chain_constraint(params, robot, k, dt, c, full.rhs()[task_rows + ci]);
+        let (bound, equality) = chain_constraint(params, c, s.chain_distance[ci], full.rhs()[task_rows + ci]);
         prio.push(bound, equality)
             .copy_from_slice(full.row(task_rows + ci));
     }
@@ -1597,6 +1596,7 @@ mod tests {
                         &ctl.report,
                         0.0,
                         &s_.full,
+                        &s_.chain_distance,
                         s_.restore_rate,
                         &mut s_.gradient,
                         &x,
