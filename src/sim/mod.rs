@@ -105,12 +105,17 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
     if let Some(o) = observer.as_deref_mut() {
         o.start(scene);
     }
+    // The last RK4 stage's target, reused by the next step when its time is the same.
+    let mut last_stage: Option<(f64, Target)> = None;
     for step in 0..=steps {
         let t = step as f64 * scene.dt;
         for (o, s) in obstacles.iter_mut().zip(&scene.obstacles) {
             s.update(t, o);
         }
-        let target = scene.trajectory.sample(t);
+        let target = match last_stage {
+            Some((ts, target)) if ts == t => target,
+            _ => scene.trajectory.sample(t),
+        };
         let command = controller.step(t, &q, &target, &obstacles)?;
         let (status, regime, monitor) = (command.status, command.regime, command.monitor);
         qdot.copy_from_slice(command.qdot);
@@ -139,6 +144,7 @@ pub fn run(scene: &Scene, mut observer: Option<&mut dyn Observer>) -> Result<Sum
                     controller.stage(ts, qs, &sampled.1, out)
                 },
             )?;
+            last_stage = Some(sampled);
             // Position limits: held, and reported when a joint first reaches one.
             held_before.copy_from_slice(&held);
             robot.clamp_to_limits(&mut q_next, &mut held);
