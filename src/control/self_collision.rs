@@ -10,7 +10,7 @@ use crate::kinematics::{JointKind, Robot};
 use crate::world::{Distances, GeometryError, RobotGeometry, SELF_LOOKAHEAD, SelfPair};
 
 /// Self pairs are measured (and guarded) within `self_safety_distance + SELF_BAND (d_i −
-/// d_s)` (1 cm above it by default); beyond, their slack decides when they are measured again.
+/// d_s)` (1 cm above it by default); beyond, their budget decides when they are measured again.
 const SELF_BAND: f64 = 0.1;
 
 /// The candidate collider pairs and their temporal coherence. Allocation-free after

@@ -32,7 +32,7 @@ pub struct Pair {
 }
 
 /// How far beyond its cutoff a self pair is measured, so that it can be skipped for the
-/// steps its slack lasts (m).
+/// steps its budget lasts (m; see `SelfCollision`).
 pub const SELF_LOOKAHEAD: f64 = 0.25;
 
 /// A measured pair of two links of the robot (self-collision): the nearest points of two
