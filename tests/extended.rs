@@ -234,3 +234,44 @@ fn the_point_velocity_factor_bounds_the_free_rows_by_the_extended_system() {
         1.0
     );
 }
+
+/// The null-space projection `(I − A⁺A) g` of the kernel equals the SVD's, for the task rows
+/// of random P6Rs: 6 × 7 (one free direction: the LQ's last reflector, kept between calls
+/// and made again after each factorisation) and 3 × 7 (a position task: the general path).
+#[test]
+fn the_null_space_projection_is_the_svds() {
+    let mut rng = Rng::new(29);
+    let mut compared = 0;
+    // One kernel per mask for all the robots: a null vector kept from the last system fails.
+    let mut kernels = [Kernel::new(7), Kernel::new(7)];
+    for _ in 0..100 {
+        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
+        let n = robot.dof();
+        for (mask, kernel) in [TaskMask::POSE, TaskMask::POSITION].iter().zip(&mut kernels) {
+            let m = mask.count();
+            kernel.reset(m);
+            extended::task_rows(&robot, &k, mask, TaskRows::PointVelocity, &[0.0; 6], kernel);
+            assert!(kernel.factor());
+            let a = DMatrix::from_row_slice(m, n, kernel.matrix());
+            let svd = a.clone().svd(false, true);
+            let vt = svd.v_t.unwrap();
+            for _ in 0..3 {
+                let g: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+                let gv = DVector::from_column_slice(&g);
+                let row_space = vt.rows(0, m).transpose() * (vt.rows(0, m) * &gv);
+                let expected = &gv - row_space;
+                let mut ours = g.clone();
+                assert!(kernel.project_out_row_space(&mut ours));
+                let ours = DVector::from_column_slice(&ours);
+                assert!(
+                    (&ours - &expected).norm() <= 1e-12 * gv.norm(),
+                    "{m} rows: {ours} vs {expected}"
+                );
+                assert!((&a * &ours).norm() <= 1e-12 * gv.norm());
+                compared += 1;
+            }
+        }
+    }
+    assert_eq!(compared, 600);
+}

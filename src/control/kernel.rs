@@ -80,6 +80,10 @@ pub struct Kernel {
     x: Vec<f64>,
     /// The lower bound of σ_min that proved the last solve regular (`-∞` when none did).
     proven: f64,
+    /// The unit vector spanning the null space of a factored `(n − 1) × n` system (the LQ's
+    /// last orthogonal direction), made when first asked for after a factorisation.
+    null: Vec<f64>,
+    null_ready: bool,
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -132,6 +136,8 @@ impl Kernel {
             t2: vec![0.0; n],
             x: vec![0.0; n],
             proven: f64::NEG_INFINITY,
+            null: vec![0.0; n],
+            null_ready: false,
         }
     }
 
@@ -440,6 +446,7 @@ impl Kernel {
 
     /// `P A = L U` in `f`. Returns det (0 at a zero pivot).
     fn lu(&mut self) -> f64 {
+        self.null_ready = false;
         let n = self.n;
         let f = &mut self.f[..n * n];
         f.copy_from_slice(&self.a[..n * n]);
@@ -547,6 +554,7 @@ impl Kernel {
 
     /// `A = L Qᵀ` (Householder QR of Aᵀ, row by row of A) in `f`. Returns `∏ |L_ii|`.
     fn lq(&mut self) -> f64 {
+        self.null_ready = false;
         let (m, n) = (self.rows, self.n);
         let f = &mut self.f[..m * n];
         f.copy_from_slice(&self.a[..m * n]);
@@ -737,6 +745,24 @@ impl Kernel {
         if !self.factored {
             return false;
         }
+        if m + 1 == n {
+            // One free direction: `g ← w (w·g)` for the unit null vector `w`.
+            if !self.null_ready {
+                self.null.fill(0.0);
+                self.null[n - 1] = 1.0;
+                let fixed = match (m, n) {
+                    (6, 7) => reflect_fixed::<6, 7>(&self.f, &self.tau, &mut self.null),
+                    _ => false,
+                };
+                if !fixed {
+                    reflect(&self.f, &self.tau, m, n, &mut self.null);
+                }
+                self.null_ready = true;
+            }
+            let along = dot(&self.null, g);
+            g.iter_mut().zip(&self.null).for_each(|(a, w)| *a = w * along);
+            return true;
+        }
         for r in 0..m {
             self.t2[r] = dot(self.row(r), g);
         }
@@ -833,6 +859,48 @@ impl Kernel {
 
 /// `x = Q [L⁻¹ b; 0]` for the LQ factor in `f` (row-major m × n, Householder vectors right of
 /// the diagonal) and its `tau`.
+/// `x ← Q̃ x` for the LQ's orthogonal factor `Q̃ = H_0 ⋯ H_{m−1}` (the reflections that end
+/// [`lq_apply`]). Applied to `e_{n−1}` when `m = n − 1`: the unit vector spanning the
+/// system's null space.
+fn reflect(f: &[f64], tau: &[f64], m: usize, n: usize, x: &mut [f64]) {
+    for k in (0..m).rev() {
+        if tau[k] == 0.0 {
+            continue;
+        }
+        let v = &f[k * n + k + 1..(k + 1) * n];
+        let s = tau[k] * (x[k] + dot(v, &x[k + 1..]));
+        x[k] -= s;
+        for (xi, vi) in x[k + 1..].iter_mut().zip(v) {
+            *xi -= s * vi;
+        }
+    }
+}
+
+/// [`reflect`] for sizes known at compile time (the loops unrolled); `false` (nothing done)
+/// if the slices do not have the sizes.
+fn reflect_fixed<const M: usize, const N: usize>(f: &[f64], tau: &[f64], x: &mut [f64]) -> bool {
+    let (rows, _) = f.as_chunks::<N>();
+    let (Some(l), Some(tau), Ok(x)) = (
+        rows.first_chunk::<M>(),
+        tau.first_chunk::<M>(),
+        <&mut [f64; N]>::try_from(x),
+    ) else {
+        return false;
+    };
+    for k in (0..M).rev() {
+        if tau[k] == 0.0 {
+            continue;
+        }
+        let v = &l[k][k + 1..];
+        let s = tau[k] * (x[k] + v.iter().zip(&x[k + 1..]).map(|(a, b)| a * b).sum::<f64>());
+        x[k] -= s;
+        for (xi, vi) in x[k + 1..].iter_mut().zip(v) {
+            *xi -= s * vi;
+        }
+    }
+    true
+}
+
 fn lq_apply(f: &[f64], tau: &[f64], dinv: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]) {
     let done = match (m, n) {
         (6, 7) => lq_apply_fixed::<6, 7>(f, tau, dinv, b, x),
