@@ -857,8 +857,6 @@ impl Kernel {
     }
 }
 
-/// `x = Q [L⁻¹ b; 0]` for the LQ factor in `f` (row-major m × n, Householder vectors right of
-/// the diagonal) and its `tau`.
 /// `x ← Q̃ x` for the LQ's orthogonal factor `Q̃ = H_0 ⋯ H_{m−1}` (the reflections that end
 /// [`lq_apply`]). Applied to `e_{n−1}` when `m = n − 1`: the unit vector spanning the
 /// system's null space.
@@ -887,6 +885,12 @@ fn reflect_fixed<const M: usize, const N: usize>(f: &[f64], tau: &[f64], x: &mut
     ) else {
         return false;
     };
+    reflect_array(l, tau, x);
+    true
+}
+
+/// [`reflect`] on arrays of the sizes (the loops unrolled).
+fn reflect_array<const M: usize, const N: usize>(l: &[[f64; N]; M], tau: &[f64; M], x: &mut [f64; N]) {
     for k in (0..M).rev() {
         if tau[k] == 0.0 {
             continue;
@@ -898,9 +902,10 @@ fn reflect_fixed<const M: usize, const N: usize>(f: &[f64], tau: &[f64], x: &mut
             *xi -= s * vi;
         }
     }
-    true
 }
 
+/// `x = Q [L⁻¹ b; 0]` for the LQ factor in `f` (row-major m × n, Householder vectors right of
+/// the diagonal) and its `tau`.
 fn lq_apply(f: &[f64], tau: &[f64], dinv: &[f64], m: usize, n: usize, b: &[f64], x: &mut [f64]) {
     let done = match (m, n) {
         (6, 7) => lq_apply_fixed::<6, 7>(f, tau, dinv, b, x),
@@ -916,17 +921,7 @@ fn lq_apply(f: &[f64], tau: &[f64], dinv: &[f64], m: usize, n: usize, b: &[f64],
         let s = dot(&f[r * n..r * n + r], &x[..r]);
         x[r] = (b[r] - s) * dinv[r];
     }
-    for k in (0..m).rev() {
-        if tau[k] == 0.0 {
-            continue;
-        }
-        let v = &f[k * n + k + 1..(k + 1) * n];
-        let s = tau[k] * (x[k] + dot(v, &x[k + 1..]));
-        x[k] -= s;
-        for (xi, vi) in x[k + 1..].iter_mut().zip(v) {
-            *xi -= s * vi;
-        }
-    }
+    reflect(f, tau, m, n, x);
 }
 
 /// [`lq_apply`] for sizes known at compile time: the same operations in the same order, the
@@ -953,17 +948,7 @@ fn lq_apply_fixed<const M: usize, const N: usize>(
         let s: f64 = l[r][..r].iter().zip(&x[..r]).map(|(a, b)| a * b).sum();
         x[r] = (b[r] - s) * dinv[r];
     }
-    for k in (0..M).rev() {
-        if tau[k] == 0.0 {
-            continue;
-        }
-        let v = &l[k][k + 1..];
-        let s = tau[k] * (x[k] + v.iter().zip(&x[k + 1..]).map(|(a, b)| a * b).sum::<f64>());
-        x[k] -= s;
-        for (xi, vi) in x[k + 1..].iter_mut().zip(v) {
-            *xi -= s * vi;
-        }
-    }
+    reflect_array(l, tau, x);
     true
 }
 
