@@ -329,6 +329,9 @@ fn self_candidates(
 
 #[cfg(test)]
 mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
     use super::*;
     use crate::io::scene;
     use crate::world::from_parry;
@@ -340,13 +343,8 @@ mod tests {
     /// from a hundredth of a radian to half a radian.
     #[test]
     fn the_closing_bound_holds_between_postures() {
-        let mut seed = 7_u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut uniform = |lo: f64, hi: f64| rng.random_range(lo..hi);
         let (mut checked, mut tight) = (0, 0.0_f64);
         for name in ["p6r_plane.toml", "iiwa_boxes_spheres.toml"] {
             let s = scene::load(format!("{}/scenes/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap();

@@ -222,6 +222,9 @@ impl Robot {
 
 #[cfg(test)]
 mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
     use super::*;
     use nalgebra::UnitQuaternion;
 
@@ -230,13 +233,8 @@ mod tests {
     /// tilted axis takes the general path.
     #[test]
     fn an_aligned_axis_turns_as_the_general_displacement() {
-        let mut seed = 3_u64;
-        let mut uniform = |lo: f64, hi: f64| {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
-        };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut uniform = |lo: f64, hi: f64| rng.random_range(lo..hi);
         let mut compared = 0;
         for _ in 0..200 {
             let rotation =
