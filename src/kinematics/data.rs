@@ -37,7 +37,7 @@ fn turned(before: &Pose, s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64) 
     let Some((k, sign)) = aligned(s) else {
         return before * screw::displacement(s, s0, theta, 0.0);
     };
-    let (st, ct) = theta.sin_cos();
+    let (st, ct) = libm::sincos(theta);
     let st = sign * st;
     // The columns a, b after k in cyclic order: R_k e_a = c e_a + s e_b, R_k e_b = −s e_a + c e_b.
     let (a, b) = ((k + 1) % 3, (k + 2) % 3);
