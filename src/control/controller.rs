@@ -174,6 +174,8 @@ struct Solvers {
     deferred: bool,
     /// Each chain's distance at the posture evaluated (for the guards' check).
     chain_distance: Vec<f64>,
+    /// The links' twists under some rates, by body (`n + 1`: see `extended::body_twists`).
+    twists: Vec<[f64; 6]>,
 }
 
 /// The controller (see the module docs).
@@ -311,6 +313,7 @@ impl Controller {
                 free_written: false,
                 deferred: false,
                 chain_distance: vec![0.0; n],
+                twists: vec![[0.0; 6]; n + 1],
             },
             rest: vec![0.0; n],
             rest_set: false,
@@ -599,8 +602,8 @@ impl Controller {
         let nearest = method == Method::GradientProjection || a.selection == Selection::Nearest;
         if method != Method::Pseudoinverse {
             // The links' twists under the free motion: each pair's free rate without its row.
-            let mut twists = [[0.0; 6]; MAX_DOF + 1];
-            rows::body_twists(&self.data, self.solvers.free.x(), &mut twists);
+            let twists = &mut self.solvers.twists;
+            rows::body_twists(&self.data, self.solvers.free.x(), twists);
             for p in &self.report.pairs {
                 let moving = self.robot.link(p.link).body > 0;
                 let attached = self.attach.is_none_or(|(link, _)| link == p.link);
@@ -617,7 +620,7 @@ impl Controller {
                     let obstacle_rate = p
                         .normal
                         .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
-                    rows::normal_rate(&self.robot, &twists, p.link, &point, &p.normal) - obstacle_rate
+                    rows::normal_rate(&self.robot, twists, p.link, &point, &p.normal) - obstacle_rate
                 };
                 self.urgency.push(a.urgency(p.distance, nearest, d_dot_free));
             }
@@ -1243,8 +1246,8 @@ fn chain_constraint(params: &Params, c: &Chain, d: f64, rhs: f64) -> (f64, bool)
 /// position limits) as the prioritised solve tests them, without writing the rows of the
 /// guards: `nᵀJ_p x` of a point `p` on a link is `n·(V + Ω × p)` for the link's twist
 /// `[Ω; V] = Σ x_j S_j` over the joints that move it (one pass over the screws for all
-/// links). A guard whose bound is a push back out (capped by its row's norm) has its row
-/// written into `scratch` (`n` long).
+/// links, into `twists`). A guard whose bound is a push back out (capped by its row's norm)
+/// has its row written into `scratch` (`n` long).
 #[allow(clippy::too_many_arguments)]
 fn met_without_rows(
     robot: &Robot,
@@ -1255,16 +1258,16 @@ fn met_without_rows(
     full: &Kernel,
     chain_distance: &[f64],
     restore_rate: f64,
-    scratch: &mut [f64],
+    (scratch, twists): (&mut [f64], &mut [[f64; 6]]),
     x: &[f64],
 ) -> bool {
     let a = &params.avoidance;
     let n = robot.dof();
     let task_rows = params.mask.count();
-    let mut twists = [[0.0; 6]; MAX_DOF + 1];
-    rows::body_twists(k, x, &mut twists);
+    rows::body_twists(k, x, twists);
+    let twists = &*twists;
     let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
-        rows::normal_rate(robot, &twists, link, p, normal)
+        rows::normal_rate(robot, twists, link, p, normal)
     };
     // A push back out, capped as `Prioritised::cap_last` caps it.
     let capped = |bound: f64, row: &[f64]| bound.min(restore_rate * row.iter().map(|v| v * v).sum::<f64>());
@@ -1426,7 +1429,7 @@ fn guard(
         &s.full,
         &s.chain_distance,
         s.restore_rate,
-        &mut s.gradient,
+        (&mut s.gradient, &mut s.twists),
         out,
     ) {
         // Nothing binds: the rates stay as solved (the prioritised solve would return them).
@@ -1598,7 +1601,7 @@ mod tests {
                         &s_.full,
                         &s_.chain_distance,
                         s_.restore_rate,
-                        &mut s_.gradient,
+                        (&mut s_.gradient, &mut s_.twists),
                         &x,
                     );
                     write_constraints(&ctl.robot, &ctl.params, &ctl.data, &ctl.report, 0.0, s_);
