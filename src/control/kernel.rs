@@ -79,19 +79,25 @@ impl Warm {
     /// alone); the last vector itself after a larger change (a jump).
     fn take(&mut self) -> Vec<f64> {
         let (v, before) = (&mut self.last, &mut self.before);
-        let (mut change, mut moved_norm) = (0.0, 0.0);
-        for (a, b) in v.iter_mut().zip(before.iter_mut()) {
-            let step = *a - *b;
-            *b = *a;
-            *a += step;
-            change += step * step;
-            moved_norm += *a * *a;
-        }
-        if change <= EXTRAPOLATED && moved_norm > 0.0 {
+        let change = v
+            .iter()
+            .zip(before.iter())
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>();
+        if change > 0.0 && change <= EXTRAPOLATED {
+            let mut moved_norm = 0.0;
+            for (a, b) in v.iter_mut().zip(before.iter_mut()) {
+                let last = *a;
+                *a += last - *b;
+                *b = last;
+                moved_norm += *a * *a;
+            }
             let scale = 1.0 / moved_norm.sqrt();
             v.iter_mut().for_each(|a| *a *= scale);
-        } else {
-            v.copy_from_slice(before);
+        } else if change != 0.0 {
+            // A jump (or not finite): the last vector itself. (Unchanged, the same system
+            // again, as at a standstill: `before` is the last vector already.)
+            before.copy_from_slice(v);
         }
         std::mem::take(v)
     }
