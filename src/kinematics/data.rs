@@ -37,6 +37,7 @@ fn turned(before: &Pose, s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64) 
     let Some((k, sign)) = aligned(s) else {
         return before * screw::displacement(s, s0, theta, 0.0);
     };
+    // libm's sincos (FreeBSD's kernels): about half the instructions of glibc's, to 1 ulp.
     let (st, ct) = libm::sincos(theta);
     let st = sign * st;
     // The columns a, b after k in cyclic order: R_k e_a = c e_a + s e_b, R_k e_b = −s e_a + c e_b.
