@@ -5,7 +5,9 @@
 //!   `kernel/p6r_k_crate`: the `k` crate's FK + Jacobian + SVD pseudo-inverse step on the
 //!   same URDF, for the ratio (target ≤ 1.0 µs and ≤ 0.2 × k);
 //! * `controller/p6r_seed_plane`: one `Controller::step` of the seed's scene with its chain
-//!   active (target ≤ 3 µs);
+//!   active (target ≤ 3 µs), the same posture every call (a standstill);
+//!   `controller/p6r_seed_plane_moving`: the run's ticks in their order, one per call (a
+//!   moving loop: the warm starts see a posture that changes);
 //! * `scene/p6r_plane_rk4`: the whole `scenes/p6r_plane.toml` run (1751 RK4 steps) through
 //!   `sim::run`, reported per step (target ≤ 8 µs), and the same logged to memory;
 //! * `obstacles/iiwa_4` and `obstacles/iiwa_256`: one iiwa tick among its scene's obstacles
@@ -140,6 +142,16 @@ impl Observer for Nearest {
     }
 }
 
+/// Every step's time, posture, target and obstacles, in order.
+#[derive(Default)]
+struct Recorded(Vec<(f64, Vec<f64>, Target, Vec<Obstacle>)>);
+
+impl Observer for Recorded {
+    fn step(&mut self, _: &Scene, v: &StepView<'_>) {
+        self.0.push((v.t, v.q.to_vec(), *v.target, v.obstacles.to_vec()));
+    }
+}
+
 fn nearest_step(s: &Scene) -> Nearest {
     let mut n = Nearest {
         best: f64::MAX,
@@ -180,6 +192,23 @@ fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstac
 fn controller(c: &mut Criterion) {
     let mut s = scene::load(root().join("scenes/p6r_plane.toml")).unwrap();
     tick(c, "controller", "p6r_seed_plane", &s, Vec::new());
+    // The run's ticks in order (back to the start after the last: one jump per run).
+    let mut run = Recorded::default();
+    sim::run(&s, Some(&mut run)).unwrap();
+    let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+    ctl.reserve_obstacles(s.obstacles.len());
+    ctl.start(&s.q0).unwrap();
+    let mut next = 0;
+    let mut g = c.benchmark_group("controller");
+    g.bench_function("p6r_seed_plane_moving", |b| {
+        b.iter(|| {
+            let (t, q, target, obstacles) = &run.0[next];
+            next = (next + 1) % run.0.len();
+            let cmd = ctl.step(*t, black_box(q), target, obstacles).unwrap();
+            black_box(cmd.qdot[0])
+        })
+    });
+    g.finish();
     // The same tick without the self-collision checks (what they cost).
     s.params.avoidance.self_collision = false;
     tick(
