@@ -7,7 +7,7 @@ use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::query;
 use parry3d_f64::shape::{PolygonalFeature, SupportMap};
 
-use super::shape::{GeometryError, Obstacle, RobotGeometry, from_parry, to_parry};
+use super::shape::{GeometryError, Obstacle, RobotGeometry, from_parry, to_parry, to_parry_vector};
 use crate::kinematics::{Kinematics, LinkId, Robot};
 use crate::spatial::screw::Pose;
 
@@ -80,13 +80,12 @@ fn plane_contact(
     // The support point toward −n in the collider's frame, carried to the base frame by the
     // collider's pose as a matrix (no quaternion).
     let local_dir = frame.rotation.inverse_transform_vector(&-normal);
-    let local = shape.local_support_point_toward(PVec::new(local_dir.x, local_dir.y, local_dir.z));
+    let local = shape.local_support_point_toward(to_parry_vector(&local_dir));
     let deepest = frame * Point3::new(local.x, local.y, local.z);
     let distance = normal.dot(&(deepest.coords - origin));
-    let to_p = |v: Vector3<f64>| PVec::new(v.x, v.y, v.z);
     (distance <= cutoff).then(|| {
-        let n = to_p(*normal);
-        let deepest = to_p(deepest.coords);
+        let n = to_parry_vector(normal);
+        let deepest = to_parry_vector(&deepest.coords);
         query::Contact::new(deepest - n * distance, deepest, n, -n, distance)
     })
 }
@@ -301,7 +300,7 @@ impl Distances {
         ) else {
             return;
         };
-        let n = PVec::new(pair.normal.x, pair.normal.y, pair.normal.z);
+        let n = to_parry_vector(&pair.normal);
         let Some((map, border)) = collider.shape.as_polygonal_feature_map() else {
             return;
         };

@@ -1,6 +1,6 @@
 //! The world: parry3d-f64 shapes for the robot's colliders and the obstacles, and the signed
 //! distances between them. This is the only layer that sees parry's glam types; the
-//! conversions live in [`to_parry`] and [`from_parry`].
+//! conversions live in [`to_parry`], [`to_parry_vector`] and [`from_parry`].
 
 mod distance;
 mod shape;

@@ -57,9 +57,14 @@ pub fn to_parry(p: &Pose) -> PPose {
     let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
     let t = p.translation.vector;
     PPose::from_parts(
-        PVec::new(t.x, t.y, t.z),
+        to_parry_vector(&t),
         parry3d_f64::math::Rotation::from_xyzw(q.i, q.j, q.k, q.w),
     )
+}
+
+/// Converts a vector to parry's.
+pub fn to_parry_vector(v: &Vector3<f64>) -> PVec {
+    PVec::new(v.x, v.y, v.z)
 }
 
 /// Converts a parry vector to nalgebra.
