@@ -176,6 +176,16 @@ struct Solvers {
     chain_distance: Vec<f64>,
     /// The links' twists under some rates, by body (`n + 1`: see `extended::body_twists`).
     twists: Vec<[f64; 6]>,
+    /// The free motion at the step, the one selection reads (from `free`, or from `full`'s
+    /// factor: see `Controller::free_motion`).
+    free_x: Vec<f64>,
+    /// `w = A⁻¹ e_c` of the one-chain system factored in `full`: it spans the task's null
+    /// space (see `deferred_chain`).
+    null: Vec<f64>,
+    /// The pair whose one-chain system the step factored in `full` to take the free motion
+    /// from, that solve and the chain's distance (`None` when the free motion came from
+    /// `free`, or `full` was factored since).
+    speculated: Option<(usize, Solved, f64)>,
 }
 
 /// The controller (see the module docs).
@@ -314,6 +324,9 @@ impl Controller {
                 deferred: false,
                 chain_distance: vec![0.0; n],
                 twists: vec![[0.0; 6]; n + 1],
+                free_x: vec![0.0; n],
+                null: vec![0.0; n],
+                speculated: None,
             },
             rest: vec![0.0; n],
             rest_set: false,
@@ -485,14 +498,7 @@ impl Controller {
             self.params.avoidance.report_distance,
             &mut self.report.pairs,
         )?;
-        let free = free_solve(
-            &self.robot,
-            &self.params,
-            &self.data,
-            target,
-            &mut self.solvers,
-            false,
-        )?;
+        let free = self.free_motion(target, obstacles)?;
         self.select_chains(obstacles);
         self.collect_guards(obstacles);
         self.collect_self_guards()?;
@@ -552,6 +558,77 @@ impl Controller {
         Ok(())
     }
 
+    /// The task's error and rates at the step, and its free motion into `solvers.free_x`.
+    /// When one chain makes the extended system square and the last step's one chain is
+    /// still a candidate ([`Controller::speculative_pair`]), that pair's system is factored
+    /// first ([`factor_chain`]): the free motion comes out of its factor, and when selection
+    /// gives the pair its chain again (nearly every step of a run), that factor solves the
+    /// step too (`deferred_chain`), one factorisation instead of the free solve's and the
+    /// extended system's. Otherwise, or when that system is not regular, the free solve.
+    fn free_motion(&mut self, target: &Target, obstacles: &[Obstacle]) -> Result<Free, ControlError> {
+        let speculative = self.speculative_pair();
+        let mut free = free_solve(
+            &self.robot,
+            &self.params,
+            &self.data,
+            target,
+            &mut self.solvers,
+            speculative.is_some(),
+        )?;
+        let s = &mut self.solvers;
+        s.speculated = None;
+        if let Some(i) = speculative {
+            let contact = self.contact(i, obstacles);
+            let s = &mut self.solvers;
+            if let Some((solved, d)) = factor_chain(
+                &self.robot,
+                &self.params,
+                &self.data,
+                &free.rates,
+                &contact,
+                0.0,
+                s,
+                true,
+            )? {
+                let along = free_along(s);
+                let (xp, w) = (s.full.x(), &s.null);
+                s.free_x
+                    .iter_mut()
+                    .zip(xp.iter().zip(w))
+                    .for_each(|(f, (x, wi))| *f = x + along * wi);
+                s.speculated = Some((i, solved, d));
+                return Ok(free);
+            }
+        }
+        let s = &mut self.solvers;
+        if free.solved.is_none() {
+            free_rows(&self.robot, &self.params, &self.data, &free.rates, s);
+            free.solved = Some(solve_free(&self.params, &s.bias, &mut s.free)?);
+        }
+        s.free_x.copy_from_slice(s.free.x());
+        Ok(free)
+    }
+
+    /// The pair whose chain the step most likely gives: the last step's one chain, when one
+    /// chain makes the extended system square (the annihilator, by authority) and the pair is
+    /// still within reach.
+    fn speculative_pair(&self) -> Option<usize> {
+        let (params, a) = (&self.params, &self.params.avoidance);
+        if params.method != Method::Annihilator
+            || a.selection != Selection::Authority
+            || params.mask.count() + 1 != self.robot.dof()
+        {
+            return None;
+        }
+        let [(link, obstacle)] = self.previous[..] else {
+            return None;
+        };
+        self.report
+            .pairs
+            .iter()
+            .position(|p| (p.link, p.obstacle) == (link, obstacle) && p.distance < a.reach())
+    }
+
     /// The contact of pair `i` frozen at the step, attached per the parameters.
     fn contact(&self, i: usize, obstacles: &[Obstacle]) -> Contact {
         self.contact_at(i, self.report.pairs[i], obstacles)
@@ -603,7 +680,7 @@ impl Controller {
         if method != Method::Pseudoinverse {
             // The links' twists under the free motion: each pair's free rate without its row.
             let twists = &mut self.solvers.twists;
-            rows::body_twists(&self.data, self.solvers.free.x(), twists);
+            rows::body_twists(&self.data, &self.solvers.free_x, twists);
             for p in &self.report.pairs {
                 let moving = self.robot.link(p.link).body > 0;
                 let attached = self.attach.is_none_or(|(link, _)| link == p.link);
@@ -680,10 +757,28 @@ impl Controller {
     /// chain: its distance is fixed by the task, and its row would make K N_sa singular.
     fn select_by_authority(&mut self, obstacles: &[Obstacle]) {
         let (robot, data, attach) = (&self.robot, &self.data, self.attach);
-        let velocity = &self.solvers.velocity_limits;
+        let Solvers {
+            velocity_limits: velocity,
+            free,
+            free_x,
+            null,
+            speculated,
+            ..
+        } = &mut self.solvers;
+        // The task's null space: from the free solve's factor, or spanned by `w` of the
+        // speculated one-chain system's.
+        let null = speculated.map(|_| &*null);
+        let mut project = |row: &mut [f64]| match null {
+            Some(w) => {
+                let along = dot(w, row) / dot(w, w);
+                row.iter_mut().zip(w).for_each(|(r, wi)| *r = wi * along);
+                true
+            }
+            None => free.project_out_row_space(row),
+        };
+        let free_x = &*free_x;
         let avoidance = &self.params.avoidance;
         let law = |d: f64, d_dot_free: f64| avoidance.z_rate(d, d_dot_free);
-        let free = &mut self.solvers.free;
         let (basis, authority) = (&mut self.basis, &mut self.authority);
         let pairs = &self.report.pairs;
         self.params.avoidance.select(
@@ -707,8 +802,8 @@ impl Controller {
                 let obstacle_rate = p
                     .normal
                     .dot(&obstacles[p.obstacle].point_velocity(&p.point_on_obstacle));
-                let d_dot_free = dot(row, free.x()) - obstacle_rate;
-                if !free.project_out_row_space(row) {
+                let d_dot_free = dot(row, free_x) - obstacle_rate;
+                if !project(row) {
                     // Task rows singular: no null space to measure in; most urgent first.
                     authority.push(None);
                     return true;
@@ -730,7 +825,7 @@ impl Controller {
                 // need more is not given (its pair is guarded; the task yields instead of
                 // the velocity limits slowing everything).
                 let change = (law(p.distance, d_dot_free) - d_dot_free) / left;
-                let within = (0..n).all(|j| (free.x()[j] + change * row[j]).abs() <= velocity[j]);
+                let within = (0..n).all(|j| (free_x[j] + change * row[j]).abs() <= velocity[j]);
                 if !within {
                     return false;
                 }
@@ -1080,7 +1175,7 @@ fn evaluate(
     // A deferred free motion: the one chain's rates from the square system's own factor.
     let deferred = match solved {
         Some(_) => None,
-        None => deferred_chain(robot, params, k, &rates, dt, &report.chains, s, out)?,
+        None => deferred_chain(robot, params, k, &rates, dt, &mut report.chains, s, out, at_step)?,
     };
     s.deferred = deferred.is_some();
     let solved = match deferred {
@@ -1330,18 +1425,16 @@ fn chain_rate(a: &Avoidance, c: &Chain, d: f64, d_dot_free: f64) -> f64 {
     w * a.z_rate(d, d_dot_free) + (1.0 - w) * d_dot_free + c.contact.obstacle_rate
 }
 
-/// The rates of a stage whose one chain makes the extended system `A = [J; nᵀJ_p]` square,
-/// the free motion deferred. The task rows alone are regular when `A` is (a free solve would
-/// then have been regular, the decision is the same): by Cauchy's interlacing `σ_min(J) ≥
-/// σ_min(A)`, and the free layout's rows are `T J` with `σ_min(T)` bounded
-/// ([`rows::point_velocity_factor`]); where that bound does not clear the threshold, the free
-/// rows are written and their carried bound decides. `A` is factored once: `x_p` solves it for
+/// The rates of a stage (or a step) whose one chain makes the extended system `A = [J; nᵀJ_p]`
+/// square, the free motion deferred. `A` is factored once ([`factor_chain`]; at the step
+/// [`Controller::free_motion`] may have done it already for the same pair): `x_p` solves it for
 /// the task with the chain at rest and `w = A⁻¹ e_c` for a unit chain rate, so `J w = 0`: `w`
-/// spans the task's null space. The free motion, the task's solution nearest to the rest
-/// bias, is `x_p + w wᵀ(bias − x_p)/|w|²`; from it the pair's free rate and `ż_c`
-/// ([`chain_rate`]), and the rates `x_p + w (ż_c − a_c x_p)/(a_c w)` (`a_c` the chain row):
-/// the rates of solving the free motion, then `A` with `ż_c` (Eq. 18), with one
-/// factorisation instead of two. `None` when `A` is not regular: the caller solves as usual.
+/// spans the task's null space. The free motion, the task's solution nearest to the rest bias,
+/// is `x_p + w wᵀ(bias − x_p)/|w|²`; from it the pair's free rate and `ż_c` ([`chain_rate`]),
+/// and the rates `x_p + w (ż_c − a_c x_p)/(a_c w)` (`a_c` the chain row): the rates of solving
+/// the free motion, then `A` with `ż_c` (Eq. 18), with one factorisation instead of two.
+/// `None` when there is not exactly one chain or `A` is not regular: the caller solves as
+/// usual. At the step, records `ż_c`.
 #[allow(clippy::too_many_arguments)]
 fn deferred_chain(
     robot: &Robot,
@@ -1349,31 +1442,81 @@ fn deferred_chain(
     k: &Kinematics,
     rates: &[f64; 6],
     dt: f64,
-    chains: &[Chain],
+    chains: &mut [Chain],
     s: &mut Solvers,
     out: &mut [f64],
+    at_step: bool,
 ) -> Result<Option<Solved>, ControlError> {
-    let Some(c) = chains.first() else {
+    let [c] = chains else {
         return Ok(None);
     };
+    let (solved, d) = match s.speculated {
+        Some((pair, solved, d)) if at_step && pair == c.contact.pair => (solved, d),
+        _ => match factor_chain(robot, params, k, rates, &c.contact, dt, s, at_step)? {
+            Some(factored) => factored,
+            None => return Ok(None),
+        },
+    };
+    s.chain_distance[0] = d;
+    let task_rows = params.mask.count();
+    let along = free_along(s);
+    let (full, w) = (&mut s.full, &s.null);
+    let (xp, row) = (full.x(), full.row(task_rows));
+    let (row_xp, row_w) = (dot(row, xp), dot(row, w));
+    let d_dot_free = row_xp + along * row_w - c.contact.obstacle_rate;
+    let z_rate = chain_rate(&params.avoidance, c, d, d_dot_free);
+    let scale = (z_rate - row_xp) / row_w;
+    out.iter_mut()
+        .zip(xp.iter().zip(w.iter()))
+        .for_each(|(o, (x, wi))| *o = x + scale * wi);
+    // The right-hand side the rates solve, as the guards read it (an equality chain's bound).
+    full.rhs_mut()[task_rows] = z_rate;
+    if at_step {
+        c.z_rate = z_rate;
+    }
+    Ok(Some(solved))
+}
+
+/// Factors the square extended system `A = [J; nᵀJ_p]` of one chain on `contact` at the
+/// posture in `k` (`dt` after the step) into `s.full`, its chain row at rest: `x_p` in
+/// `full.x()`, `w = A⁻¹ e_c` in `s.null` (see [`deferred_chain`]); with the monitor at the
+/// step. Returns the solve and the chain's distance; `None` unless `A` is regular and the
+/// task rows alone are too, so that the free solve's decision is the same: by Cauchy's
+/// interlacing `σ_min(J) ≥ σ_min(A)`, and the free layout's rows are `T J` with `σ_min(T)`
+/// bounded ([`rows::point_velocity_factor`]); where that bound does not clear the threshold,
+/// the free rows are written and their carried bound decides.
+#[allow(clippy::too_many_arguments)]
+fn factor_chain(
+    robot: &Robot,
+    params: &Params,
+    k: &Kinematics,
+    rates: &[f64; 6],
+    contact: &Contact,
+    dt: f64,
+    s: &mut Solvers,
+    at_step: bool,
+) -> Result<Option<(Solved, f64)>, ControlError> {
+    s.speculated = None;
     let task_rows = params.mask.count();
     let full = &mut s.full;
     full.reset(task_rows + 1);
     rows::task_rows(robot, k, &params.mask, TaskRows::Screw, rates, full);
-    let (pt, d) = c.contact.at(robot, k, dt);
-    s.chain_distance[0] = d;
+    let (pt, d) = contact.at(robot, k, dt);
     rows::normal_row(
         robot,
         k,
-        c.contact.link,
+        contact.link,
         &pt,
-        &c.contact.normal,
+        &contact.normal,
         full.row_mut(task_rows),
     );
     full.rhs_mut()[task_rows] = 0.0;
-    let solved = full
-        .solve_rates(&params.policy)
-        .map_err(|_| ControlError::NonFinite("chain rows"))?;
+    let solved = if at_step {
+        full.solve(&params.policy)
+    } else {
+        full.solve_rates(&params.policy)
+    }
+    .map_err(|_| ControlError::NonFinite("chain rows"))?;
     if solved.status != Status::Regular {
         return Ok(None);
     }
@@ -1384,22 +1527,17 @@ fn deferred_chain(
             free_rows(robot, params, k, rates, s);
             s.free.carried_regular(&params.policy)
         };
-    let (full, w) = (&mut s.full, &mut s.gradient);
-    if !free_regular || !full.unit_solution(task_rows, w) {
+    if !free_regular || !s.full.unit_solution(task_rows, &mut s.null) {
         return Ok(None);
     }
-    let (xp, row) = (full.x(), full.row(task_rows));
-    let along = (dot(w, &s.bias) - dot(w, xp)) / dot(w, w);
-    let (row_xp, row_w) = (dot(row, xp), dot(row, w));
-    let d_dot_free = row_xp + along * row_w - c.contact.obstacle_rate;
-    let z_rate = chain_rate(&params.avoidance, c, d, d_dot_free);
-    let scale = (z_rate - row_xp) / row_w;
-    out.iter_mut()
-        .zip(xp.iter().zip(w.iter()))
-        .for_each(|(o, (x, wi))| *o = x + scale * wi);
-    // The right-hand side the rates solve, as the guards read it (an equality chain's bound).
-    full.rhs_mut()[task_rows] = z_rate;
-    Ok(Some(solved))
+    Ok(Some((solved, d)))
+}
+
+/// How far along `w` the free motion lies from `x_p` (the one-chain factor in `s.full`, see
+/// [`deferred_chain`]): `wᵀ(bias − x_p)/|w|²`.
+fn free_along(s: &Solvers) -> f64 {
+    let (xp, w) = (s.full.x(), &s.null);
+    (dot(w, &s.bias) - dot(w, xp)) / dot(w, w)
 }
 
 /// The last-resort constraints of DESIGN §4 on the exact rates in `out`: the chains (the
@@ -1624,9 +1762,9 @@ mod tests {
         assert!(met >= 100 && missed >= 100, "{met} met, {missed} not");
     }
 
-    /// The stage rates with the free motion deferred to the extended system's factor equal
-    /// those of the two solves (free motion, then the extended system with its `ż_c`), at
-    /// postures of the seed's scene near the step's.
+    /// The step and stage rates with the free motion deferred to the extended system's factor
+    /// equal those of the two solves (free motion, then the extended system with its `ż_c`),
+    /// at steps of the seed's scene and postures near them.
     #[test]
     fn a_deferred_free_motion_gives_the_rates_of_two_solves() {
         for law in [avoidance::Law::Damper, avoidance::Law::Track] {
@@ -1643,10 +1781,46 @@ mod tests {
         let (seen, mut ctl) = replay(&s, 40, |r| !r.chains.is_empty(), 10);
         let n = ctl.robot.dof();
         let (mut deferred, mut two) = (vec![0.0; n], vec![0.0; n]);
-        let mut compared = 0;
+        let close = |a: &[f64], b: &[f64], what: &str| {
+            let scale = b.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+            for (x, y) in a.iter().zip(b) {
+                assert!((x - y).abs() <= 1e-12 * scale, "{law:?} {what}: {a:?} vs {b:?}");
+            }
+        };
+        let (mut compared, mut steps, mut reused) = (0, 0, 0);
         for (t, q, obstacles) in &seen {
-            ctl.step(*t, q, &s.trajectory.sample(*t), obstacles).unwrap();
+            let target = s.trajectory.sample(*t);
+            // Where the step's chain is the last step's, its factor was taken for the free
+            // motion and solves the step (else the chosen chain's factor does).
+            let stepped = ctl.step(*t, q, &target, obstacles).unwrap().qdot.to_vec();
             assert_eq!(ctl.report.chains.len(), 1);
+            if ctl.solvers.deferred {
+                let speculated = ctl.solvers.speculated.map(|(pair, _, _)| pair);
+                reused += usize::from(speculated == Some(ctl.report.chains[0].contact.pair));
+                let free = free_solve(
+                    &ctl.robot,
+                    &ctl.params,
+                    &ctl.data,
+                    &target,
+                    &mut ctl.solvers,
+                    false,
+                )
+                .unwrap();
+                evaluate(
+                    &ctl.robot,
+                    &ctl.params,
+                    &ctl.data,
+                    &mut ctl.report,
+                    0.0,
+                    free,
+                    &mut ctl.solvers,
+                    &mut two,
+                    false,
+                )
+                .unwrap();
+                close(&stepped, &two, &format!("step t = {t}"));
+                steps += 1;
+            }
             let at = t + 0.005;
             let q2: Vec<f64> = q
                 .iter()
@@ -1679,15 +1853,13 @@ mod tests {
                 false,
             )
             .unwrap();
-            let scale = two.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
-            for (a, b) in deferred.iter().zip(&two) {
-                assert!(
-                    (a - b).abs() <= 1e-12 * scale,
-                    "{law:?} t = {t}: {deferred:?} vs {two:?}"
-                );
-            }
+            close(&deferred, &two, &format!("stage t = {at}"));
             compared += 1;
         }
         assert!(compared >= 10, "{law:?}: {compared} deferred stages compared");
+        assert!(
+            steps >= 20 && reused >= 20,
+            "{law:?}: {steps} deferred steps compared, {reused} on the speculated factor"
+        );
     }
 }
