@@ -41,7 +41,7 @@ fn turned(before: &Pose, s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64) 
     let (st, ct) = libm::sincos(theta);
     let st = sign * st;
     // The columns a, b after k in cyclic order: R_k e_a = c e_a + s e_b, R_k e_b = −s e_a + c e_b.
-    let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+    let (a, b) = [(1, 2), (2, 0), (0, 1)][k];
     let r = before.rotation.matrix();
     let (ra, rb) = (r.column(a), r.column(b));
     let mut m = *r;
@@ -57,9 +57,13 @@ fn turned(before: &Pose, s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64) 
 
 /// `Some((k, ±1))` when the unit axis is exactly `±e_k`.
 fn aligned(s: &Unit<Vector3<f64>>) -> Option<(usize, f64)> {
-    let k = (0..3).find(|&k| s[k].abs() == 1.0)?;
-    let others_zero = (0..3).all(|i| i == k || s[i] == 0.0);
-    others_zero.then(|| (k, s[k]))
+    let (x, y, z) = (s.x, s.y, s.z);
+    match (x == 0.0, y == 0.0, z == 0.0) {
+        (false, true, true) if x.abs() == 1.0 => Some((0, x)),
+        (true, false, true) if y.abs() == 1.0 => Some((1, y)),
+        (true, true, false) if z.abs() == 1.0 => Some((2, z)),
+        _ => None,
+    }
 }
 
 impl Robot {
