@@ -18,7 +18,9 @@
 //! the last step frozen (their normals, attachments and distances extrapolated along the
 //! normal), for the intermediate stages of an integrator. A stage whose one chain makes
 //! K N_sa square takes the free motion out of K N_sa's own factor (its null vector) instead of
-//! a second factorisation, when the task rows are provably regular (`deferred_chain`).
+//! a second factorisation, when the task rows are provably regular (`deferred_chain`); so does
+//! a step, from the factor of the last step's chain, which selection nearly always keeps
+//! (`Controller::free_motion`).
 //!
 //! Every buffer is allocated in [`Controller::new`]; a tick allocates nothing (tested with a
 //! counting allocator) as long as the obstacles passed fit the capacity reserved with
