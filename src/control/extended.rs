@@ -60,7 +60,13 @@ pub fn task_rows(
     let pose = rows == 6;
     let a = kernel.matrix_mut();
     let (screws, _) = k.screws.as_slice().as_chunks::<6>();
-    for (j, s) in screws.iter().take(tip_body).enumerate() {
+    let fixed = pose
+        && match n {
+            7 => pose_rows::<7>(a, screws, tip_body, &p, layout),
+            6 => pose_rows::<6>(a, screws, tip_body, &p, layout),
+            _ => false,
+        };
+    for (j, s) in screws.iter().take(if fixed { 0 } else { tip_body }).enumerate() {
         let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
         let column = match (pose, layout) {
             (true, TaskRows::Screw) => [s[0], s[1], s[2], s[3], s[4], s[5]],
@@ -88,6 +94,35 @@ pub fn task_rows(
         (true, TaskRows::PointVelocity) => rhs[..6].copy_from_slice(task),
         (false, _) => rhs[..3].copy_from_slice(&task[..3]),
     }
+}
+
+/// The six pose rows of [`task_rows`] for `N` joints, written into rows of `N` (the stores'
+/// bounds known at compile time): `false` (nothing written) if `a` is too short.
+fn pose_rows<const N: usize>(
+    a: &mut [f64],
+    screws: &[[f64; 6]],
+    tip_body: usize,
+    p: &Vector3<f64>,
+    layout: TaskRows,
+) -> bool {
+    let (rows, _) = a.as_chunks_mut::<N>();
+    let Some(rows) = rows.first_chunk_mut::<6>() else {
+        return false;
+    };
+    for (j, s) in screws.iter().take(tip_body.min(N)).enumerate() {
+        let column = match layout {
+            TaskRows::Screw => *s,
+            TaskRows::PointVelocity => {
+                let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
+                let vp = v + w.cross(p);
+                [vp.x, vp.y, vp.z, w.x, w.y, w.z]
+            }
+        };
+        for (row, value) in rows.iter_mut().zip(column) {
+            row[j] = value;
+        }
+    }
+    true
 }
 
 /// A lower bound of `σ_min(J_pv) / σ_min(J_s)`, the task rows in [`TaskRows::PointVelocity`]
