@@ -577,8 +577,7 @@ impl Controller {
             &mut self.solvers,
             speculative.is_some(),
         )?;
-        let s = &mut self.solvers;
-        s.speculated = None;
+        self.solvers.speculated = None;
         if let Some(i) = speculative {
             let contact = self.contact(i, obstacles);
             let s = &mut self.solvers;
