@@ -66,21 +66,12 @@ pub fn task_rows(
             6 => pose_rows::<6>(a, screws, tip_body, &p, layout),
             _ => false,
         };
-    for (j, s) in screws.iter().take(if fixed { 0 } else { tip_body }).enumerate() {
-        let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
-        let column = match (pose, layout) {
-            (true, TaskRows::Screw) => [s[0], s[1], s[2], s[3], s[4], s[5]],
-            (true, TaskRows::PointVelocity) => {
-                let vp = v + w.cross(&p);
-                [vp.x, vp.y, vp.z, w.x, w.y, w.z]
+    if !fixed {
+        for (j, s) in screws.iter().take(tip_body).enumerate() {
+            let column = task_column(s, &p, pose, layout);
+            for (r, value) in column.iter().take(rows).enumerate() {
+                a[r * n + j] = *value;
             }
-            (false, _) => {
-                let vp = v + w.cross(&p);
-                [vp.x, vp.y, vp.z, 0.0, 0.0, 0.0]
-            }
-        };
-        for (r, value) in column.iter().take(rows).enumerate() {
-            a[r * n + j] = *value;
         }
     }
     let v = Vector3::new(task[0], task[1], task[2]);
@@ -110,19 +101,29 @@ fn pose_rows<const N: usize>(
         return false;
     };
     for (j, s) in screws.iter().take(tip_body.min(N)).enumerate() {
-        let column = match layout {
-            TaskRows::Screw => *s,
-            TaskRows::PointVelocity => {
-                let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
-                let vp = v + w.cross(p);
-                [vp.x, vp.y, vp.z, w.x, w.y, w.z]
-            }
-        };
-        for (row, value) in rows.iter_mut().zip(column) {
+        for (row, value) in rows.iter_mut().zip(task_column(s, p, true, layout)) {
             row[j] = value;
         }
     }
     true
+}
+
+/// Column `j` of the task rows for the joint screw `s` (tip point `p`): the screw itself, or
+/// `[v + ω × p; ω]` in the point-velocity layout; a position task's (not `pose`) the first
+/// three of the latter.
+fn task_column(s: &[f64; 6], p: &Vector3<f64>, pose: bool, layout: TaskRows) -> [f64; 6] {
+    let (w, v) = (Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
+    match (pose, layout) {
+        (true, TaskRows::Screw) => *s,
+        (true, TaskRows::PointVelocity) => {
+            let vp = v + w.cross(p);
+            [vp.x, vp.y, vp.z, w.x, w.y, w.z]
+        }
+        (false, _) => {
+            let vp = v + w.cross(p);
+            [vp.x, vp.y, vp.z, 0.0, 0.0, 0.0]
+        }
+    }
 }
 
 /// A lower bound of `σ_min(J_pv) / σ_min(J_s)`, the task rows in [`TaskRows::PointVelocity`]
