@@ -1773,6 +1773,25 @@ mod tests {
         }
     }
 
+    /// The rates of the two solves (the free motion, then the extended system with its
+    /// `ż_c`) into `out`, at the posture of the last stage (`stage`) or step, `dt` after it.
+    fn two_solves(ctl: &mut Controller, stage: bool, target: &Target, dt: f64, out: &mut [f64]) {
+        let k = if stage { &ctl.stage_data } else { &ctl.data };
+        let free = free_solve(&ctl.robot, &ctl.params, k, target, &mut ctl.solvers, false).unwrap();
+        evaluate(
+            &ctl.robot,
+            &ctl.params,
+            k,
+            &mut ctl.report,
+            dt,
+            free,
+            &mut ctl.solvers,
+            out,
+            false,
+        )
+        .unwrap();
+    }
+
     /// [`a_deferred_free_motion_gives_the_rates_of_two_solves`] for one law (the track law's
     /// chain is an equality among the guards' constraints).
     fn deferred_equals_two_solves(law: avoidance::Law) {
@@ -1798,27 +1817,7 @@ mod tests {
             if ctl.solvers.deferred {
                 let speculated = ctl.solvers.speculated.map(|(pair, _, _)| pair);
                 reused += usize::from(speculated == Some(ctl.report.chains[0].contact.pair));
-                let free = free_solve(
-                    &ctl.robot,
-                    &ctl.params,
-                    &ctl.data,
-                    &target,
-                    &mut ctl.solvers,
-                    false,
-                )
-                .unwrap();
-                evaluate(
-                    &ctl.robot,
-                    &ctl.params,
-                    &ctl.data,
-                    &mut ctl.report,
-                    0.0,
-                    free,
-                    &mut ctl.solvers,
-                    &mut two,
-                    false,
-                )
-                .unwrap();
+                two_solves(&mut ctl, false, &target, 0.0, &mut two);
                 close(&stepped, &two, &format!("step t = {t}"));
                 steps += 1;
             }
@@ -1833,27 +1832,8 @@ mod tests {
             if !ctl.solvers.deferred {
                 continue;
             }
-            let free = free_solve(
-                &ctl.robot,
-                &ctl.params,
-                &ctl.stage_data,
-                &target,
-                &mut ctl.solvers,
-                false,
-            )
-            .unwrap();
-            evaluate(
-                &ctl.robot,
-                &ctl.params,
-                &ctl.stage_data,
-                &mut ctl.report,
-                at - ctl.step_time,
-                free,
-                &mut ctl.solvers,
-                &mut two,
-                false,
-            )
-            .unwrap();
+            let dt = at - ctl.step_time;
+            two_solves(&mut ctl, true, &target, dt, &mut two);
             close(&deferred, &two, &format!("stage t = {at}"));
             compared += 1;
         }
