@@ -287,7 +287,7 @@ struct AnalyzeJson {
     det_closed_form: Option<f64>,
     factors: Option<p6r::Factors>,
     sigma_min: f64,
-    condition: f64,
+    condition: Option<f64>,
     reciprocal_screws: Vec<[f64; 6]>,
     kn_sa: Vec<Vec<f64>>,
     kn_p: Vec<Vec<f64>>,
@@ -431,10 +431,9 @@ fn analyze(seed: &SeedArgs, json: bool) -> Result<()> {
             println!("singular family {:?}", fams.iter().collect::<Vec<_>>());
         }
     }
-    println!(
-        "σ_min           {:.6e}   condition {:.3e}",
-        m.sigma_min, m.condition
-    );
+    // The SVD's monitor always has the condition number.
+    let condition = m.condition.map_or("not computed".into(), |c| format!("{c:.3e}"));
+    println!("σ_min           {:.6e}   condition {condition}", m.sigma_min);
     for w in &reciprocal {
         let s: Vec<String> = w.iter().map(|x| format!("{x:9.5}")).collect();
         println!("reciprocal      [{}]", s.join(" "));

@@ -227,3 +227,75 @@ fn the_seed_chain_length_is_that_of_the_shipped_p6r() {
     let l = assur::control::self_collision::chain_length(&robot);
     assert_eq!(l, assur::davies::solver::SEED_CHAIN_LENGTH);
 }
+
+/// The condition number is an option of the monitor: with `condition` on, every step's
+/// monitor has σ_max and σ_max/σ_min; off (the default), the steps' rates, det and σ_min are
+/// the same bit for bit, and σ_max is absent wherever the monitor estimated (the SVD's
+/// fallback brings it either way). Over a held pose with a ball approaching the elbow, so that
+/// chains come and go.
+#[test]
+fn the_condition_number_is_reported_when_asked() {
+    let mut plain = build(Params::default()).unwrap();
+    let mut asked = build(Params {
+        condition: true,
+        ..Params::default()
+    })
+    .unwrap();
+    let robot = plain.robot().clone();
+    let k = robot.forward(&Q).unwrap();
+    let target = Target {
+        pose: robot.tip_pose(&k),
+        rates: [0.0; 6],
+    };
+    let elbow = robot
+        .link_pose(&k, robot.link_id("link3").unwrap())
+        .translation
+        .vector;
+    let mut q = Q.to_vec();
+    let (mut with_chain, mut estimated) = (0, 0);
+    for step in 0..200 {
+        let t = 1e-3 * step as f64;
+        let centre = elbow + Vector3::new(0.0, -0.3 + 0.5 * t, 0.0);
+        let mut ball = Obstacle::new(
+            "ball",
+            Geometry::Sphere { radius: 0.1 },
+            Pose::from_parts(Translation3::from(centre), Default::default()),
+        )
+        .unwrap();
+        ball.set_velocity(&Vector3::new(0.0, 0.5, 0.0), &Vector3::zeros());
+        let balls = std::slice::from_ref(&ball);
+        let a = asked.step(t, &q, &target, balls).unwrap();
+        let (a_qdot, a_monitor) = (a.qdot.to_vec(), a.monitor);
+        let p = plain.step(t, &q, &target, balls).unwrap();
+        assert_eq!(p.qdot, &a_qdot[..], "step {step}");
+        assert_eq!(p.monitor.det, a_monitor.det, "step {step}");
+        // The same σ_min iteration, unless σ_max's did not converge and the SVD gave both.
+        if p.monitor.exact == a_monitor.exact {
+            assert_eq!(p.monitor.sigma_min, a_monitor.sigma_min, "step {step}");
+        } else {
+            assert!(
+                (p.monitor.sigma_min / a_monitor.sigma_min - 1.0).abs() < 1e-10,
+                "step {step}"
+            );
+        }
+        let sigma_max = a_monitor.sigma_max.expect("asked for");
+        let condition = a_monitor.condition.expect("asked for");
+        assert!(
+            sigma_max >= a_monitor.sigma_min && sigma_max.is_finite(),
+            "step {step}"
+        );
+        assert!((condition * a_monitor.sigma_min / sigma_max - 1.0).abs() < 1e-12);
+        if !p.monitor.exact {
+            assert_eq!((p.monitor.sigma_max, p.monitor.condition), (None, None));
+            estimated += 1;
+        }
+        with_chain += usize::from(!p.report.chains.is_empty());
+        for (qi, v) in q.iter_mut().zip(&a_qdot) {
+            *qi += 1e-3 * v;
+        }
+    }
+    assert!(
+        with_chain >= 20 && estimated >= 100,
+        "{with_chain} with a chain, {estimated} estimated"
+    );
+}

@@ -281,11 +281,14 @@ fn the_null_space_projection_is_the_svds() {
 /// steps (rates up to 1 rad/s, 2 ms apart). σ_min and σ_max equal the SVD's to 1e-10 at every
 /// step, jumps included, and in the small steps the extrapolated start lets σ_min's inverse
 /// iteration stop after fewer than three passes on average (2.4 here; starting from the last
-/// vector alone it takes 4.5).
+/// vector alone it takes 4.5). A second kernel solving the same systems without the condition
+/// number (the default) reports the same det and σ_min and no σ_max where it estimated.
 #[test]
 fn the_warm_started_monitor_follows_a_moving_posture() {
     let mut rng = Rng::new(41);
     let mut kernel = Kernel::new(7);
+    kernel.set_condition(true);
+    let mut plain = Kernel::new(7);
     let (mut moving_passes, mut moving_steps) = (0, 0);
     for _ in 0..4 {
         let dims = random_dims(&mut rng);
@@ -321,6 +324,10 @@ fn the_warm_started_monitor_follows_a_moving_posture() {
                 kernel.row_mut(6),
             );
             let a = DMatrix::from_row_slice(7, 7, kernel.matrix());
+            plain.reset(7);
+            plain.matrix_mut().copy_from_slice(kernel.matrix());
+            plain.rhs_mut().copy_from_slice(kernel.rhs());
+            let without = plain.solve(&Policy::Stop { threshold: 1e-9 }).unwrap().monitor;
             let solved = kernel.solve(&Policy::Stop { threshold: 1e-9 }).unwrap();
             let sv = a.singular_values();
             let (smin, smax) = (sv.min(), sv.max());
@@ -330,11 +337,22 @@ fn the_warm_started_monitor_follows_a_moving_posture() {
                 "step {step}: σ_min {} vs {smin}",
                 m.sigma_min
             );
+            let sigma_max = m.sigma_max.expect("asked for");
             assert!(
-                (m.sigma_max - smax).abs() <= 1e-10 * smax,
-                "step {step}: σ_max {} vs {smax}",
-                m.sigma_max
+                (sigma_max - smax).abs() <= 1e-10 * smax,
+                "step {step}: σ_max {sigma_max} vs {smax}"
             );
+            let condition = m.condition.expect("asked for");
+            assert!(
+                (condition * m.sigma_min / sigma_max - 1.0).abs() < 1e-14,
+                "step {step}"
+            );
+            // The same σ_min iteration, unless σ_max's did not converge and the SVD gave both.
+            assert_eq!(without.det, m.det, "step {step}");
+            if without.exact == m.exact {
+                assert_eq!(without.sigma_min, m.sigma_min, "step {step}");
+            }
+            assert_eq!(without.sigma_max.is_none(), !without.exact, "step {step}");
             if step >= 2 && !m.exact {
                 moving_passes += kernel.estimate_passes()[0];
                 moving_steps += 1;

@@ -106,7 +106,7 @@ fn each_singular_family_has_zero_det_and_the_solver_reacts() {
         let stop = a.solve(&qdot_p, &Policy::Stop { threshold: 1e-6 }).unwrap();
         assert_eq!(stop.status, Status::Singular, "{family:?}");
         assert!(stop.rates.iter().all(|x| *x == 0.0));
-        assert!(stop.monitor.sigma_min < 1e-12 && stop.monitor.condition.is_finite());
+        assert!(stop.monitor.sigma_min < 1e-12 && stop.monitor.condition.is_some_and(f64::is_finite));
         let damp = a
             .solve(
                 &qdot_p,

@@ -88,6 +88,11 @@ pub struct Params {
     /// stepped, or [`Controller::set_rest`]): `k (q_rest − q)` in what the task and the chains
     /// leave free, never disturbing them. The annihilator method only; 0 switches it off.
     pub rest_gain: f64,
+    /// Whether the step's monitor also estimates σ_max and the condition number (det and
+    /// σ_min, which the policy reads, always): off by default, since nothing the step decides
+    /// reads them and σ_max's iteration costs about 5 % of a tick (see
+    /// [`Kernel::set_condition`]).
+    pub condition: bool,
 }
 
 impl Default for Params {
@@ -101,6 +106,7 @@ impl Default for Params {
             gradient_gain: 1.0,
             avoidance: Avoidance::default(),
             rest_gain: 1.0,
+            condition: false,
         }
     }
 }
@@ -348,8 +354,8 @@ impl Controller {
             monitor: Monitor {
                 det: 1.0,
                 sigma_min: f64::MAX,
-                sigma_max: 0.0,
-                condition: 1.0,
+                sigma_max: Some(0.0),
+                condition: Some(1.0),
                 exact: true,
             },
             status: Status::Regular,
@@ -358,6 +364,8 @@ impl Controller {
             shapes,
             params,
         };
+        c.solvers.free.set_condition(c.params.condition);
+        c.solvers.full.set_condition(c.params.condition);
         let m = c.self_collision.candidates().len();
         c.report.self_pairs.reserve(m);
         c.report.self_guards.reserve(m);

@@ -143,6 +143,8 @@ pub struct Kernel {
     null_ready: bool,
     /// The passes of σ_min's and σ_max's iterations in the last estimate.
     passes: [usize; 2],
+    /// Whether the monitor estimates σ_max and the condition number too.
+    condition: bool,
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -197,7 +199,16 @@ impl Kernel {
             null: vec![0.0; n],
             null_ready: false,
             passes: [0; 2],
+            condition: false,
         }
+    }
+
+    /// Whether the monitor of a solve also estimates σ_max and the condition number (off by
+    /// default: det and σ_min are what the policy reads, and σ_max's power iteration is about
+    /// an eighth of a one-chain P6R kernel). Where the monitor falls back to the SVD, σ_max
+    /// comes with it either way.
+    pub fn set_condition(&mut self, on: bool) {
+        self.condition = on;
     }
 
     /// Columns.
@@ -288,12 +299,11 @@ impl Kernel {
     }
 
     /// The singularity monitor of the system alone, without a solve (the right-hand side is
-    /// not read): det from the LU (or `∏ |L_ii|` of the LQ), σ_min and σ_max by the
-    /// warm-started iterations, from the SVD where they do not converge or a pivot vanishes.
-    /// Without `sigma_max`, only det and σ_min are computed where the iteration converges
-    /// (σ_max and the condition number then `NaN`). A non-finite entry is reported as `Err`
-    /// with its row.
-    pub fn monitor(&mut self, sigma_max: bool) -> Result<Monitor, usize> {
+    /// not read): det from the LU (or `∏ |L_ii|` of the LQ), σ_min (and σ_max when
+    /// [`Kernel::set_condition`] asks for it) by the warm-started iterations, from the SVD
+    /// where they do not converge or a pivot vanishes. A non-finite entry is reported as
+    /// `Err` with its row.
+    pub fn monitor(&mut self) -> Result<Monitor, usize> {
         let m = self.rows;
         if let Some(r) = self.non_finite_row() {
             return Err(r);
@@ -301,8 +311,8 @@ impl Kernel {
         let mut monitor = Monitor {
             det: 1.0,
             sigma_min: f64::MAX,
-            sigma_max: 0.0,
-            condition: 1.0,
+            sigma_max: Some(0.0),
+            condition: Some(1.0),
             exact: true,
         };
         if m == 0 {
@@ -311,21 +321,10 @@ impl Kernel {
         monitor.det = if m == self.n { self.lu() } else { self.lq() };
         self.factored = monitor.det != 0.0 && monitor.det.is_finite();
         monitor.exact = false;
-        if !self.factored {
-            self.exact_into(&mut monitor);
-        } else if sigma_max {
+        if self.factored {
             self.estimate(&mut monitor);
         } else {
-            match self.inverse_norm() {
-                Some(inv) => {
-                    monitor.sigma_min = 1.0 / inv;
-                    monitor.sigma_max = f64::NAN;
-                    monitor.condition = f64::NAN;
-                }
-                None => {
-                    self.exact_into(&mut monitor);
-                }
-            }
+            self.exact_into(&mut monitor);
         }
         Ok(monitor)
     }
@@ -354,8 +353,8 @@ impl Kernel {
             let monitor = Monitor {
                 det: 1.0,
                 sigma_min: f64::MAX,
-                sigma_max: 0.0,
-                condition: 1.0,
+                sigma_max: Some(0.0),
+                condition: Some(1.0),
                 exact: true,
             };
             return Ok(Solved {
@@ -369,8 +368,8 @@ impl Kernel {
         let mut monitor = Monitor {
             det,
             sigma_min: f64::NAN,
-            sigma_max: f64::NAN,
-            condition: f64::NAN,
+            sigma_max: None,
+            condition: None,
             exact: false,
         };
         let regular = self.factored && self.bound_clears(threshold);
@@ -749,12 +748,22 @@ impl Kernel {
         inv_norm
     }
 
-    /// σ_min by inverse iteration on `S⁻¹ S⁻ᵀ` and σ_max by power iteration on `A Aᵀ`, both
-    /// warm-started from the previous solve with the same row count; the SVD when either
-    /// does not converge.
+    /// σ_min by inverse iteration on `S⁻¹ S⁻ᵀ` and, when asked for
+    /// ([`Kernel::set_condition`]), σ_max by power iteration on `A Aᵀ`, both warm-started
+    /// from the previous solve with the same row count; the SVD when either does not
+    /// converge.
     fn estimate(&mut self, monitor: &mut Monitor) {
         let (m, n) = (self.rows, self.n);
-        let inv_norm = self.inverse_norm().unwrap_or(f64::NAN);
+        let Some(inv_norm) = self.inverse_norm() else {
+            self.exact_into(monitor);
+            return;
+        };
+        monitor.sigma_min = 1.0 / inv_norm;
+        monitor.sigma_max = None;
+        monitor.condition = None;
+        if !self.condition {
+            return;
+        }
         // The same two estimates of σ_max from `A Aᵀ`: ‖Aᵀ v‖ and ‖A Aᵀ v‖ / ‖Aᵀ v‖.
         let mut v = self.warm_max[m].take();
         let mut sigma_max = f64::NAN;
@@ -792,10 +801,9 @@ impl Kernel {
             }
         }
         self.warm_max[m].keep(v);
-        if inv_norm.is_finite() && sigma_max.is_finite() {
-            monitor.sigma_min = 1.0 / inv_norm;
-            monitor.sigma_max = sigma_max;
-            monitor.condition = sigma_max * inv_norm;
+        if sigma_max.is_finite() {
+            monitor.sigma_max = Some(sigma_max);
+            monitor.condition = Some(sigma_max * inv_norm);
         } else {
             self.exact_into(monitor);
         }
@@ -887,8 +895,8 @@ impl Kernel {
     fn exact_into(&self, monitor: &mut Monitor) -> f64 {
         let (lo, hi) = self.exact_sigma();
         monitor.sigma_min = lo;
-        monitor.sigma_max = hi;
-        monitor.condition = if lo > 0.0 { hi / lo } else { f64::MAX };
+        monitor.sigma_max = Some(hi);
+        monitor.condition = Some(if lo > 0.0 { hi / lo } else { f64::MAX });
         monitor.exact = true;
         lo
     }

@@ -105,10 +105,12 @@ pub struct Monitor {
     pub det: f64,
     /// Smallest singular value of K N_sa.
     pub sigma_min: f64,
-    /// Largest singular value of K N_sa.
-    pub sigma_max: f64,
-    /// σ_max / σ_min (`f64::MAX` when σ_min = 0).
-    pub condition: f64,
+    /// Largest singular value of K N_sa, when computed: always by the SVD; by the kernel's
+    /// warm-started estimate only when asked for (`Kernel::set_condition`, the controller's
+    /// `Params::condition`), since nothing in a step's decisions reads it.
+    pub sigma_max: Option<f64>,
+    /// σ_max / σ_min (`f64::MAX` when σ_min = 0), when σ_max is computed.
+    pub condition: Option<f64>,
     /// Whether σ_min and σ_max come from an SVD (`false`: converged iterative estimates,
     /// used when a guaranteed bound shows σ_min clear of the policy's threshold).
     pub exact: bool,
@@ -189,8 +191,8 @@ pub fn monitor(a: &DMatrix<f64>) -> Monitor {
     Monitor {
         det,
         sigma_min,
-        sigma_max,
-        condition: condition.min(f64::MAX),
+        sigma_max: Some(sigma_max),
+        condition: Some(condition.min(f64::MAX)),
         exact: true,
     }
 }
@@ -301,8 +303,8 @@ pub fn solve_min_norm(a: &DMatrix<f64>, b: &DVector<f64>, policy: &Policy) -> Re
         let m = Monitor {
             det: 1.0,
             sigma_min: f64::MAX,
-            sigma_max: 0.0,
-            condition: 1.0,
+            sigma_max: Some(0.0),
+            condition: Some(1.0),
             exact: true,
         };
         return Ok(finish(Some(DVector::zeros(n)), n, m, Status::Regular));

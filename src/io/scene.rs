@@ -683,6 +683,8 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             gradient_gain: s.gradient_gain,
             avoidance,
             rest_gain: s.rest_gain,
+            // Nothing a run logs or summarises reads the condition number.
+            condition: false,
         },
         integrator: s.integrator,
         dt,

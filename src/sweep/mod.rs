@@ -278,7 +278,7 @@ impl<'r> Evaluator<'r> {
             &self.normal,
             self.kernel.row_mut(6),
         );
-        self.kernel.monitor(false)
+        self.kernel.monitor()
     }
 }
 
