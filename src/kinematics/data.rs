@@ -34,22 +34,34 @@ pub struct Kinematics {
 /// instead of the 63 of composing Rodrigues' matrix; other axes go through
 /// [`screw::displacement`].
 fn turned(before: &Pose, s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64) -> Pose {
-    let Some((k, sign)) = aligned(s) else {
-        return before * screw::displacement(s, s0, theta, 0.0);
-    };
+    // One instance per base axis, so that the columns turned are known at compile time.
+    match aligned(s) {
+        Some((0, sign)) => turned_about::<1, 2>(before, sign, s0, theta),
+        Some((1, sign)) => turned_about::<2, 0>(before, sign, s0, theta),
+        Some((_, sign)) => turned_about::<0, 1>(before, sign, s0, theta),
+        None => before * screw::displacement(s, s0, theta, 0.0),
+    }
+}
+
+/// [`turned`] about `sign · e_k`, with `A`, `B` the axes after `k` in cyclic order.
+fn turned_about<const A: usize, const B: usize>(
+    before: &Pose,
+    sign: f64,
+    s0: &Vector3<f64>,
+    theta: f64,
+) -> Pose {
     // libm's sincos (FreeBSD's kernels): about half the instructions of glibc's, to 1 ulp.
     let (st, ct) = libm::sincos(theta);
     let st = sign * st;
-    // The columns a, b after k in cyclic order: R_k e_a = c e_a + s e_b, R_k e_b = −s e_a + c e_b.
-    let (a, b) = [(1, 2), (2, 0), (0, 1)][k];
+    // R_k e_a = c e_a + s e_b, R_k e_b = −s e_a + c e_b.
     let r = before.rotation.matrix();
-    let (ra, rb) = (r.column(a), r.column(b));
+    let (ra, rb) = (r.column(A), r.column(B));
     let mut m = *r;
-    m.set_column(a, &(ra * ct + rb * st));
-    m.set_column(b, &(rb * ct - ra * st));
+    m.set_column(A, &(ra * ct + rb * st));
+    m.set_column(B, &(rb * ct - ra * st));
     // (I − R_k) s0 has no component along k.
     let vt = 1.0 - ct;
-    let (pa, pb) = (s0[a], s0[b]);
+    let (pa, pb) = (s0[A], s0[B]);
     let (ua, ub) = (vt * pa + st * pb, vt * pb - st * pa);
     let t = before.translation.vector + ra * ua + rb * ub;
     Pose::from_parts(Translation3::from(t), Rotation3::from_matrix_unchecked(m))
@@ -109,10 +121,11 @@ impl Robot {
     pub fn update_from(&self, q: &[f64], k: &mut Kinematics, first: usize) {
         k.q.copy_from_slice(q);
         for (i, j) in self.joints.iter().enumerate().skip(first) {
-            let before = k.prefix[i];
-            k.screws.set_column(i, &screw::transform_twist(&before, &j.screw));
-            k.prefix[i + 1] = match j.kind {
-                JointKind::Revolute => turned(&before, &j.axis, &j.point, q[i]),
+            let (done, next) = k.prefix.split_at_mut(i + 1);
+            let before = &done[i];
+            k.screws.set_column(i, &screw::transform_twist(before, &j.screw));
+            next[0] = match j.kind {
+                JointKind::Revolute => turned(before, &j.axis, &j.point, q[i]),
                 // A pure translation along the axis (Eq. 3 with θ = 0): no rotation to compose.
                 JointKind::Prismatic => Pose::from_parts(
                     (before.translation.vector + before.rotation * (j.axis.into_inner() * q[i])).into(),
