@@ -363,3 +363,45 @@ fn the_warm_started_monitor_follows_a_moving_posture() {
     let mean = moving_passes as f64 / moving_steps as f64;
     assert!(mean < 3.0, "σ_min took {mean} passes per step");
 }
+
+/// `solve_and_unit` gives, bit for bit, the solution and `A⁻¹ e_r` of `solve_rates` followed by
+/// `unit_solution`, for the sizes with a fixed-size pass (6, 7) and one without (5), for every
+/// row `r`; a singular system (a repeated row) writes no unit solution.
+#[test]
+fn the_paired_unit_solve_equals_the_two_solves() {
+    let mut rng = Rng::new(7);
+    let policy = Policy::Stop { threshold: 1e-9 };
+    let mut compared = 0;
+    for n in [5, 6, 7] {
+        let (mut paired, mut single) = (Kernel::new(n), Kernel::new(n));
+        for trial in 0..20 {
+            let a: Vec<f64> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let b: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+            let r = trial % n;
+            for kernel in [&mut paired, &mut single] {
+                kernel.reset(n);
+                kernel.matrix_mut().copy_from_slice(&a);
+                kernel.rhs_mut().copy_from_slice(&b);
+            }
+            let (mut w_paired, mut w_single) = (vec![0.0; n], vec![0.0; n]);
+            let (solved, written) = paired.solve_and_unit(&policy, false, r, &mut w_paired).unwrap();
+            let alone = single.solve_rates(&policy).unwrap();
+            assert!(single.unit_solution(r, &mut w_single));
+            assert!(written, "n {n} trial {trial}");
+            assert_eq!((solved.status, paired.x()), (alone.status, single.x()), "n {n}");
+            assert_eq!(w_paired, w_single, "n {n} trial {trial}");
+            compared += 1;
+        }
+        // Row 1 repeated: no factor, no unit solution.
+        let mut a: Vec<f64> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+        a.copy_within(0..n, n);
+        paired.reset(n);
+        paired.matrix_mut().copy_from_slice(&a);
+        paired.rhs_mut().fill(0.5);
+        let mut w = vec![7.0; n];
+        let (solved, written) = paired.solve_and_unit(&policy, false, 0, &mut w).unwrap();
+        assert_ne!(solved.status, assur::davies::solver::Status::Regular);
+        assert!(!written && w.iter().all(|v| *v == 7.0));
+    }
+    assert_eq!(compared, 60);
+}

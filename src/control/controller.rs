@@ -1520,13 +1520,11 @@ fn factor_chain(
         full.row_mut(task_rows),
     );
     full.rhs_mut()[task_rows] = 0.0;
-    let solved = if at_step {
-        full.solve(&params.policy)
-    } else {
-        full.solve_rates(&params.policy)
-    }
-    .map_err(|_| ControlError::NonFinite("chain rows"))?;
-    if solved.status != Status::Regular {
+    // `x_p` and `w` in one pass over the factor.
+    let (solved, unit) = full
+        .solve_and_unit(&params.policy, at_step, task_rows, &mut s.null)
+        .map_err(|_| ControlError::NonFinite("chain rows"))?;
+    if solved.status != Status::Regular || !unit {
         return Ok(None);
     }
     let threshold = params.policy.threshold();
@@ -1536,7 +1534,7 @@ fn factor_chain(
             free_rows(robot, params, k, rates, s);
             s.free.carried_regular(&params.policy)
         };
-    if !free_regular || !s.full.unit_solution(task_rows, &mut s.null) {
+    if !free_regular {
         return Ok(None);
     }
     Ok(Some((solved, d)))

@@ -281,13 +281,13 @@ impl Kernel {
     /// Solves the system under `policy` with the singularity monitor. A non-finite entry is
     /// reported as `Err` with the row (or `rows` for the right-hand side).
     pub fn solve(&mut self, policy: &Policy) -> Result<Solved, usize> {
-        self.solve_with(policy, true)
+        self.solve_with(policy, true, None).map(|(solved, _)| solved)
     }
 
     /// Solves the system under `policy`; the monitor's σ values are computed only where the
     /// policy needs them (near the threshold).
     pub fn solve_rates(&mut self, policy: &Policy) -> Result<Solved, usize> {
-        self.solve_with(policy, false)
+        self.solve_with(policy, false, None).map(|(solved, _)| solved)
     }
 
     /// Completes the monitor of a solve made by [`Kernel::solve_rates`] (σ values left `NaN`
@@ -338,7 +338,27 @@ impl Kernel {
         (0..self.rows).find(|&r| self.row(r).iter().any(|v| !v.is_finite()))
     }
 
-    fn solve_with(&mut self, policy: &Policy, report: bool) -> Result<Solved, usize> {
+    /// [`Kernel::solve`] (`report`) or [`Kernel::solve_rates`] that also writes
+    /// `out ← A⁻¹ e_r` ([`Kernel::unit_solution`]) for a square system solved exactly, in the
+    /// same pass over the factor; the flag says whether it did (`false` where the solve is
+    /// not regular by the factor, when `out` is left as it was). The same values as the
+    /// solve followed by `unit_solution`.
+    pub fn solve_and_unit(
+        &mut self,
+        policy: &Policy,
+        report: bool,
+        r: usize,
+        out: &mut [f64],
+    ) -> Result<(Solved, bool), usize> {
+        self.solve_with(policy, report, Some((r, out)))
+    }
+
+    fn solve_with(
+        &mut self,
+        policy: &Policy,
+        report: bool,
+        unit: Option<(usize, &mut [f64])>,
+    ) -> Result<(Solved, bool), usize> {
         let (m, n) = (self.rows, self.n);
         if let Some(r) = self.non_finite_row() {
             return Err(r);
@@ -357,10 +377,11 @@ impl Kernel {
                 condition: Some(1.0),
                 exact: true,
             };
-            return Ok(Solved {
+            let solved = Solved {
                 monitor,
                 status: Status::Regular,
-            });
+            };
+            return Ok((solved, false));
         }
         let det = if m == n { self.lu() } else { self.lq() };
         self.factored = det != 0.0 && det.is_finite();
@@ -384,11 +405,20 @@ impl Kernel {
         } else {
             decide(policy, monitor.sigma_min)
         };
+        let mut unit_written = false;
         let status = match decision {
             Decision::Exact if self.factored => {
                 if m == n {
                     self.t1.copy_from_slice(&self.b[..n]);
-                    self.lu_apply();
+                    match unit {
+                        Some((r, out)) if r < n && out.len() == n => {
+                            out.fill(0.0);
+                            out[r] = 1.0;
+                            self.lu_apply_pair(out);
+                            unit_written = true;
+                        }
+                        _ => self.lu_apply(),
+                    }
                     self.x.copy_from_slice(&self.t1);
                 } else {
                     lq_apply(&self.f, &self.tau, &self.dinv, m, n, &self.b, &mut self.x);
@@ -408,12 +438,13 @@ impl Kernel {
         };
         if self.x.iter().any(|v| !v.is_finite()) {
             self.x.fill(0.0);
-            return Ok(Solved {
+            let solved = Solved {
                 monitor,
                 status: Status::Singular,
-            });
+            };
+            return Ok((solved, false));
         }
-        Ok(Solved { monitor, status })
+        Ok((Solved { monitor, status }, unit_written))
     }
 
     /// Whether the system written (not yet solved) is regular under `policy` by the lower
@@ -572,6 +603,26 @@ impl Kernel {
         for i in (0..n).rev() {
             let s = dot(&f[i * n + i + 1..(i + 1) * n], &x[i + 1..]);
             x[i] = (x[i] - s) / f[i * n + i];
+        }
+    }
+
+    /// `t1 ← A⁻¹ t1` and `y ← A⁻¹ y` from the LU in one pass, each as [`Kernel::lu_apply`]
+    /// alone would (the same operations in the same order).
+    fn lu_apply_pair(&mut self, y: &mut [f64]) {
+        let n = self.n;
+        let (f, piv, x) = (&self.f[..n * n], &self.piv[..n], &mut self.t1[..n]);
+        let done = match n {
+            6 => lu_apply_pair_fixed::<6>(f, piv, &self.dinv, x, y),
+            7 => lu_apply_pair_fixed::<7>(f, piv, &self.dinv, x, y),
+            _ => false,
+        };
+        if !done {
+            // x solved in `t1`; swapped, `t1` holds y to solve and `y` the solved x; swapped
+            // back after y's solve.
+            self.lu_apply();
+            self.t1[..n].swap_with_slice(y);
+            self.lu_apply();
+            self.t1[..n].swap_with_slice(y);
         }
     }
 
@@ -1206,6 +1257,53 @@ fn lu_apply_fixed<const N: usize>(
         for k in (0..N).rev() {
             x.swap(k, piv[k].min(N - 1));
         }
+    }
+    true
+}
+
+/// [`lu_apply_fixed`] (not transposed) on two right-hand sides at once, each with the same
+/// operations in the same order; `false` (nothing done) if the slices do not have the sizes.
+fn lu_apply_pair_fixed<const N: usize>(
+    f: &[f64],
+    piv: &[usize],
+    dinv: &[f64],
+    x: &mut [f64],
+    y: &mut [f64],
+) -> bool {
+    let (rows, rest) = f.as_chunks::<N>();
+    let (Ok(u), true, Ok(x), Ok(y), Ok(piv), Ok(dinv)) = (
+        <&[[f64; N]; N]>::try_from(rows),
+        rest.is_empty(),
+        <&mut [f64; N]>::try_from(x),
+        <&mut [f64; N]>::try_from(y),
+        <&[usize; N]>::try_from(piv),
+        <&[f64; N]>::try_from(dinv),
+    ) else {
+        return false;
+    };
+    let mut v: [[f64; 2]; N] = std::array::from_fn(|i| [x[i], y[i]]);
+    for (k, &p) in piv.iter().enumerate() {
+        v.swap(k, p.min(N - 1));
+    }
+    for i in 1..N {
+        let mut s = v[i];
+        for j in 0..i {
+            s[0] -= u[i][j] * v[j][0];
+            s[1] -= u[i][j] * v[j][1];
+        }
+        v[i] = s;
+    }
+    for i in (0..N).rev() {
+        let mut s = v[i];
+        for j in i + 1..N {
+            s[0] -= u[i][j] * v[j][0];
+            s[1] -= u[i][j] * v[j][1];
+        }
+        v[i] = [s[0] * dinv[i], s[1] * dinv[i]];
+    }
+    for (i, [a, b]) in v.into_iter().enumerate() {
+        x[i] = a;
+        y[i] = b;
     }
     true
 }
