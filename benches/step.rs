@@ -8,6 +8,9 @@
 //!   active (target ≤ 3 µs), the same posture every call (a standstill);
 //!   `controller/p6r_seed_plane_moving`: the run's ticks in their order, one per call (a
 //!   moving loop: the warm starts see a posture that changes);
+//!   `controller/p6r_guard_binding`: a tick of `scenes/p6r_task_locked_link.toml` where the
+//!   guard of link7 (fixed by the pose task, so guarded and not chained) binds and the
+//!   prioritised solve runs (the avoidance issue's budget: within 2 × the tick's 3 µs);
 //! * `scene/p6r_plane_rk4`: the whole `scenes/p6r_plane.toml` run (1751 RK4 steps) through
 //!   `sim::run`, reported per step (target ≤ 8 µs), and the same logged to memory;
 //! * `obstacles/iiwa_4` and `obstacles/iiwa_256`: one iiwa tick among its scene's obstacles
@@ -122,8 +125,9 @@ fn kernel(c: &mut Criterion) {
 }
 
 /// The posture, time and obstacles of the step where the scene's smallest clearance
-/// happened (a chain is active there).
+/// happened (a chain is active there), among the steps where a guard binds when `binding`.
 struct Nearest {
+    binding: bool,
     best: f64,
     q: Vec<f64>,
     t: f64,
@@ -133,7 +137,8 @@ struct Nearest {
 impl Observer for Nearest {
     fn step(&mut self, _: &Scene, v: &StepView<'_>) {
         let d = v.report.pairs.iter().map(|p| p.distance).fold(f64::MAX, f64::min);
-        if d < self.best && !v.report.chains.is_empty() {
+        let binding = v.report.guards.iter().any(|g| g.binding);
+        if d < self.best && !v.report.chains.is_empty() && (binding || !self.binding) {
             self.best = d;
             self.q = v.q.to_vec();
             self.t = v.t;
@@ -152,8 +157,9 @@ impl Observer for Recorded {
     }
 }
 
-fn nearest_step(s: &Scene) -> Nearest {
+fn nearest_step(s: &Scene, binding: bool) -> Nearest {
     let mut n = Nearest {
+        binding,
         best: f64::MAX,
         q: Vec::new(),
         t: 0.0,
@@ -163,8 +169,10 @@ fn nearest_step(s: &Scene) -> Nearest {
     n
 }
 
-fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstacle>) {
-    let at = nearest_step(s);
+/// One tick at the scene's nearest step with a chain (where a guard binds, when `binding`:
+/// the prioritised solve then runs), the same posture every call.
+fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstacle>, binding: bool) {
+    let at = nearest_step(s, binding);
     let mut obstacles = at.obstacles.clone();
     obstacles.extend(extra);
     let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
@@ -172,13 +180,16 @@ fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstac
     // The rest posture of the run (the scene's start), so the tick sees the run's free rates.
     ctl.start(&s.q0).unwrap();
     let target: Target = s.trajectory.sample(at.t);
-    let chains = ctl
-        .step(at.t, &at.q, &target, &obstacles)
-        .unwrap()
-        .report
-        .chains
-        .len();
-    assert!(chains > 0, "{name}: the benchmarked tick has an active chain");
+    let report = &ctl.step(at.t, &at.q, &target, &obstacles).unwrap().report;
+    assert!(
+        !report.chains.is_empty(),
+        "{name}: the benchmarked tick has an active chain"
+    );
+    assert_eq!(
+        report.guards.iter().any(|g| g.binding),
+        binding,
+        "{name}: a guard binds in the benchmarked tick exactly when asked"
+    );
     let mut g = c.benchmark_group(group);
     g.bench_function(name, |b| {
         b.iter(|| {
@@ -191,7 +202,10 @@ fn tick(c: &mut Criterion, group: &str, name: &str, s: &Scene, extra: Vec<Obstac
 
 fn controller(c: &mut Criterion) {
     let mut s = scene::load(root().join("scenes/p6r_plane.toml")).unwrap();
-    tick(c, "controller", "p6r_seed_plane", &s, Vec::new());
+    tick(c, "controller", "p6r_seed_plane", &s, Vec::new(), false);
+    // A P6R tick where a guard binds, so that the prioritised solve runs.
+    let locked = scene::load(root().join("scenes/p6r_task_locked_link.toml")).unwrap();
+    tick(c, "controller", "p6r_guard_binding", &locked, Vec::new(), true);
     // The run's ticks in order (back to the start after the last: one jump per run).
     let mut run = Recorded::default();
     sim::run(&s, Some(&mut run)).unwrap();
@@ -217,6 +231,7 @@ fn controller(c: &mut Criterion) {
         "p6r_seed_plane_no_self_collision",
         &s,
         Vec::new(),
+        false,
     );
 }
 
@@ -247,8 +262,8 @@ fn far_obstacles(count: usize) -> Vec<Obstacle> {
 fn obstacles(c: &mut Criterion) {
     let s = scene::load(root().join("scenes/iiwa_boxes_spheres.toml")).unwrap();
     let own = s.obstacles.len();
-    tick(c, "obstacles", "iiwa_4", &s, far_obstacles(4 - own));
-    tick(c, "obstacles", "iiwa_256", &s, far_obstacles(256 - own));
+    tick(c, "obstacles", "iiwa_4", &s, far_obstacles(4 - own), false);
+    tick(c, "obstacles", "iiwa_256", &s, far_obstacles(256 - own), false);
 }
 
 fn scene_runs(c: &mut Criterion) {

@@ -65,10 +65,12 @@ pub struct Prioritised {
     f: Vec<f64>,
     xu: Vec<f64>,
     /// Working set: indices (task rows first as `usize::MAX - r`), their L⁻¹aᵢ, the Schur
-    /// complement and its factor, the multipliers.
+    /// complement's factor (row-major, stride n) with how many of its leading rows are that
+    /// of the working set, the multipliers.
     active: Vec<usize>,
     u: Vec<f64>,
     s: Vec<f64>,
+    schur_rows: usize,
     lambda: Vec<f64>,
     w: Vec<f64>,
     x: Vec<f64>,
@@ -114,6 +116,7 @@ impl Prioritised {
             active: Vec::with_capacity(n),
             u: vec![0.0; n * n],
             s: vec![0.0; n * n],
+            schur_rows: 0,
             lambda: vec![0.0; n],
             w: vec![0.0; n],
             x: vec![0.0; n],
@@ -173,7 +176,7 @@ impl Prioritised {
     /// Adds the constraint `a q̇ ≥ bound` (or `= bound`) and returns `a`, zeroed, to be written.
     pub fn push(&mut self, bound: f64, equality: bool) -> &mut [f64] {
         let start = self.rows.len();
-        self.rows.extend(std::iter::repeat_n(0.0, self.n));
+        self.rows.resize(start + self.n, 0.0);
         self.bound.push(bound);
         self.equality.push(equality);
         self.aside.push(false);
@@ -300,6 +303,20 @@ impl Prioritised {
                 .all(|&(j, lower, upper)| is_met(lower, false, x[j]) && is_met(-upper, false, -x[j]))
     }
 
+    /// [`Prioritised::all_met`] for `x` after [`Prioritised::most_violated`] found nothing:
+    /// every other constraint it passed by the same test, so only those set aside and those
+    /// in the working set are checked.
+    fn rest_met(&self) -> bool {
+        let constraints = self
+            .rows
+            .chunks_exact(self.n)
+            .zip(&self.bound)
+            .zip(&self.equality);
+        constraints.enumerate().all(|(i, ((a, &b), &equality))| {
+            !(self.aside[i] || self.active.contains(&i)) || is_met(b, equality, dot(a, &self.x))
+        })
+    }
+
     fn load(&mut self, task: &[f64], v: &[f64]) {
         let (m, n) = (v.len(), self.n);
         self.task[..m * n].copy_from_slice(&task[..m * n]);
@@ -311,10 +328,11 @@ impl Prioritised {
     fn relaxed(&mut self, m: usize, x0: &[f64], floor: f64) -> Outcome {
         let n = self.n;
         let mut trace = 0.0;
-        for i in 0..n {
-            for j in 0..=i {
-                let h: f64 = (0..m).map(|r| self.task[r * n + i] * self.task[r * n + j]).sum();
-                self.l[i * n + j] = h;
+        let task = &self.task[..m * n];
+        for (i, l) in self.l.chunks_exact_mut(n).enumerate() {
+            for (j, lij) in l[..=i].iter_mut().enumerate() {
+                let h: f64 = task.chunks_exact(n).map(|row| row[i] * row[j]).sum();
+                *lij = h;
                 if i == j {
                     trace += h;
                 }
@@ -347,10 +365,11 @@ impl Prioritised {
         self.aside.fill(false);
         self.active.clear();
         // x_u = H⁻¹ f.
+        self.schur_rows = 0;
         self.xu.copy_from_slice(&self.f);
         if !self.identity {
-            lower_solve(&self.l, n, &mut self.xu);
-            upper_solve(&self.l, n, &mut self.xu);
+            lower_solve(&self.l, n, n, &mut self.xu);
+            upper_solve(&self.l, n, n, &mut self.xu);
         }
         // Equalities first (task rows, then equality constraints).
         for r in 0..task {
@@ -381,16 +400,12 @@ impl Prioritised {
             if let Some(j) = leaving {
                 self.active.remove(j);
                 self.u.copy_within((j + 1) * n..k * n, j * n);
+                self.schur_rows = self.schur_rows.min(j);
                 continue;
             }
-            let entering = (0..self.len())
-                .filter(|&i| !self.aside[i] && !self.active.contains(&i))
-                .map(|i| (i, self.violation(i, &self.x)))
-                .filter(|&(_, v)| v > 0.0)
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            match entering {
-                None => return self.all_met(&self.x),
-                Some((i, _)) => {
+            match self.most_violated() {
+                None => return self.rest_met(),
+                Some(i) => {
                     if self.active.len() >= n || !self.enter(i) {
                         if task > 0 {
                             return false;
@@ -401,6 +416,31 @@ impl Prioritised {
             }
         }
         false
+    }
+
+    /// The constraint outside the working set (and not set aside) that `x` violates most
+    /// ([`Prioritised::violation`] > 0; the last of equal ones), in one pass over the rows
+    /// (the boxes are rows by then: [`Prioritised::write_boxes`]).
+    fn most_violated(&self) -> Option<usize> {
+        debug_assert!(self.boxes.is_empty());
+        let mut most: Option<(usize, f64)> = None;
+        let constraints = self
+            .rows
+            .chunks_exact(self.n)
+            .zip(&self.bound)
+            .zip(&self.equality);
+        for (i, ((a, &bound), &equality)) in constraints.enumerate() {
+            if self.aside[i] || self.active.contains(&i) {
+                continue;
+            }
+            let miss = bound - dot(a, &self.x);
+            let miss = if equality { miss.abs() } else { miss };
+            let v = miss - FEASIBLE * (1.0 + bound.abs());
+            if v > 0.0 && most.is_none_or(|(_, m)| v >= m) {
+                most = Some((i, v));
+            }
+        }
+        most.map(|(i, _)| i)
     }
 
     /// Row `i` of the working-set numbering (task rows from [`TASK`]).
@@ -424,7 +464,7 @@ impl Prioritised {
         let mut t = std::mem::take(&mut self.t);
         t.copy_from_slice(self.wrow(i).0);
         if !self.identity {
-            lower_solve(&self.l, n, &mut t);
+            lower_solve(&self.l, n, n, &mut t);
         }
         self.u[k * n..(k + 1) * n].copy_from_slice(&t);
         self.t = t;
@@ -437,33 +477,37 @@ impl Prioritised {
         }
     }
 
-    /// `S = U Uᵀ` over the working set, factored in place; `false` when dependent.
+    /// `S = U Uᵀ` over the working set, factored in place (Cholesky, row by row): only the
+    /// rows after those already factored for this working set (after an entry, its own row:
+    /// the leading rows of a Cholesky factor depend on the leading block alone); `false` when
+    /// dependent. Each entry is computed with the same operations in the same order as a
+    /// factorisation from scratch.
     fn factor_schur(&mut self) -> bool {
         let n = self.n;
         let k = self.active.len();
-        for a in 0..k {
+        for a in self.schur_rows..k {
+            let ua = &self.u[a * n..(a + 1) * n];
             for b in 0..=a {
-                self.s[a * k + b] = dot(&self.u[a * n..(a + 1) * n], &self.u[b * n..(b + 1) * n]);
+                self.s[a * n + b] = dot(ua, &self.u[b * n..(b + 1) * n]);
             }
-        }
-        for j in 0..k {
-            let tolerance = if self.identity && self.active[j] < TASK {
+            for j in 0..a {
+                let s = (0..j).map(|c| self.s[a * n + c] * self.s[j * n + c]).sum::<f64>();
+                self.s[a * n + j] = (self.s[a * n + j] - s) / self.s[j * n + j];
+            }
+            let tolerance = if self.identity && self.active[a] < TASK {
                 NO_AUTHORITY
             } else {
                 DEPENDENT
             };
-            let own = self.s[j * k + j];
-            let d = own - (0..j).map(|c| self.s[j * k + c].powi(2)).sum::<f64>();
+            let own = self.s[a * n + a];
+            let d = own - (0..a).map(|c| self.s[a * n + c].powi(2)).sum::<f64>();
             if d.is_nan() || d <= tolerance * own.max(f64::MIN_POSITIVE) {
+                self.schur_rows = a;
                 return false;
             }
-            let d = d.sqrt();
-            self.s[j * k + j] = d;
-            for i in j + 1..k {
-                let s = (0..j).map(|c| self.s[i * k + c] * self.s[j * k + c]).sum::<f64>();
-                self.s[i * k + j] = (self.s[i * k + j] - s) / d;
-            }
+            self.s[a * n + a] = d.sqrt();
         }
+        self.schur_rows = k;
         true
     }
 
@@ -480,8 +524,8 @@ impl Prioritised {
             let (a, b) = self.wrow(self.active[j]);
             self.w[j] = b - dot(a, &self.xu);
         }
-        lower_solve(&self.s, k, &mut self.w[..k]);
-        upper_solve(&self.s, k, &mut self.w[..k]);
+        lower_solve(&self.s, n, k, &mut self.w[..k]);
+        upper_solve(&self.s, n, k, &mut self.w[..k]);
         self.lambda[..k].copy_from_slice(&self.w[..k]);
         // x = x_u + H⁻¹ Aᵀ λ = x_u + L⁻ᵀ (U λ).
         self.t.fill(0.0);
@@ -493,7 +537,7 @@ impl Prioritised {
                 .for_each(|(t, u)| *t += l * u);
         }
         if !self.identity {
-            upper_solve(&self.l, n, &mut self.t);
+            upper_solve(&self.l, n, n, &mut self.t);
         }
         self.x
             .iter_mut()
@@ -519,19 +563,19 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
     true
 }
 
-/// `y ← L⁻¹ y` (L lower, stride `k`).
-fn lower_solve(l: &[f64], k: usize, y: &mut [f64]) {
+/// `y ← L⁻¹ y` (L lower, k × k, row-major with `stride`).
+fn lower_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
     for i in 0..k {
-        let s = (0..i).map(|c| l[i * k + c] * y[c]).sum::<f64>();
-        y[i] = (y[i] - s) / l[i * k + i];
+        let s = (0..i).map(|c| l[i * stride + c] * y[c]).sum::<f64>();
+        y[i] = (y[i] - s) / l[i * stride + i];
     }
 }
 
-/// `y ← L⁻ᵀ y` (L lower, stride `k`).
-fn upper_solve(l: &[f64], k: usize, y: &mut [f64]) {
+/// `y ← L⁻ᵀ y` (L lower, k × k, row-major with `stride`).
+fn upper_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
     for i in (0..k).rev() {
-        let s = (i + 1..k).map(|c| l[c * k + i] * y[c]).sum::<f64>();
-        y[i] = (y[i] - s) / l[i * k + i];
+        let s = (i + 1..k).map(|c| l[c * stride + i] * y[c]).sum::<f64>();
+        y[i] = (y[i] - s) / l[i * stride + i];
     }
 }
 
