@@ -583,6 +583,73 @@ fn upper_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
 mod tests {
     use super::*;
 
+    /// The Schur factor kept across entries and departures is, bit for bit, the one a fresh
+    /// working set with the same rows in the same order factors from scratch, and a row it
+    /// refuses is refused from scratch too: 7 joints, 12 random rows and a repeat of the first
+    /// (dependent whenever the first is in the set) entering and leaving at random over 300
+    /// changes, under H = I and under a Cholesky factor of H.
+    #[test]
+    fn the_kept_schur_factor_is_the_one_from_scratch() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let n = 7;
+        let rows: Vec<Vec<f64>> = (0..12).map(|_| (0..n).map(|_| uniform()).collect()).collect();
+        let (mut compared, mut refused, mut left) = (0, 0, 0);
+        for identity in [true, false] {
+            let build = |active: &[usize]| {
+                let mut p = Prioritised::new(n, 16);
+                for r in rows.iter().chain(std::iter::once(&rows[0])) {
+                    p.push(0.0, false).copy_from_slice(r);
+                }
+                p.identity = identity;
+                for i in 0..n {
+                    for j in 0..=i {
+                        p.l[i * n + j] = if i == j {
+                            1.5
+                        } else {
+                            ((i * 7 + j * 3) % 5) as f64 / 5.0 - 0.4
+                        };
+                    }
+                }
+                for &i in active {
+                    assert!(p.enter(i), "row {i} refused from scratch");
+                }
+                p
+            };
+            let mut kept = build(&[]);
+            for step in 0..300 {
+                let k = kept.active.len();
+                let pick = ((uniform() + 1.0) * 6.5) as usize % 13;
+                if k > 0 && (k >= 6 || uniform() < -0.6) {
+                    let j = pick % k;
+                    kept.active.remove(j);
+                    kept.u.copy_within((j + 1) * n..k * n, j * n);
+                    kept.schur_rows = kept.schur_rows.min(j);
+                    assert!(kept.factor_schur(), "step {step}");
+                    left += 1;
+                } else if !kept.active.contains(&pick) && !kept.enter(pick) {
+                    let mut fresh = build(&kept.active);
+                    assert!(!fresh.enter(pick), "step {step}: row {pick} taken from scratch");
+                    refused += 1;
+                }
+                let fresh = build(&kept.active);
+                for a in 0..kept.active.len() {
+                    let row = a * n..a * n + a + 1;
+                    assert_eq!(kept.s[row.clone()], fresh.s[row], "step {step} row {a}");
+                }
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 600);
+        // Measured: 15 refused, 218 left.
+        assert!(refused >= 10 && left >= 50, "{refused} refused, {left} left");
+    }
+
     /// Two joints, a one-row task `q̇₁ + q̇₂ = 1`, exact solution (0.5, 0.5).
     fn two_joints() -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         (vec![1.0, 1.0, 0.0, 0.0], vec![1.0], vec![0.5, 0.5])
