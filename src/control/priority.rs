@@ -51,10 +51,11 @@ pub struct Prioritised {
     rows: Vec<f64>,
     bound: Vec<f64>,
     equality: Vec<bool>,
-    /// Joint-rate bounds `lo ≤ q̇_i ≤ hi` held as `(i, lo, hi)` until a solve needs them as
-    /// rows: the two constraints `e_i q̇ ≥ lo` and `−e_i q̇ ≥ −hi`, numbered after the rows.
+    /// Joint-rate bounds `lo ≤ q̇_i ≤ hi` held as `(i, lo, hi)`: the two constraints
+    /// `e_i q̇ ≥ lo` and `−e_i q̇ ≥ −hi`, numbered after the rows, never written as rows (a
+    /// unit row's `a q̇` is `±q̇_i`, the value its dot product gives).
     boxes: Vec<(usize, f64, f64)>,
-    /// Rows set aside in this solve (dependent on the working set).
+    /// Constraints set aside in this solve (dependent on the working set), rows then boxes.
     aside: Vec<bool>,
     /// Task rows (m × n) and rates, copied in for the solve.
     task: Vec<f64>,
@@ -156,21 +157,30 @@ impl Prioritised {
     }
 
     /// Adds the bounds `lower ≤ q̇_joint ≤ upper`: the constraints `e_joint q̇ ≥ lower` and
-    /// `−e_joint q̇ ≥ −upper`, numbered after every row pushed (push the boxes last). They
-    /// are checked without writing rows and become rows only when a solve needs them.
+    /// `−e_joint q̇ ≥ −upper`, numbered after every row pushed (push the boxes last). Their
+    /// rows are never written: the solve reads them as unit rows.
     pub fn push_box(&mut self, joint: usize, lower: f64, upper: f64) {
         self.boxes.push((joint, lower, upper));
     }
 
-    /// The boxes written as rows, in their order (the constraints' numbering is unchanged).
-    fn write_boxes(&mut self) {
-        let boxes = std::mem::take(&mut self.boxes);
-        for &(i, lower, upper) in &boxes {
-            self.push(lower, false)[i] = 1.0;
-            self.push(-upper, false)[i] = -1.0;
+    /// Constraint `i` as a unit row, when it is one side of a box: `(joint, ±1, bound)` of
+    /// `±q̇_joint ≥ bound`.
+    fn unit(&self, i: usize) -> Option<(usize, f64, f64)> {
+        if i >= TASK {
+            return None;
         }
-        self.boxes = boxes;
-        self.boxes.clear();
+        let k = i.checked_sub(self.bound.len())?;
+        let (j, lower, upper) = self.boxes[k / 2];
+        Some(if k.is_multiple_of(2) {
+            (j, 1.0, lower)
+        } else {
+            (j, -1.0, -upper)
+        })
+    }
+
+    /// Whether constraint `i` is an equality (never a box).
+    fn is_equality(&self, i: usize) -> bool {
+        self.equality.get(i).copied().unwrap_or(false)
     }
 
     /// Adds the constraint `a q̇ ≥ bound` (or `= bound`) and returns `a`, zeroed, to be written.
@@ -197,7 +207,7 @@ impl Prioritised {
         }
     }
 
-    /// Row `i`.
+    /// Row `i` (of the rows pushed; the boxes have none).
     pub fn row(&self, i: usize) -> &[f64] {
         &self.rows[i * self.n..(i + 1) * self.n]
     }
@@ -231,7 +241,6 @@ impl Prioritised {
         if self.meets(x0) {
             return Outcome::Exact;
         }
-        self.write_boxes();
         self.load(task, v);
         // 1. The task as equalities, the nearest rates to x₀: H = I, f = x₀.
         self.identity = true;
@@ -245,15 +254,14 @@ impl Prioritised {
         if self.active_set(v.len()) && within(&self.x) {
             return Outcome::SelfMotion;
         }
-        // 2. The task yields within the velocity limits (rows −l ≤ q̇ ≤ l for this stage
+        // 2. The task yields within the velocity limits (boxes −l ≤ q̇ ≤ l for this stage
         // only), so the relaxed rates are not scaled down afterwards — unless the limits and
         // the constraints contradict each other: then the constraints alone (safety first;
         // the rates are scaled down after).
         let kept = self.len();
         for (i, &l) in limits.iter().enumerate() {
             if l.is_finite() {
-                self.push(-l, false)[i] = 1.0;
-                self.push(-l, false)[i] = -1.0;
+                self.push_box(i, -l, l);
             }
         }
         let outcome = self.relaxed(v.len(), x0, 0.0);
@@ -265,11 +273,13 @@ impl Prioritised {
         }
     }
 
-    /// Keeps the first `len` constraints.
+    /// Keeps the first `len` constraints (whole boxes).
     fn truncate(&mut self, len: usize) {
-        self.rows.truncate(len * self.n);
-        self.bound.truncate(len);
-        self.equality.truncate(len);
+        let rows = len.min(self.bound.len());
+        self.rows.truncate(rows * self.n);
+        self.bound.truncate(rows);
+        self.equality.truncate(rows);
+        self.boxes.truncate((len - rows) / 2);
         self.aside.truncate(len);
     }
 
@@ -279,7 +289,6 @@ impl Prioritised {
         if self.meets(x0) {
             return Outcome::Exact;
         }
-        self.write_boxes();
         self.load(task, v);
         self.relaxed(v.len(), x0, lambda * lambda)
     }
@@ -307,14 +316,15 @@ impl Prioritised {
     /// every other constraint it passed by the same test, so only those set aside and those
     /// in the working set are checked.
     fn rest_met(&self) -> bool {
-        let constraints = self
+        let checked = |i: usize| self.aside[i] || self.active.contains(&i);
+        let rows = self
             .rows
             .chunks_exact(self.n)
             .zip(&self.bound)
             .zip(&self.equality);
-        constraints.enumerate().all(|(i, ((a, &b), &equality))| {
-            !(self.aside[i] || self.active.contains(&i)) || is_met(b, equality, dot(a, &self.x))
-        })
+        rows.enumerate()
+            .all(|(i, ((a, &b), &equality))| !checked(i) || is_met(b, equality, dot(a, &self.x)))
+            && (self.bound.len()..self.len()).all(|i| !checked(i) || self.violation(i, &self.x) <= 0.0)
     }
 
     fn load(&mut self, task: &[f64], v: &[f64]) {
@@ -362,7 +372,8 @@ impl Prioritised {
     /// the first `task` task rows as equalities. `true` when every constraint is met.
     fn active_set(&mut self, task: usize) -> bool {
         let n = self.n;
-        self.aside.fill(false);
+        self.aside.clear();
+        self.aside.resize(self.len(), false);
         self.active.clear();
         // x_u = H⁻¹ f.
         self.schur_rows = 0;
@@ -377,7 +388,7 @@ impl Prioritised {
                 return false;
             }
         }
-        for i in 0..self.len() {
+        for i in 0..self.bound.len() {
             if self.equality[i] && !self.enter(i) {
                 if task > 0 {
                     return false;
@@ -394,7 +405,7 @@ impl Prioritised {
             let leaving = (0..k)
                 .filter(|&j| {
                     let i = self.active[j];
-                    i < TASK && !self.equality[i] && self.lambda[j] < -1e-12 * scale
+                    i < TASK && !self.is_equality(i) && self.lambda[j] < -1e-12 * scale
                 })
                 .min_by(|&a, &b| self.lambda[a].total_cmp(&self.lambda[b]));
             if let Some(j) = leaving {
@@ -420,24 +431,30 @@ impl Prioritised {
 
     /// The constraint outside the working set (and not set aside) that `x` violates most
     /// ([`Prioritised::violation`] > 0; the last of equal ones), in one pass over the rows
-    /// (the boxes are rows by then: [`Prioritised::write_boxes`]).
+    /// and one over the boxes.
     fn most_violated(&self) -> Option<usize> {
-        debug_assert!(self.boxes.is_empty());
         let mut most: Option<(usize, f64)> = None;
-        let constraints = self
+        let mut consider = |i: usize, v: f64| {
+            if v > 0.0 && most.is_none_or(|(_, m)| v >= m) {
+                most = Some((i, v));
+            }
+        };
+        let rows = self
             .rows
             .chunks_exact(self.n)
             .zip(&self.bound)
             .zip(&self.equality);
-        for (i, ((a, &bound), &equality)) in constraints.enumerate() {
+        for (i, ((a, &bound), &equality)) in rows.enumerate() {
             if self.aside[i] || self.active.contains(&i) {
                 continue;
             }
             let miss = bound - dot(a, &self.x);
             let miss = if equality { miss.abs() } else { miss };
-            let v = miss - FEASIBLE * (1.0 + bound.abs());
-            if v > 0.0 && most.is_none_or(|(_, m)| v >= m) {
-                most = Some((i, v));
+            consider(i, miss - FEASIBLE * (1.0 + bound.abs()));
+        }
+        for i in self.bound.len()..self.len() {
+            if !(self.aside[i] || self.active.contains(&i)) {
+                consider(i, self.violation(i, &self.x));
             }
         }
         most.map(|(i, _)| i)
@@ -462,7 +479,13 @@ impl Prioritised {
             return false;
         }
         let mut t = std::mem::take(&mut self.t);
-        t.copy_from_slice(self.wrow(i).0);
+        match self.unit(i) {
+            Some((j, sign, _)) => {
+                t.fill(0.0);
+                t[j] = sign;
+            }
+            None => t.copy_from_slice(self.wrow(i).0),
+        }
         if !self.identity {
             lower_solve(&self.l, n, n, &mut t);
         }
@@ -521,8 +544,15 @@ impl Prioritised {
             return;
         }
         for j in 0..k {
-            let (a, b) = self.wrow(self.active[j]);
-            self.w[j] = b - dot(a, &self.xu);
+            let i = self.active[j];
+            self.w[j] = match self.unit(i) {
+                // `±e_joint · x_u`, as the dot product gives it.
+                Some((joint, sign, b)) => b - sign * self.xu[joint],
+                None => {
+                    let (a, b) = self.wrow(i);
+                    b - dot(a, &self.xu)
+                }
+            };
         }
         lower_solve(&self.s, n, k, &mut self.w[..k]);
         upper_solve(&self.s, n, k, &mut self.w[..k]);
