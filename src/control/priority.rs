@@ -509,26 +509,28 @@ impl Prioritised {
         let n = self.n;
         let k = self.active.len();
         for a in self.schur_rows..k {
+            let (done, rest) = self.s.split_at_mut(a * n);
+            let row = &mut rest[..=a];
             let ua = &self.u[a * n..(a + 1) * n];
-            for b in 0..=a {
-                self.s[a * n + b] = dot(ua, &self.u[b * n..(b + 1) * n]);
+            for (b, sab) in row.iter_mut().enumerate() {
+                *sab = dot(ua, &self.u[b * n..(b + 1) * n]);
             }
-            for j in 0..a {
-                let s = (0..j).map(|c| self.s[a * n + c] * self.s[j * n + c]).sum::<f64>();
-                self.s[a * n + j] = (self.s[a * n + j] - s) / self.s[j * n + j];
+            for (j, lj) in done.chunks_exact(n).enumerate() {
+                let s = row[..j].iter().zip(&lj[..j]).map(|(x, y)| x * y).sum::<f64>();
+                row[j] = (row[j] - s) / lj[j];
             }
             let tolerance = if self.identity && self.active[a] < TASK {
                 NO_AUTHORITY
             } else {
                 DEPENDENT
             };
-            let own = self.s[a * n + a];
-            let d = own - (0..a).map(|c| self.s[a * n + c].powi(2)).sum::<f64>();
+            let own = row[a];
+            let d = own - row[..a].iter().map(|v| v.powi(2)).sum::<f64>();
             if d.is_nan() || d <= tolerance * own.max(f64::MIN_POSITIVE) {
                 self.schur_rows = a;
                 return false;
             }
-            self.s[a * n + a] = d.sqrt();
+            row[a] = d.sqrt();
         }
         self.schur_rows = k;
         true
