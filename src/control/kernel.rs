@@ -38,8 +38,8 @@ const BOUND_MARGIN: f64 = 1e-10;
 /// How the last solve went: the rates are in [`Kernel::x`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Solved {
-    /// The singularity monitor of the system (σ values `NaN` when the solve was asked for
-    /// the rates only and the regime was regular).
+    /// The singularity monitor of the system (σ_min `NaN` and σ_max `None` when the solve was
+    /// asked for the rates only and the regime was regular).
     pub monitor: Monitor,
     /// Regular, damped or singular.
     pub status: Status,
@@ -341,7 +341,7 @@ impl Kernel {
     /// [`Kernel::solve`] (`report`) or [`Kernel::solve_rates`] that also writes
     /// `out ← A⁻¹ e_r` ([`Kernel::unit_solution`]) for a square system solved exactly, in the
     /// same pass over the factor; the flag says whether it did (`false` where the solve is
-    /// not regular by the factor, when `out` is left as it was). The same values as the
+    /// not regular by the factor: `out` is then not a solution). The same values as the
     /// solve followed by `unit_solution`.
     pub fn solve_and_unit(
         &mut self,

@@ -38,8 +38,8 @@ fn turned(before: &Pose, s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64) 
     match aligned(s) {
         Some((0, sign)) => turned_about::<1, 2>(before, sign, s0, theta),
         Some((1, sign)) => turned_about::<2, 0>(before, sign, s0, theta),
-        Some((_, sign)) => turned_about::<0, 1>(before, sign, s0, theta),
-        None => before * screw::displacement(s, s0, theta, 0.0),
+        Some((2, sign)) => turned_about::<0, 1>(before, sign, s0, theta),
+        _ => before * screw::displacement(s, s0, theta, 0.0),
     }
 }
 
