@@ -49,6 +49,8 @@ struct Seen {
     with_chains: usize,
     without_chains: usize,
     damped: usize,
+    /// Ticks where a guard binds (the prioritised solve runs).
+    binding: usize,
     allocations: u64,
 }
 
@@ -89,6 +91,9 @@ fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool) -> Seen {
         if matches!(cmd.status, Status::Damped { .. }) {
             seen.damped += 1;
         }
+        if cmd.report.guards.iter().any(|g| g.binding) {
+            seen.binding += 1;
+        }
         integrate::step(
             s.integrator,
             t,
@@ -115,6 +120,8 @@ fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
         // Selection by authority (its projections and Gram–Schmidt basis) allocates nothing.
         ("scenes/p6r_plane.toml", 1500, false, true),
         ("scenes/iiwa_position_two_chains.toml", 800, false, true),
+        // A guard binding (link7, fixed by the task): the prioritised solve with its boxes.
+        ("scenes/p6r_task_locked_link.toml", 1500, false, false),
     ];
     let mut total = Seen::default();
     for (file, ticks, damp, authority) in runs {
@@ -124,11 +131,12 @@ fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
         total.with_chains += seen.with_chains;
         total.without_chains += seen.without_chains;
         total.damped += seen.damped;
+        total.binding += seen.binding;
     }
     println!("allocation-free ticks: {total:?}");
     assert!(
-        total.with_chains > 100 && total.without_chains > 100 && total.damped > 10,
-        "the runs must cover chains active, inactive and damped: {total:?}"
+        total.with_chains > 100 && total.without_chains > 100 && total.damped > 10 && total.binding > 100,
+        "the runs must cover chains active, inactive and damped, and guards binding: {total:?}"
     );
 }
 

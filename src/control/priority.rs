@@ -106,7 +106,7 @@ impl Prioritised {
             rows: Vec::new(),
             bound: Vec::new(),
             equality: Vec::new(),
-            boxes: Vec::with_capacity(n),
+            boxes: Vec::with_capacity(2 * n),
             aside: Vec::new(),
             task: vec![0.0; n * n],
             rates: vec![0.0; n],
@@ -130,7 +130,9 @@ impl Prioritised {
     /// Room for `capacity` constraint rows in all (a box counting as two).
     pub fn reserve(&mut self, capacity: usize) {
         let more = capacity.saturating_sub(self.bound.len());
-        self.boxes.reserve(self.n.saturating_sub(self.boxes.len()));
+        // A box per joint for the position limits, and one per joint for the velocity limits
+        // of the relaxed stage.
+        self.boxes.reserve((2 * self.n).saturating_sub(self.boxes.len()));
         self.rows.reserve(more * self.n);
         self.bound.reserve(more);
         self.equality.reserve(more);
