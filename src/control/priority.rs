@@ -82,18 +82,19 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// [`Prioritised::violation`] of the inequality `a q̇ ≥ bound` whose `a q̇` is `value`.
-fn inequality_miss(bound: f64, value: f64) -> f64 {
-    bound - value - FEASIBLE * (1.0 + bound.abs())
+/// [`Prioritised::violation`] of the constraint `a q̇ ≥ bound` (or `= bound`) whose `a q̇` is
+/// `value`: positive when violated beyond the tolerance.
+fn miss(bound: f64, equality: bool, value: f64) -> f64 {
+    let miss = bound - value;
+    let miss = if equality { miss.abs() } else { miss };
+    miss - FEASIBLE * (1.0 + bound.abs())
 }
 
 /// Whether a constraint `a q̇ ≥ bound` (or `= bound`) whose `a q̇` is `value` is met, as
 /// [`Prioritised::solve`] tests it (for a caller that checks constraints without writing
 /// their rows).
 pub fn is_met(bound: f64, equality: bool, value: f64) -> bool {
-    let miss = bound - value;
-    let miss = if equality { miss.abs() } else { miss };
-    miss - FEASIBLE * (1.0 + bound.abs()) <= 0.0
+    miss(bound, equality, value) <= 0.0
 }
 
 const TASK: usize = usize::MAX / 2;
@@ -171,13 +172,17 @@ impl Prioritised {
         if i >= TASK {
             return None;
         }
-        let k = i.checked_sub(self.bound.len())?;
+        i.checked_sub(self.bound.len()).map(|k| self.box_side(k))
+    }
+
+    /// Side `k` of the boxes (in their numbering after the rows), as [`Prioritised::unit`].
+    fn box_side(&self, k: usize) -> (usize, f64, f64) {
         let (j, lower, upper) = self.boxes[k / 2];
-        Some(if k.is_multiple_of(2) {
+        if k.is_multiple_of(2) {
             (j, 1.0, lower)
         } else {
             (j, -1.0, -upper)
-        })
+        }
     }
 
     /// Whether constraint `i` is an equality (never a box).
@@ -216,18 +221,13 @@ impl Prioritised {
 
     /// By how much `x` misses constraint `i` (positive: violated; equalities both ways).
     pub fn violation(&self, i: usize, x: &[f64]) -> f64 {
-        let rows = self.bound.len();
-        if i >= rows {
-            let (j, lower, upper) = self.boxes[(i - rows) / 2];
-            return if (i - rows).is_multiple_of(2) {
-                inequality_miss(lower, x[j])
-            } else {
-                inequality_miss(-upper, -x[j])
-            };
+        match i.checked_sub(self.bound.len()) {
+            Some(k) => {
+                let (j, sign, bound) = self.box_side(k);
+                miss(bound, false, sign * x[j])
+            }
+            None => miss(self.bound[i], self.equality[i], dot(self.row(i), x)),
         }
-        let miss = self.bound[i] - dot(self.row(i), x);
-        let miss = if self.equality[i] { miss.abs() } else { miss };
-        miss - FEASIBLE * (1.0 + self.bound[i].abs())
     }
 
     /// The solution of the last [`Prioritised::solve`].
@@ -303,30 +303,26 @@ impl Prioritised {
     /// Whether `x` meets every constraint ([`Prioritised::violation`] ≤ 0 for each), in one
     /// pass over the rows and the boxes.
     fn all_met(&self, x: &[f64]) -> bool {
-        self.rows
-            .chunks_exact(self.n)
-            .zip(&self.bound)
-            .zip(&self.equality)
-            .all(|((a, &b), &equality)| is_met(b, equality, dot(a, x)))
-            && self
-                .boxes
-                .iter()
-                .all(|&(j, lower, upper)| is_met(lower, false, x[j]) && is_met(-upper, false, -x[j]))
+        self.met_where(x, |_| true)
     }
 
     /// [`Prioritised::all_met`] for `x` after [`Prioritised::most_violated`] found nothing:
     /// every other constraint it passed by the same test, so only those set aside and those
     /// in the working set are checked.
     fn rest_met(&self) -> bool {
-        let checked = |i: usize| self.aside[i] || self.active.contains(&i);
+        self.met_where(&self.x, |i| self.aside[i] || self.active.contains(&i))
+    }
+
+    /// Whether `x` meets every constraint `i` for which `checked(i)`.
+    fn met_where(&self, x: &[f64], checked: impl Fn(usize) -> bool) -> bool {
         let rows = self
             .rows
             .chunks_exact(self.n)
             .zip(&self.bound)
             .zip(&self.equality);
         rows.enumerate()
-            .all(|(i, ((a, &b), &equality))| !checked(i) || is_met(b, equality, dot(a, &self.x)))
-            && (self.bound.len()..self.len()).all(|i| !checked(i) || self.violation(i, &self.x) <= 0.0)
+            .all(|(i, ((a, &b), &equality))| !checked(i) || is_met(b, equality, dot(a, x)))
+            && (self.bound.len()..self.len()).all(|i| !checked(i) || self.violation(i, x) <= 0.0)
     }
 
     fn load(&mut self, task: &[f64], v: &[f64]) {
@@ -450,9 +446,7 @@ impl Prioritised {
             if self.aside[i] || self.active.contains(&i) {
                 continue;
             }
-            let miss = bound - dot(a, &self.x);
-            let miss = if equality { miss.abs() } else { miss };
-            consider(i, miss - FEASIBLE * (1.0 + bound.abs()));
+            consider(i, miss(bound, equality, dot(a, &self.x)));
         }
         for i in self.bound.len()..self.len() {
             if !(self.aside[i] || self.active.contains(&i)) {
