@@ -276,6 +276,46 @@ fn the_null_space_projection_is_the_svds() {
     assert_eq!(compared, 600);
 }
 
+/// The task's unit null vector (`Kernel::null_direction`) is the SVD's (up to sign), for the pose rows of random P6Rs written into one kernel without an
+/// explicit factorisation: writing rows drops the factor of the last robot's, so the vector
+/// is made from the new rows. A position task (3 × 7) has none.
+#[test]
+fn the_null_direction_is_the_svds_after_each_rewrite() {
+    let mut rng = Rng::new(31);
+    let mut kernel = Kernel::new(7);
+    for _ in 0..50 {
+        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
+        kernel.reset(6);
+        let rates = [0.0; 6];
+        extended::task_rows(
+            &robot,
+            &k,
+            &TaskMask::POSE,
+            TaskRows::PointVelocity,
+            &rates,
+            &mut kernel,
+        );
+        let a = DMatrix::from_row_slice(6, 7, kernel.matrix());
+        let vt = a.clone().svd(false, true).v_t.unwrap();
+        let w = DVector::from_column_slice(kernel.null_direction().expect("a regular 6 × 7 task"));
+        assert!((w.norm() - 1.0).abs() < 1e-12, "|w| = {}", w.norm());
+        // Unit and orthogonal to the SVD's row space: the null vector, up to sign.
+        assert!((&vt * &w).norm() < 1e-12, "{}", &vt * &w);
+        assert!((&a * &w).norm() < 1e-12 * a.norm());
+        kernel.reset(3);
+        extended::task_rows(
+            &robot,
+            &k,
+            &TaskMask::POSITION,
+            TaskRows::PointVelocity,
+            &rates,
+            &mut kernel,
+        );
+        assert!(kernel.null_direction().is_none());
+    }
+}
+
 /// The monitor's warm start along a moving posture: one kernel follows a P6R with one chain
 /// in small steps (as a run's ticks do), with a jump to a new posture and robot every 100
 /// steps (rates up to 1 rad/s, 2 ms apart). σ_min and σ_max equal the SVD's to 1e-10 at every

@@ -190,6 +190,8 @@ struct Solvers {
     /// `w = A⁻¹ e_c` of the one-chain system factored in `full`: it spans the task's null
     /// space (see `deferred_chain`).
     null: Vec<f64>,
+    /// The task's unit null vector for the prioritised solve (see `task_null`).
+    unit_null: Vec<f64>,
     /// The pair whose one-chain system the step factored in `full` to take the free motion
     /// from, that solve and the chain's distance (`None` when the free motion came from
     /// `free`, or `full` was factored since).
@@ -334,6 +336,7 @@ impl Controller {
                 twists: vec![[0.0; 6]; n + 1],
                 free_x: vec![0.0; n],
                 null: vec![0.0; n],
+                unit_null: vec![0.0; n],
                 speculated: None,
             },
             rest: vec![0.0; n],
@@ -1586,15 +1589,24 @@ fn guard(
     }
     let limit_rows = write_constraints(robot, params, k, report, dt, s);
     free_rows(robot, params, k, rates, s);
-    let (free, prio, limits) = (&s.free, &mut s.prio, &s.velocity_limits);
     let outcome = match status {
-        Status::Regular => prio.solve(free.matrix(), free.rhs(), out, limits),
+        Status::Regular => {
+            let (prio, limits) = (&mut s.prio, &s.velocity_limits);
+            let one_free = task_null(s.deferred, &s.null, &mut s.free, &mut s.unit_null);
+            let free = &s.free;
+            let null = one_free.then_some(&s.unit_null[..]);
+            prio.solve(free.matrix(), free.rhs(), out, limits, null)
+        }
         // Near a singular posture the task is only met in the least-squares sense, with the
         // solver's damping.
-        Status::Damped { damping } => prio.solve_relaxed(free.matrix(), free.rhs(), out, damping),
+        Status::Damped { damping } => {
+            let free = &s.free;
+            s.prio.solve_relaxed(free.matrix(), free.rhs(), out, damping)
+        }
         // Stopped: no motion.
         Status::Singular => Outcome::Exact,
     };
+    let prio = &s.prio;
     if outcome != Outcome::Exact {
         out.copy_from_slice(prio.x());
     }
@@ -1610,8 +1622,34 @@ fn guard(
             g.binding = binding(first + gi);
         }
     }
-    let limits = (limit_rows..prio.len()).filter(|&i| binding(i)).count();
+    let limits = match outcome {
+        Outcome::Exact => 0,
+        _ => prio
+            .box_violations(x)
+            .filter(|&(i, v)| i >= limit_rows && v > -1e-7)
+            .count(),
+    };
     (outcome, limits)
+}
+
+/// Writes into `unit` the unit vector spanning the null space of the task rows when they
+/// leave one free direction, for the prioritised solve's first stage: `w` of the one-chain
+/// factor normalised when the free motion was `deferred` to it, else from the LQ of the free
+/// rows in `free` (made unless the free solve made it). `false` (nothing written) when there
+/// is no such direction.
+fn task_null(deferred: bool, w: &[f64], free: &mut Kernel, unit: &mut [f64]) -> bool {
+    if deferred {
+        let norm = dot(w, w).sqrt();
+        if !(norm > 0.0 && norm.is_finite()) {
+            return false;
+        }
+        unit.iter_mut().zip(w).for_each(|(u, w)| *u = w / norm);
+        return true;
+    }
+    free.null_direction().is_some_and(|v| {
+        unit.copy_from_slice(v);
+        true
+    })
 }
 
 /// The constraints of [`guard`] written into `s.prio` (cleared first), in their order: the
@@ -1750,9 +1788,9 @@ mod tests {
                         &x,
                     );
                     write_constraints(&ctl.robot, &ctl.params, &ctl.data, &ctl.report, 0.0, s_);
-                    let solved = s_
-                        .prio
-                        .solve(s_.free.matrix(), s_.free.rhs(), &x, &s_.velocity_limits);
+                    let solved =
+                        s_.prio
+                            .solve(s_.free.matrix(), s_.free.rhs(), &x, &s_.velocity_limits, None);
                     assert_eq!(
                         quick,
                         solved == Outcome::Exact,

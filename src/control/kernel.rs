@@ -221,6 +221,9 @@ impl Kernel {
         assert!(rows <= self.n, "more rows than joints");
         self.rows = rows;
         self.proven = f64::NEG_INFINITY;
+        // A factor is of the rows it was made from.
+        self.factored = false;
+        self.null_ready = false;
         self.a[..rows * self.n].fill(0.0);
         self.b[..rows].fill(0.0);
     }
@@ -873,18 +876,7 @@ impl Kernel {
         }
         if m + 1 == n {
             // One free direction: `g ← w (w·g)` for the unit null vector `w`.
-            if !self.null_ready {
-                self.null.fill(0.0);
-                self.null[n - 1] = 1.0;
-                let fixed = match (m, n) {
-                    (6, 7) => reflect_fixed::<6, 7>(&self.f, &self.tau, &mut self.null),
-                    _ => false,
-                };
-                if !fixed {
-                    reflect(&self.f, &self.tau, m, n, &mut self.null);
-                }
-                self.null_ready = true;
-            }
+            self.make_null();
             let along = dot(&self.null, g);
             g.iter_mut().zip(&self.null).for_each(|(a, w)| *a = w * along);
             return true;
@@ -900,6 +892,36 @@ impl Kernel {
         }
         g.iter_mut().zip(&self.t1).for_each(|(a, b)| *a -= b);
         true
+    }
+
+    /// The unit vector spanning the null space of the system held when it is `(n − 1) × n`
+    /// (the last orthogonal direction of its LQ), factoring the system first unless its last
+    /// factorisation was of these rows; `None` for another shape or when a pivot vanishes.
+    pub fn null_direction(&mut self) -> Option<&[f64]> {
+        if self.rows + 1 != self.n || !(self.factored || self.factor()) {
+            return None;
+        }
+        self.make_null();
+        Some(&self.null)
+    }
+
+    /// `null` ← the unit null vector of the factored `(n − 1) × n` system, unless made since
+    /// the factorisation.
+    fn make_null(&mut self) {
+        let (m, n) = (self.rows, self.n);
+        if self.null_ready {
+            return;
+        }
+        self.null.fill(0.0);
+        self.null[n - 1] = 1.0;
+        let fixed = match (m, n) {
+            (6, 7) => reflect_fixed::<6, 7>(&self.f, &self.tau, &mut self.null),
+            _ => false,
+        };
+        if !fixed {
+            reflect(&self.f, &self.tau, m, n, &mut self.null);
+        }
+        self.null_ready = true;
     }
 
     /// `x = Aᵀ (A Aᵀ + λ² I)⁻¹ b` by Cholesky (the damped minimum-norm solution).

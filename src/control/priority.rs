@@ -8,7 +8,7 @@
 //!    constraints met by self-motion alone, the task untouched.
 //! 2. **Relaxed task**, when 1 has no solution (a constraint in the row space of the task, or
 //!    more binding constraints than redundancy) — `min ½‖J q̇ − v‖² + ½μ²‖q̇ − x₀‖²` subject to
-//!    the constraints: the task in the least-squares sense in what they leave (μ² = 10⁻⁶ of the
+//!    the constraints: the task in the least-squares sense in what they leave (μ² = 10⁻³ of the
 //!    mean diagonal of `JᵀJ`, only to make the problem strictly convex).
 //!
 //! Both are strictly convex QPs, solved by a range-space active set: with the working set
@@ -16,6 +16,9 @@
 //! multiplier turns negative leaves `W`, the most violated one enters, until none is
 //! violated. A constraint that would make `A H⁻¹ Aᵀ` singular (dependent on the working set)
 //! is set aside; if it stays violated the solve says it did not meet every constraint. When
+//! the task leaves one free direction `w` (7 joints and a pose), stage 1 needs no active set:
+//! the rates that keep the task are `x₀ + α w`, each constraint bounds α, and the α nearest
+//! to 0 is the QP's solution in closed form. When
 //! `x₀` already meets every constraint it is returned unchanged: the solve is then exactly
 //! the annihilator solve. Nothing allocates after [`Prioritised::reserve`].
 
@@ -55,8 +58,9 @@ pub struct Prioritised {
     /// `e_i q̇ ≥ lo` and `−e_i q̇ ≥ −hi`, numbered after the rows, never written as rows (a
     /// unit row's `a q̇` is `±q̇_i`, the value its dot product gives).
     boxes: Vec<(usize, f64, f64)>,
-    /// Constraints set aside in this solve (dependent on the working set), rows then boxes.
-    aside: Vec<bool>,
+    /// Constraints in the working set or set aside in this solve (dependent on the working
+    /// set), rows then boxes: those the most violated is not looked for among.
+    held: Vec<bool>,
     /// Task rows (m × n) and rates, copied in for the solve.
     task: Vec<f64>,
     rates: Vec<f64>,
@@ -108,7 +112,7 @@ impl Prioritised {
             bound: Vec::new(),
             equality: Vec::new(),
             boxes: Vec::with_capacity(2 * n),
-            aside: Vec::new(),
+            held: Vec::new(),
             task: vec![0.0; n * n],
             rates: vec![0.0; n],
             l: vec![0.0; n * n],
@@ -137,7 +141,7 @@ impl Prioritised {
         self.rows.reserve(more * self.n);
         self.bound.reserve(more);
         self.equality.reserve(more);
-        self.aside.reserve(more);
+        self.held.reserve(more);
     }
 
     /// Removes every constraint.
@@ -146,7 +150,7 @@ impl Prioritised {
         self.bound.clear();
         self.equality.clear();
         self.boxes.clear();
-        self.aside.clear();
+        self.held.clear();
     }
 
     /// Constraints held (a box counts as its two).
@@ -196,7 +200,7 @@ impl Prioritised {
         self.rows.resize(start + self.n, 0.0);
         self.bound.push(bound);
         self.equality.push(equality);
-        self.aside.push(false);
+        self.held.push(false);
         &mut self.rows[start..]
     }
 
@@ -239,21 +243,36 @@ impl Prioritised {
     /// and the exact solution `x0`; the result is in [`Prioritised::x`]. The self-motion of
     /// stage 1 is taken only if it keeps every joint within `limits` (the velocity limits) or
     /// within what `x0` already asked of it: beyond, it would be scaled down with the task.
-    pub fn solve(&mut self, task: &[f64], v: &[f64], x0: &[f64], limits: &[f64]) -> Outcome {
+    /// `null`, when the task leaves one free direction (`m = n − 1`), is its unit vector:
+    /// stage 1 is then solved in closed form ([`Prioritised::along_null`]).
+    pub fn solve(
+        &mut self,
+        task: &[f64],
+        v: &[f64],
+        x0: &[f64],
+        limits: &[f64],
+        null: Option<&[f64]>,
+    ) -> Outcome {
         if self.meets(x0) {
             return Outcome::Exact;
         }
         self.load(task, v);
         // 1. The task as equalities, the nearest rates to x₀: H = I, f = x₀.
-        self.identity = true;
-        self.f.copy_from_slice(x0);
+        let exact = match null {
+            Some(w) if v.len() + 1 == self.n && w.len() == self.n => self.along_null(x0, w),
+            _ => {
+                self.identity = true;
+                self.f.copy_from_slice(x0);
+                self.active_set(v.len())
+            }
+        };
         let within = |x: &[f64]| {
             x.iter()
                 .zip(x0)
                 .zip(limits)
                 .all(|((x, x0), l)| x.abs() <= l.max(x0.abs()))
         };
-        if self.active_set(v.len()) && within(&self.x) {
+        if exact && within(&self.x) {
             return Outcome::SelfMotion;
         }
         // 2. The task yields within the velocity limits (boxes −l ≤ q̇ ≤ l for this stage
@@ -275,6 +294,47 @@ impl Prioritised {
         }
     }
 
+    /// Stage 1 when the task leaves the one free direction `w` (a unit vector): every `x` that
+    /// keeps the task exact is `x₀ + α w`, each constraint `a x ≥ b` an interval
+    /// `(a·w) α ≥ b − a·x₀` of α (a point for an equality), and the nearest rates to `x₀` are
+    /// the α nearest to 0 in all of them — the exact QP solution, without an active set. A
+    /// constraint with no authority (`(a·w)² ≤ NO_AUTHORITY |a|²`, as the active set refuses
+    /// it) bounds nothing: it must be met as it is. `true` when the rates in
+    /// [`Prioritised::x`] meet every constraint.
+    fn along_null(&mut self, x0: &[f64], w: &[f64]) -> bool {
+        let (mut lower, mut upper) = (f64::NEG_INFINITY, f64::INFINITY);
+        let mut bound = |along: f64, needed: f64, norm2: f64, equality: bool| {
+            if along * along <= NO_AUTHORITY * norm2 {
+                return;
+            }
+            let at = needed / along;
+            if equality || along > 0.0 {
+                lower = lower.max(at);
+            }
+            if equality || along < 0.0 {
+                upper = upper.min(at);
+            }
+        };
+        let rows = self
+            .rows
+            .chunks_exact(self.n)
+            .zip(&self.bound)
+            .zip(&self.equality);
+        for ((a, &b), &equality) in rows {
+            bound(dot(a, w), b - dot(a, x0), dot(a, a), equality);
+        }
+        for &(j, lo, hi) in &self.boxes {
+            bound(w[j], lo - x0[j], 1.0, false);
+            bound(-w[j], x0[j] - hi, 1.0, false);
+        }
+        // The α nearest to 0 in [lower, upper] (if the interval is empty, the check fails).
+        let alpha = 0.0_f64.max(lower).min(upper);
+        for ((x, x0), w) in self.x.iter_mut().zip(x0).zip(w) {
+            *x = x0 + alpha * w;
+        }
+        self.all_met(&self.x)
+    }
+
     /// Keeps the first `len` constraints (whole boxes).
     fn truncate(&mut self, len: usize) {
         let rows = len.min(self.bound.len());
@@ -282,7 +342,7 @@ impl Prioritised {
         self.bound.truncate(rows);
         self.equality.truncate(rows);
         self.boxes.truncate((len - rows) / 2);
-        self.aside.truncate(len);
+        self.held.truncate(len);
     }
 
     /// As [`Prioritised::solve`] for rates `x0` that are already damped by `lambda` near a
@@ -310,7 +370,7 @@ impl Prioritised {
     /// every other constraint it passed by the same test, so only those set aside and those
     /// in the working set are checked.
     fn rest_met(&self) -> bool {
-        self.met_where(&self.x, |i| self.aside[i] || self.active.contains(&i))
+        self.met_where(&self.x, |i| self.held[i])
     }
 
     /// Whether `x` meets every constraint `i` for which `checked(i)`.
@@ -322,7 +382,20 @@ impl Prioritised {
             .zip(&self.equality);
         rows.enumerate()
             .all(|(i, ((a, &b), &equality))| !checked(i) || is_met(b, equality, dot(a, x)))
-            && (self.bound.len()..self.len()).all(|i| !checked(i) || self.violation(i, x) <= 0.0)
+            && self.box_violations(x).all(|(i, miss)| !checked(i) || miss <= 0.0)
+    }
+
+    /// Each side of the boxes, numbered as a constraint, with its [`Prioritised::violation`]
+    /// by `x` (the value its unit row gives, `±x_joint`), in one pass over the boxes.
+    pub fn box_violations<'a>(&'a self, x: &'a [f64]) -> impl Iterator<Item = (usize, f64)> + 'a {
+        let first = self.bound.len();
+        self.boxes
+            .iter()
+            .enumerate()
+            .flat_map(move |(k, &(j, lower, upper))| {
+                let i = first + 2 * k;
+                [(i, miss(lower, false, x[j])), (i + 1, miss(-upper, false, -x[j]))]
+            })
     }
 
     fn load(&mut self, task: &[f64], v: &[f64]) {
@@ -370,8 +443,8 @@ impl Prioritised {
     /// the first `task` task rows as equalities. `true` when every constraint is met.
     fn active_set(&mut self, task: usize) -> bool {
         let n = self.n;
-        self.aside.clear();
-        self.aside.resize(self.len(), false);
+        self.held.clear();
+        self.held.resize(self.len(), false);
         self.active.clear();
         // x_u = H⁻¹ f.
         self.schur_rows = 0;
@@ -391,7 +464,7 @@ impl Prioritised {
                 if task > 0 {
                     return false;
                 }
-                self.aside[i] = true;
+                self.held[i] = true;
             }
         }
         let limit = 3 * (self.len() + n) + 8;
@@ -407,7 +480,7 @@ impl Prioritised {
                 })
                 .min_by(|&a, &b| self.lambda[a].total_cmp(&self.lambda[b]));
             if let Some(j) = leaving {
-                self.active.remove(j);
+                self.held[self.active.remove(j)] = false;
                 self.u.copy_within((j + 1) * n..k * n, j * n);
                 self.schur_rows = self.schur_rows.min(j);
                 continue;
@@ -419,7 +492,7 @@ impl Prioritised {
                         if task > 0 {
                             return false;
                         }
-                        self.aside[i] = true;
+                        self.held[i] = true;
                     }
                 }
             }
@@ -443,14 +516,14 @@ impl Prioritised {
             .zip(&self.bound)
             .zip(&self.equality);
         for (i, ((a, &bound), &equality)) in rows.enumerate() {
-            if self.aside[i] || self.active.contains(&i) {
+            if self.held[i] {
                 continue;
             }
             consider(i, miss(bound, equality, dot(a, &self.x)));
         }
-        for i in self.bound.len()..self.len() {
-            if !(self.aside[i] || self.active.contains(&i)) {
-                consider(i, self.violation(i, &self.x));
+        for (i, miss) in self.box_violations(&self.x) {
+            if !self.held[i] {
+                consider(i, miss);
             }
         }
         most.map(|(i, _)| i)
@@ -489,6 +562,9 @@ impl Prioritised {
         self.t = t;
         self.active.push(i);
         if self.factor_schur() {
+            if let Some(held) = self.held.get_mut(i) {
+                *held = true;
+            }
             true
         } else {
             self.active.pop();
@@ -536,9 +612,10 @@ impl Prioritised {
     fn solve_working(&mut self) {
         let n = self.n;
         let k = self.active.len();
-        if !self.factor_schur() {
-            // Cannot happen for a set built by `enter`; keep x_u.
+        if k == 0 || !self.factor_schur() {
+            // An empty working set (or one `enter` did not build, which cannot happen): x_u.
             self.x.copy_from_slice(&self.xu);
+            self.schur_rows = self.schur_rows.min(k);
             return;
         }
         for j in 0..k {
@@ -574,8 +651,24 @@ impl Prioritised {
     }
 }
 
+/// `f(n)`, with `n` a constant in the arms of the common sizes (7 and 6 joints): an inlined
+/// loop over `n` then unrolls, with the same operations in the same order.
+#[inline(always)]
+fn sized<R>(n: usize, mut f: impl FnMut(usize) -> R) -> R {
+    match n {
+        7 => f(7),
+        6 => f(6),
+        _ => f(n),
+    }
+}
+
 /// In-place Cholesky of the lower triangle of `a` (n × n, row-major); `false` if not positive.
 fn cholesky(a: &mut [f64], n: usize) -> bool {
+    sized(n, |n| cholesky_sized(a, n))
+}
+
+#[inline(always)]
+fn cholesky_sized(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let d = a[j * n + j] - (0..j).map(|c| a[j * n + c].powi(2)).sum::<f64>();
         if d.is_nan() || d <= 0.0 {
@@ -678,6 +771,114 @@ mod tests {
         assert!(refused >= 10 && left >= 50, "{refused} refused, {left} left");
     }
 
+    /// Stage 1 in closed form along the task's one free direction is the exact QP solution:
+    /// over 400 random problems (7 joints, a 6-row task, three guard rows, one of them in the
+    /// task's row space in a quarter of them, and a box), whenever the active set meets the
+    /// constraints by self-motion the closed form does too, with the same rates to 1e-9; every
+    /// self-motion it returns keeps the task, meets every constraint, and moves less along
+    /// the free direction would not; and when it cannot, both end in the same relaxed stage,
+    /// bit for bit.
+    #[test]
+    fn the_first_stage_along_one_free_direction_is_the_qp_solution() {
+        use crate::control::kernel::Kernel;
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let (m, n) = (6, 7);
+        let limits = [1e3; 7];
+        let (mut both, mut closed_only, mut relaxed) = (0, 0, 0);
+        for trial in 0..400 {
+            let mut kernel = Kernel::new(n);
+            kernel.reset(m);
+            kernel.matrix_mut().iter_mut().for_each(|a| *a = uniform());
+            let task = kernel.matrix().to_vec();
+            let w = kernel
+                .null_direction()
+                .expect("a random 6 × 7 task is regular")
+                .to_vec();
+            let v: Vec<f64> = (0..m).map(|_| uniform()).collect();
+            // An exact solution (not the minimum-norm one: any x with J x = v).
+            let mut x0 = vec![0.0; n];
+            {
+                let mut k = Kernel::new(n);
+                k.reset(m);
+                k.matrix_mut().copy_from_slice(&task);
+                k.rhs_mut().copy_from_slice(&v);
+                k.solve(&crate::davies::solver::Policy::default()).unwrap();
+                x0.copy_from_slice(k.x());
+            }
+            let shift = uniform();
+            x0.iter_mut().zip(&w).for_each(|(x, w)| *x += shift * w);
+            let mut closed = Prioritised::new(n, 8);
+            let mut active = Prioritised::new(n, 8);
+            for g in 0..3 {
+                let a: Vec<f64> = if g == 2 && trial % 4 == 0 {
+                    // In the task's row space: no authority.
+                    let c: Vec<f64> = (0..m).map(|_| uniform()).collect();
+                    (0..n)
+                        .map(|j| (0..m).map(|r| c[r] * task[r * n + j]).sum())
+                        .collect()
+                } else {
+                    (0..n).map(|_| uniform()).collect()
+                };
+                let b = dot(&a, &x0) + 0.5 * uniform();
+                for p in [&mut closed, &mut active] {
+                    p.push(b, false).copy_from_slice(&a);
+                }
+            }
+            let j = trial % n;
+            let (lo, hi) = (x0[j] - 0.3 + 0.4 * uniform(), x0[j] + 0.3 + 0.4 * uniform());
+            for p in [&mut closed, &mut active] {
+                p.push_box(j, lo, hi);
+            }
+            let a = active.solve(&task, &v, &x0, &limits, None);
+            let c = closed.solve(&task, &v, &x0, &limits, Some(&w));
+            match (a, c) {
+                (Outcome::SelfMotion, Outcome::SelfMotion) => {
+                    both += 1;
+                    for (xa, xc) in active.x().iter().zip(closed.x()) {
+                        assert!((xa - xc).abs() < 1e-9, "trial {trial}: {xa} vs {xc}");
+                    }
+                }
+                (_, Outcome::SelfMotion) => closed_only += 1,
+                (Outcome::SelfMotion, _) => panic!("trial {trial}: the closed form says {c:?}"),
+                _ => {
+                    relaxed += 1;
+                    assert_eq!(a, c, "trial {trial}");
+                    assert_eq!(active.x(), closed.x(), "trial {trial}");
+                }
+            }
+            if c == Outcome::SelfMotion {
+                let x = closed.x();
+                for r in 0..m {
+                    let row = &task[r * n..(r + 1) * n];
+                    assert!((dot(row, x) - v[r]).abs() < 1e-9, "trial {trial}: task row {r}");
+                }
+                assert!(
+                    (0..closed.len()).all(|i| closed.violation(i, x) <= 0.0),
+                    "trial {trial}"
+                );
+                // x = x0 + α w; 1 % less of α misses a constraint.
+                let alpha = dot(&w, x) - dot(&w, &x0);
+                if alpha.abs() > 1e-9 {
+                    let less: Vec<f64> = x0.iter().zip(&w).map(|(x, w)| x + 0.99 * alpha * w).collect();
+                    assert!(
+                        (0..closed.len()).any(|i| closed.violation(i, &less) > 0.0),
+                        "trial {trial}: α = {alpha} is not the least"
+                    );
+                }
+            }
+        }
+        // Measured: 63 by both, 7 by the closed form alone (the active set enters the most
+        // violated guard first and cannot exchange it), 330 relaxed.
+        let counts = format!("{both} both, {closed_only} closed only, {relaxed} relaxed");
+        assert!(both >= 40 && relaxed >= 100, "{counts}");
+    }
+
     /// Two joints, a one-row task `q̇₁ + q̇₂ = 1`, exact solution (0.5, 0.5).
     fn two_joints() -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         (vec![1.0, 1.0, 0.0, 0.0], vec![1.0], vec![0.5, 0.5])
@@ -688,7 +889,7 @@ mod tests {
         let (j, v, x0) = two_joints();
         let mut p = Prioritised::new(2, 4);
         p.push(-1.0, false).copy_from_slice(&[1.0, 0.0]);
-        assert_eq!(p.solve(&j[..2], &v, &x0, &[10.0, 10.0]), Outcome::Exact);
+        assert_eq!(p.solve(&j[..2], &v, &x0, &[10.0, 10.0], None), Outcome::Exact);
         assert_eq!(p.x(), &x0[..]);
     }
 
@@ -698,7 +899,10 @@ mod tests {
         let mut p = Prioritised::new(2, 4);
         // q̇₁ ≥ 0.8: reachable along the null space (1, −1).
         p.push(0.8, false).copy_from_slice(&[1.0, 0.0]);
-        assert_eq!(p.solve(&j[..2], &v, &x0, &[10.0, 10.0]), Outcome::SelfMotion);
+        assert_eq!(
+            p.solve(&j[..2], &v, &x0, &[10.0, 10.0], None),
+            Outcome::SelfMotion
+        );
         assert!((p.x()[0] - 0.8).abs() < 1e-12 && (p.x()[1] - 0.2).abs() < 1e-12);
     }
 
@@ -708,7 +912,7 @@ mod tests {
         let mut p = Prioritised::new(2, 4);
         // q̇₁ + q̇₂ ≤ 0.4 (written −q̇₁ − q̇₂ ≥ −0.4): only the task can give.
         p.push(-0.4, false).copy_from_slice(&[-1.0, -1.0]);
-        match p.solve(&j[..2], &v, &x0, &[10.0, 10.0]) {
+        match p.solve(&j[..2], &v, &x0, &[10.0, 10.0], None) {
             Outcome::Relaxed { residual, met } => {
                 assert!(met);
                 assert!((residual - 0.6).abs() < 1e-6, "{residual}");
@@ -739,8 +943,8 @@ mod tests {
             for i in 0..rows.len() {
                 assert_eq!(rows.violation(i, &x0), boxed.violation(i, &x0), "{upper} {i}");
             }
-            let outcome = rows.solve(&task, &v, &x0, &limits);
-            assert_eq!(outcome, boxed.solve(&task, &v, &x0, &limits), "{upper}");
+            let outcome = rows.solve(&task, &v, &x0, &limits, None);
+            assert_eq!(outcome, boxed.solve(&task, &v, &x0, &limits, None), "{upper}");
             assert_eq!(rows.x(), boxed.x(), "{upper}");
             assert_eq!(outcome == Outcome::Exact, upper >= 0.5, "{upper}: {outcome:?}");
             for i in 0..rows.len() {
@@ -755,7 +959,7 @@ mod tests {
         let mut p = Prioritised::new(2, 4);
         p.push(1.0, false).copy_from_slice(&[1.0, 0.0]);
         p.push(1.0, false).copy_from_slice(&[-1.0, 0.0]);
-        match p.solve(&j[..2], &v, &x0, &[10.0, 10.0]) {
+        match p.solve(&j[..2], &v, &x0, &[10.0, 10.0], None) {
             Outcome::Relaxed { met, .. } => assert!(!met),
             o => panic!("{o:?}"),
         }
