@@ -83,7 +83,9 @@ pub struct Prioritised {
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    sized(a.len().min(b.len()), |n| {
+        a[..n].iter().zip(&b[..n]).map(|(x, y)| x * y).sum()
+    })
 }
 
 /// [`Prioritised::violation`] of the constraint `a q̇ ≥ bound` (or `= bound`) whose `a q̇` is
@@ -408,17 +410,7 @@ impl Prioritised {
     /// at least `floor`.
     fn relaxed(&mut self, m: usize, x0: &[f64], floor: f64) -> Outcome {
         let n = self.n;
-        let mut trace = 0.0;
-        let task = &self.task[..m * n];
-        for (i, l) in self.l.chunks_exact_mut(n).enumerate() {
-            for (j, lij) in l[..=i].iter_mut().enumerate() {
-                let h: f64 = task.chunks_exact(n).map(|row| row[i] * row[j]).sum();
-                *lij = h;
-                if i == j {
-                    trace += h;
-                }
-            }
-        }
+        let trace = gram(&self.task[..m * n], &mut self.l, n);
         let mu2 = (1e-3 * (trace / n as f64).max(1e-12)).max(floor);
         for (i, x) in x0.iter().enumerate() {
             self.l[i * n + i] += mu2;
@@ -662,6 +654,24 @@ fn sized<R>(n: usize, mut f: impl FnMut(usize) -> R) -> R {
     }
 }
 
+/// `JᵀJ` of the rows `task` (row-major, `n` columns) into the lower triangle of `l` (n × n,
+/// row-major); returns its trace.
+fn gram(task: &[f64], l: &mut [f64], n: usize) -> f64 {
+    sized(n, |n| {
+        let mut trace = 0.0;
+        for (i, l) in l.chunks_exact_mut(n).enumerate() {
+            for (j, lij) in l[..=i].iter_mut().enumerate() {
+                let h: f64 = task.chunks_exact(n).map(|row| row[i] * row[j]).sum();
+                *lij = h;
+                if i == j {
+                    trace += h;
+                }
+            }
+        }
+        trace
+    })
+}
+
 /// In-place Cholesky of the lower triangle of `a` (n × n, row-major); `false` if not positive.
 fn cholesky(a: &mut [f64], n: usize) -> bool {
     sized(n, |n| cholesky_sized(a, n))
@@ -686,6 +696,15 @@ fn cholesky_sized(a: &mut [f64], n: usize) -> bool {
 
 /// `y ← L⁻¹ y` (L lower, k × k, row-major with `stride`).
 fn lower_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
+    if k == stride {
+        sized(k, |k| lower_solve_in(l, k, k, y));
+    } else {
+        lower_solve_in(l, stride, k, y);
+    }
+}
+
+#[inline(always)]
+fn lower_solve_in(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
     for i in 0..k {
         let s = (0..i).map(|c| l[i * stride + c] * y[c]).sum::<f64>();
         y[i] = (y[i] - s) / l[i * stride + i];
@@ -694,6 +713,15 @@ fn lower_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
 
 /// `y ← L⁻ᵀ y` (L lower, k × k, row-major with `stride`).
 fn upper_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
+    if k == stride {
+        sized(k, |k| upper_solve_in(l, k, k, y));
+    } else {
+        upper_solve_in(l, stride, k, y);
+    }
+}
+
+#[inline(always)]
+fn upper_solve_in(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
     for i in (0..k).rev() {
         let s = (i + 1..k).map(|c| l[c * stride + i] * y[c]).sum::<f64>();
         y[i] = (y[i] - s) / l[i * stride + i];
