@@ -64,10 +64,10 @@ pub struct Prioritised {
     /// Task rows (m × n) and rates, copied in for the solve.
     task: Vec<f64>,
     rates: Vec<f64>,
-    /// Cholesky factor of H (lower, row-major n × n); `None` stands for H = I.
+    /// Cholesky factor of H (lower, row-major n × n), unless `identity` (H = I); the
+    /// unconstrained minimum x_u = H⁻¹ f.
     l: Vec<f64>,
     identity: bool,
-    f: Vec<f64>,
     xu: Vec<f64>,
     /// Working set: indices (task rows first as `usize::MAX - r`), their L⁻¹aᵢ, the Schur
     /// complement's factor (row-major, stride n) with how many of its leading rows are that
@@ -119,7 +119,6 @@ impl Prioritised {
             rates: vec![0.0; n],
             l: vec![0.0; n * n],
             identity: true,
-            f: vec![0.0; n],
             xu: vec![0.0; n],
             active: Vec::with_capacity(n),
             u: vec![0.0; n * n],
@@ -264,7 +263,7 @@ impl Prioritised {
             Some(w) if v.len() + 1 == self.n && w.len() == self.n => self.along_null(x0, w),
             _ => {
                 self.identity = true;
-                self.f.copy_from_slice(x0);
+                self.xu.copy_from_slice(x0);
                 self.active_set(v.len())
             }
         };
@@ -287,11 +286,11 @@ impl Prioritised {
                 self.push_box(i, -l, l);
             }
         }
-        let outcome = self.relaxed(v.len(), x0, 0.0);
+        let outcome = self.relaxed(v.len(), x0, 0.0, true);
         let within_limits = self.len() > kept;
         self.truncate(kept);
         match outcome {
-            Outcome::Relaxed { met: false, .. } if within_limits => self.relaxed(v.len(), x0, 0.0),
+            Outcome::Relaxed { met: false, .. } if within_limits => self.relaxed(v.len(), x0, 0.0, true),
             _ => outcome,
         }
     }
@@ -354,7 +353,7 @@ impl Prioritised {
             return Outcome::Exact;
         }
         self.load(task, v);
-        self.relaxed(v.len(), x0, lambda * lambda)
+        self.relaxed(v.len(), x0, lambda * lambda, false)
     }
 
     fn meets(&mut self, x0: &[f64]) -> bool {
@@ -407,14 +406,19 @@ impl Prioritised {
     }
 
     /// Stage 2, the task in the least-squares sense: H = JᵀJ + μ²I, f = Jᵀv + μ² x₀, with μ²
-    /// at least `floor`.
-    fn relaxed(&mut self, m: usize, x0: &[f64], floor: f64) -> Outcome {
+    /// at least `floor`. When `x0` solves the task exactly (`J x₀ = v`), `H x₀ = f`: the
+    /// unconstrained minimum x_u = H⁻¹ f is x₀ itself, without forming f.
+    fn relaxed(&mut self, m: usize, x0: &[f64], floor: f64, exact: bool) -> Outcome {
         let n = self.n;
         let trace = gram(&self.task[..m * n], &mut self.l, n);
         let mu2 = (1e-3 * (trace / n as f64).max(1e-12)).max(floor);
         for (i, x) in x0.iter().enumerate() {
             self.l[i * n + i] += mu2;
-            self.f[i] = (0..m).map(|r| self.task[r * n + i] * self.rates[r]).sum::<f64>() + mu2 * x;
+            self.xu[i] = if exact {
+                *x
+            } else {
+                (0..m).map(|r| self.task[r * n + i] * self.rates[r]).sum::<f64>() + mu2 * x
+            };
         }
         if !cholesky(&mut self.l, n) {
             return Outcome::Relaxed {
@@ -423,6 +427,10 @@ impl Prioritised {
             };
         }
         self.identity = false;
+        if !exact {
+            lower_solve(&self.l, n, n, &mut self.xu);
+            upper_solve(&self.l, n, n, &mut self.xu);
+        }
         let met = self.active_set(0);
         let residual = (0..m)
             .map(|r| (dot(&self.task[r * n..(r + 1) * n], &self.x) - self.rates[r]).powi(2))
@@ -431,20 +439,15 @@ impl Prioritised {
         Outcome::Relaxed { residual, met }
     }
 
-    /// The active-set iteration for the H held (`identity` or the factor `l`) and `f`, with
-    /// the first `task` task rows as equalities. `true` when every constraint is met.
+    /// The active-set iteration for the H held (`identity` or the factor `l`) and its
+    /// unconstrained minimum x_u = H⁻¹ f (in `xu`), with the first `task` task rows as
+    /// equalities. `true` when every constraint is met.
     fn active_set(&mut self, task: usize) -> bool {
         let n = self.n;
         self.held.clear();
         self.held.resize(self.len(), false);
         self.active.clear();
-        // x_u = H⁻¹ f.
         self.schur_rows = 0;
-        self.xu.copy_from_slice(&self.f);
-        if !self.identity {
-            lower_solve(&self.l, n, n, &mut self.xu);
-            upper_solve(&self.l, n, n, &mut self.xu);
-        }
         // Equalities first (task rows, then equality constraints).
         for r in 0..task {
             if !self.enter(TASK + r) {
