@@ -1625,9 +1625,10 @@ fn guard(
     let limits = match outcome {
         Outcome::Exact => 0,
         _ => prio
-            .box_violations(x)
-            .filter(|&(i, v)| i >= limit_rows && v > -1e-7)
-            .count(),
+            .box_sides(x)
+            .filter(|&(i, ..)| i >= limit_rows)
+            .map(|(_, lower, upper)| usize::from(lower > -1e-7) + usize::from(upper > -1e-7))
+            .sum(),
     };
     (outcome, limits)
 }

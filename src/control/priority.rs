@@ -383,20 +383,23 @@ impl Prioritised {
             .zip(&self.equality);
         rows.enumerate()
             .all(|(i, ((a, &b), &equality))| !checked(i) || is_met(b, equality, dot(a, x)))
-            && self.box_violations(x).all(|(i, miss)| !checked(i) || miss <= 0.0)
+            && self
+                .box_sides(x)
+                .all(|(i, lower, upper)| (!checked(i) || lower <= 0.0) && (!checked(i + 1) || upper <= 0.0))
     }
 
-    /// Each side of the boxes, numbered as a constraint, with its [`Prioritised::violation`]
-    /// by `x` (the value its unit row gives, `±x_joint`), in one pass over the boxes.
-    pub fn box_violations<'a>(&'a self, x: &'a [f64]) -> impl Iterator<Item = (usize, f64)> + 'a {
+    /// Each box: the number of its lower side as a constraint (the upper's is the next) and
+    /// the [`Prioritised::violation`] of its two sides by `x` (the values their unit rows give,
+    /// `±x_joint`), in one pass over the boxes.
+    pub fn box_sides<'a>(&'a self, x: &'a [f64]) -> impl Iterator<Item = (usize, f64, f64)> + 'a {
         let first = self.bound.len();
-        self.boxes
-            .iter()
-            .enumerate()
-            .flat_map(move |(k, &(j, lower, upper))| {
-                let i = first + 2 * k;
-                [(i, miss(lower, false, x[j])), (i + 1, miss(-upper, false, -x[j]))]
-            })
+        self.boxes.iter().enumerate().map(move |(k, &(j, lower, upper))| {
+            (
+                first + 2 * k,
+                miss(lower, false, x[j]),
+                miss(-upper, false, -x[j]),
+            )
+        })
     }
 
     fn load(&mut self, task: &[f64], v: &[f64]) {
@@ -516,9 +519,12 @@ impl Prioritised {
             }
             consider(i, miss(bound, equality, dot(a, &self.x)));
         }
-        for (i, miss) in self.box_violations(&self.x) {
+        for (i, lower, upper) in self.box_sides(&self.x) {
             if !self.held[i] {
-                consider(i, miss);
+                consider(i, lower);
+            }
+            if !self.held[i + 1] {
+                consider(i + 1, upper);
             }
         }
         most.map(|(i, _)| i)
