@@ -667,17 +667,16 @@ fn sized<R>(n: usize, mut f: impl FnMut(usize) -> R) -> R {
 /// row-major); returns its trace.
 fn gram(task: &[f64], l: &mut [f64], n: usize) -> f64 {
     sized(n, |n| {
-        let mut trace = 0.0;
-        for (i, l) in l.chunks_exact_mut(n).enumerate() {
-            for (j, lij) in l[..=i].iter_mut().enumerate() {
-                let h: f64 = task.chunks_exact(n).map(|row| row[i] * row[j]).sum();
-                *lij = h;
-                if i == j {
-                    trace += h;
-                }
+        // Row by row: each entry sums its terms in the rows' order, from −0 (as `sum` does).
+        let l = &mut l[..n * n];
+        l.fill(-0.0);
+        for row in task.chunks_exact(n) {
+            for (i, li) in l.chunks_exact_mut(n).enumerate() {
+                let ri = row[i];
+                li[..=i].iter_mut().zip(row).for_each(|(lij, rj)| *lij += ri * rj);
             }
         }
-        trace
+        (0..n).fold(0.0, |trace, i| trace + l[i * n + i])
     })
 }
 
@@ -688,16 +687,18 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
 
 #[inline(always)]
 fn cholesky_sized(a: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
     for j in 0..n {
-        let d = a[j * n + j] - (0..j).map(|c| a[j * n + c].powi(2)).sum::<f64>();
+        let (row, below) = a[j * n..].split_at_mut(n);
+        let d = row[j] - row[..j].iter().map(|v| v.powi(2)).sum::<f64>();
         if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let s = (0..j).map(|c| a[i * n + c] * a[j * n + c]).sum::<f64>();
-            a[i * n + j] = (a[i * n + j] - s) / d;
+        row[j] = d;
+        for other in below.chunks_exact_mut(n) {
+            let s = other[..j].iter().zip(&row[..j]).map(|(x, y)| x * y).sum::<f64>();
+            other[j] = (other[j] - s) / d;
         }
     }
     true
