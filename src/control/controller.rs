@@ -1587,7 +1587,7 @@ fn guard(
         }
         return (Outcome::Exact, 0);
     }
-    let limit_rows = write_constraints(robot, params, k, report, dt, s);
+    write_constraints(robot, params, k, report, dt, s);
     free_rows(robot, params, k, rates, s);
     let outcome = match status {
         Status::Regular => {
@@ -1626,7 +1626,6 @@ fn guard(
         Outcome::Exact => 0,
         _ => prio
             .box_sides(x)
-            .filter(|&(i, ..)| i >= limit_rows)
             .map(|(_, lower, upper)| usize::from(lower > -1e-7) + usize::from(upper > -1e-7))
             .sum(),
     };
@@ -1654,8 +1653,7 @@ fn task_null(deferred: bool, w: &[f64], free: &mut Kernel, unit: &mut [f64]) -> 
 }
 
 /// The constraints of [`guard`] written into `s.prio` (cleared first), in their order: the
-/// chains, the guards, the self guards, then the position limits as boxes. Returns the index
-/// of the first limit constraint.
+/// chains, the guards, the self guards, then the position limits as boxes (the only boxes).
 fn write_constraints(
     robot: &Robot,
     params: &Params,
@@ -1663,7 +1661,7 @@ fn write_constraints(
     report: &Report,
     dt: f64,
     s: &mut Solvers,
-) -> usize {
+) {
     let (full, prio, gradient) = (&s.full, &mut s.prio, &mut s.gradient);
     let restore_rate = s.restore_rate;
     let a = &params.avoidance;
@@ -1693,7 +1691,6 @@ fn write_constraints(
         row.iter_mut().zip(gradient.iter()).for_each(|(r, x)| *r -= x);
         prio.cap_last(restore_rate);
     }
-    let limit_rows = prio.len();
     for (i, j) in robot.joints.iter().enumerate() {
         let (lo, hi) = (j.limits.lower, j.limits.upper);
         if !(lo.is_finite() && hi.is_finite() && hi > lo) {
@@ -1702,7 +1699,6 @@ fn write_constraints(
         let q = k.q[i];
         prio.push_box(i, -(q - lo) / a.guard_horizon, (hi - q) / a.guard_horizon);
     }
-    limit_rows
 }
 
 #[cfg(test)]

@@ -682,60 +682,54 @@ fn gram(task: &[f64], l: &mut [f64], n: usize) -> f64 {
 
 /// In-place Cholesky of the lower triangle of `a` (n × n, row-major); `false` if not positive.
 fn cholesky(a: &mut [f64], n: usize) -> bool {
-    sized(n, |n| cholesky_sized(a, n))
+    sized(n, |n| {
+        let a = &mut a[..n * n];
+        for j in 0..n {
+            let (row, below) = a[j * n..].split_at_mut(n);
+            let d = row[j] - row[..j].iter().map(|v| v.powi(2)).sum::<f64>();
+            if d.is_nan() || d <= 0.0 {
+                return false;
+            }
+            let d = d.sqrt();
+            row[j] = d;
+            for other in below.chunks_exact_mut(n) {
+                let s = other[..j].iter().zip(&row[..j]).map(|(x, y)| x * y).sum::<f64>();
+                other[j] = (other[j] - s) / d;
+            }
+        }
+        true
+    })
 }
 
+/// `f(stride, k)` for a triangular solve over k × k with `stride`: through [`sized`] when the
+/// factor is square (the n × n factor of H), so that its loops unroll.
 #[inline(always)]
-fn cholesky_sized(a: &mut [f64], n: usize) -> bool {
-    let a = &mut a[..n * n];
-    for j in 0..n {
-        let (row, below) = a[j * n..].split_at_mut(n);
-        let d = row[j] - row[..j].iter().map(|v| v.powi(2)).sum::<f64>();
-        if d.is_nan() || d <= 0.0 {
-            return false;
-        }
-        let d = d.sqrt();
-        row[j] = d;
-        for other in below.chunks_exact_mut(n) {
-            let s = other[..j].iter().zip(&row[..j]).map(|(x, y)| x * y).sum::<f64>();
-            other[j] = (other[j] - s) / d;
-        }
+fn square_sized(stride: usize, k: usize, mut f: impl FnMut(usize, usize)) {
+    if k == stride {
+        sized(k, |k| f(k, k));
+    } else {
+        f(stride, k);
     }
-    true
 }
 
 /// `y ← L⁻¹ y` (L lower, k × k, row-major with `stride`).
 fn lower_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
-    if k == stride {
-        sized(k, |k| lower_solve_in(l, k, k, y));
-    } else {
-        lower_solve_in(l, stride, k, y);
-    }
-}
-
-#[inline(always)]
-fn lower_solve_in(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
-    for i in 0..k {
-        let s = (0..i).map(|c| l[i * stride + c] * y[c]).sum::<f64>();
-        y[i] = (y[i] - s) / l[i * stride + i];
-    }
+    square_sized(stride, k, |stride, k| {
+        for i in 0..k {
+            let s = (0..i).map(|c| l[i * stride + c] * y[c]).sum::<f64>();
+            y[i] = (y[i] - s) / l[i * stride + i];
+        }
+    });
 }
 
 /// `y ← L⁻ᵀ y` (L lower, k × k, row-major with `stride`).
 fn upper_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
-    if k == stride {
-        sized(k, |k| upper_solve_in(l, k, k, y));
-    } else {
-        upper_solve_in(l, stride, k, y);
-    }
-}
-
-#[inline(always)]
-fn upper_solve_in(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
-    for i in (0..k).rev() {
-        let s = (i + 1..k).map(|c| l[c * stride + i] * y[c]).sum::<f64>();
-        y[i] = (y[i] - s) / l[i * stride + i];
-    }
+    square_sized(stride, k, |stride, k| {
+        for i in (0..k).rev() {
+            let s = (i + 1..k).map(|c| l[c * stride + i] * y[c]).sum::<f64>();
+            y[i] = (y[i] - s) / l[i * stride + i];
+        }
+    });
 }
 
 #[cfg(test)]
