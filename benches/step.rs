@@ -24,7 +24,7 @@
 use std::hint::black_box;
 use std::path::Path;
 
-use assur::control::controller::Controller;
+use assur::Controller;
 use assur::control::extended::{self, TaskRows};
 use assur::control::kernel::Kernel;
 use assur::control::task::Target;

@@ -31,4 +31,4 @@ pub mod spatial;
 pub mod sweep;
 pub mod world;
 
-pub use control::{Chain, Command, ControlError, Controller, Event, Method, Params, Regime, Report};
+pub use control::{Chain, Command, ControlError, Controller, Event, Method, Params, Regime, Report, Target};

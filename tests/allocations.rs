@@ -8,7 +8,7 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use assur::control::controller::Controller;
+use assur::Controller;
 use assur::davies::solver::{Policy, Status};
 use assur::io::scene;
 use assur::sim;

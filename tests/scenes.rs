@@ -461,7 +461,7 @@ fn joint_limits_hold_and_are_reported() {
 #[test]
 fn authority_selection_keeps_the_extended_jacobian_regular() {
     use assur::control::avoidance::Selection;
-    use assur::control::controller::MIN_AUTHORITY;
+    use assur::control::MIN_AUTHORITY;
     let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
     s.obstacles[0].obstacle.pose.translation.vector.y -= 0.02;
     s.params.avoidance.selection = Selection::Nearest;

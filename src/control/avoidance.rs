@@ -29,7 +29,7 @@ pub enum Selection {
     /// makes K N_sa singular and the solver damps.
     Nearest,
     /// Nearest first among the pairs whose row self-motion can act on (authority at least
-    /// [`crate::control::controller::MIN_AUTHORITY`], DESIGN §4); a pair without authority
+    /// [`MIN_AUTHORITY`], DESIGN §4); a pair without authority
     /// gets no chain, so K N_sa stays regular, and its guard (the prioritised solve) keeps
     /// it at the safety distance by relaxing the task.
     #[default]
@@ -345,16 +345,20 @@ impl Avoidance {
     }
 }
 
+/// The authority below which a pair gets no collision chain (DESIGN §4: none below about
+/// 0.05): relative, so scale-free.
+pub const MIN_AUTHORITY: f64 = 0.05;
+
 /// The authority above which a chain acts with its full law (DESIGN §4).
 pub const FULL_AUTHORITY: f64 = 0.1;
 
 /// A chain's strength in `[0, 1]` from its authority: 0 at
-/// [`crate::control::controller::MIN_AUTHORITY`] (where the chain is dropped), 1 from
+/// [`MIN_AUTHORITY`] (where the chain is dropped), 1 from
 /// [`FULL_AUTHORITY`] on, a smooth step between — so a chain fades in and out instead of
 /// switching from one step to the next. No measured authority (the task rows are singular)
 /// is full strength.
 pub fn strength(authority: Option<f64>) -> f64 {
-    let lo = crate::control::controller::MIN_AUTHORITY;
+    let lo = MIN_AUTHORITY;
     match authority {
         None => 1.0,
         Some(a) => {
@@ -397,7 +401,6 @@ mod tests {
 
     #[test]
     fn chain_strength_ramps_smoothly_with_authority() {
-        use crate::control::controller::MIN_AUTHORITY;
         assert_eq!(strength(Some(MIN_AUTHORITY)), 0.0);
         assert_eq!(strength(Some(FULL_AUTHORITY)), 1.0);
         assert_eq!(strength(Some(0.9)), 1.0);

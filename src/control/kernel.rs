@@ -23,6 +23,7 @@
 
 use nalgebra::SMatrix;
 
+use crate::control::linalg::dot;
 use crate::davies::solver::{Decision, Monitor, Policy, Status, decide};
 
 /// The largest number of joints the kernel handles.
@@ -162,10 +163,6 @@ fn all_finite(v: &[f64]) -> bool {
         }
     }
     sums.iter().sum::<f64>() + rest.iter().map(|x| x * 0.0).sum::<f64>() == 0.0
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 impl Kernel {

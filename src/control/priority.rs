@@ -22,6 +22,8 @@
 //! `x₀` already meets every constraint it is returned unchanged: the solve is then exactly
 //! the annihilator solve. Nothing allocates after [`Prioritised::reserve`].
 
+use crate::control::linalg::{dot, sized};
+
 /// Relative pivot below which a working set counts as dependent, in the least-squares stage.
 const DEPENDENT: f64 = 1e-10;
 /// In the exact stage: a constraint whose row has less than this share outside the rows
@@ -82,15 +84,9 @@ pub struct Prioritised {
     t: Vec<f64>,
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    sized(a.len().min(b.len()), |n| {
-        a[..n].iter().zip(&b[..n]).map(|(x, y)| x * y).sum()
-    })
-}
-
 /// [`Prioritised::violation`] of the constraint `a q̇ ≥ bound` (or `= bound`) whose `a q̇` is
 /// `value`: positive when violated beyond the tolerance.
-fn miss(bound: f64, equality: bool, value: f64) -> f64 {
+pub(crate) fn miss(bound: f64, equality: bool, value: f64) -> f64 {
     let miss = bound - value;
     let miss = if equality { miss.abs() } else { miss };
     miss - FEASIBLE * (1.0 + bound.abs())
@@ -649,17 +645,6 @@ impl Prioritised {
             .iter_mut()
             .zip(self.xu.iter().zip(&self.t))
             .for_each(|(x, (a, b))| *x = a + b);
-    }
-}
-
-/// `f(n)`, with `n` a constant in the arms of the common sizes (7 and 6 joints): an inlined
-/// loop over `n` then unrolls, with the same operations in the same order.
-#[inline(always)]
-fn sized<R>(n: usize, mut f: impl FnMut(usize) -> R) -> R {
-    match n {
-        7 => f(7),
-        6 => f(6),
-        _ => f(n),
     }
 }
 

@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 
 use crate::control::avoidance::Avoidance;
-use crate::control::controller::ControlError;
+use crate::control::ControlError;
 use crate::kinematics::{JointKind, Robot};
 use crate::world::{Distances, GeometryError, RobotGeometry, SELF_LOOKAHEAD, SelfPair};
 
@@ -425,7 +425,7 @@ mod tests {
     /// skipped.
     #[test]
     fn the_scheduled_pairs_are_those_of_measuring_every_candidate() {
-        use crate::control::controller::Method;
+        use crate::control::Method;
         let (mut reported, mut measured, mut skipped) = (0, 0, 0);
         for (name, method) in [
             ("iiwa_self_collision.toml", None),

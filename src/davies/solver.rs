@@ -74,6 +74,8 @@ pub enum SigmaScale {
 /// [`SigmaScale::Robot`] (a test checks it against the URDF).
 pub const SEED_CHAIN_LENGTH: f64 = 1.536227766016838;
 
+/// The general solver's default: damp below an absolute σ_min of 10⁻³, up to 0.05. The
+/// controller's default is [`crate::Params::default`]'s (10⁻² for an arm of the seed's size).
 impl Default for Policy {
     fn default() -> Self {
         Policy::Damp {

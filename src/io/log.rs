@@ -26,7 +26,7 @@
 use rerun::RecordingStream;
 use thiserror::Error;
 
-use crate::control::controller::Event;
+use crate::control::Event;
 use crate::kinematics::{Geometry, LinkId, Shape};
 use crate::sim::Scene;
 use crate::sim::{Observer, StepView};

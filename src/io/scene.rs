@@ -11,7 +11,7 @@ use thiserror::Error;
 pub use crate::sim::{Expect, Scene, ScriptedObstacle};
 
 use crate::control::avoidance::Avoidance;
-use crate::control::controller::{Method, Params};
+use crate::control::{ControlError, Method, Params};
 use crate::control::task::{Circle, Line, TimeScaling, Trajectory};
 use crate::davies::solver::{Policy, SigmaScale};
 use crate::davies::virtual_chain::{TaskMask, plane_frame};
@@ -168,7 +168,7 @@ struct RawTask {
 }
 
 fn default_gain() -> f64 {
-    10.0
+    Params::default().gain
 }
 
 /// `[solver]`; absent keys take the values of its `Default`.
@@ -185,18 +185,40 @@ struct RawSolver {
     rest_gain: f64,
 }
 
+/// Every default is [`Params::default`]'s.
 impl Default for RawSolver {
     fn default() -> Self {
+        let p = Params::default();
+        let (policy, max_damping) = match p.policy {
+            Policy::Damp { max_damping, .. } => (PolicyName::Damp, max_damping),
+            Policy::Stop { .. } => (PolicyName::Stop, 0.0),
+        };
         RawSolver {
-            method: Method::default(),
-            policy: PolicyName::default(),
-            sigma_threshold: 1e-2,
-            sigma_scale: SigmaScale::default(),
-            max_damping: 0.05,
+            method: p.method,
+            policy,
+            sigma_threshold: p.policy.threshold(),
+            sigma_scale: p.sigma_scale,
+            max_damping,
             integrator: Integrator::default(),
-            gradient_gain: 1.0,
-            rest_gain: Params::default().rest_gain,
+            gradient_gain: p.gradient_gain,
+            rest_gain: p.rest_gain,
         }
+    }
+}
+
+/// The scene key of a parameter that [`Params::validate`] names by its path in `Params`
+/// (`srdf`: whether the disabled pairs came from the robot's SRDF).
+fn scene_key(params_key: &'static str, srdf: bool) -> &'static str {
+    match params_key {
+        "robot" => "robot.urdf",
+        "mask" => "task.mask",
+        "gain" => "task.gain",
+        "gradient_gain" => "solver.gradient_gain",
+        "rest_gain" => "solver.rest_gain",
+        "policy.threshold" => "solver.sigma_threshold",
+        "policy.max_damping" => "solver.max_damping",
+        "avoidance.disabled_pairs" if srdf => "robot.srdf",
+        key => key,
     }
 }
 
@@ -569,25 +591,10 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             Trajectory::Waypoints(lines)
         }
     };
-    let gain = if t.gain >= 0.0 {
-        t.gain
-    } else {
-        return Err(ctx.err("task.gain", format!("must not be negative, got {}", t.gain)));
-    };
     let mask = match t.mask {
         MaskName::Pose => TaskMask::POSE,
         MaskName::Position => TaskMask::POSITION,
     };
-    if mask.count() > robot.dof() {
-        return Err(ctx.err(
-            "task.mask",
-            format!(
-                "the task needs {} joints but the robot has {}",
-                mask.count(),
-                robot.dof()
-            ),
-        ));
-    }
 
     // [avoidance]
     let mut avoidance = raw.avoidance.clone();
@@ -602,41 +609,9 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             .map_err(|e| ctx.err("robot.srdf", e.to_string()))?;
         avoidance.disabled_pairs = Some(pairs);
     }
-    avoidance
-        .validate()
-        .map_err(|(key, reason)| ctx.err(key, reason))?;
-    for [a, b] in avoidance.disabled_pairs.iter().flatten() {
-        for name in [a, b] {
-            if robot.link_id(name).is_err() {
-                let key = if raw.robot.srdf.is_some() {
-                    "robot.srdf"
-                } else {
-                    "avoidance.disabled_pairs"
-                };
-                return Err(ctx.err(
-                    key,
-                    format!("disables a pair with link `{name}`, which the robot does not have"),
-                ));
-            }
-        }
-    }
-    avoidance
-        .attach
-        .resolve(&robot)
-        .map_err(|reason| ctx.err("avoidance.attach.link", reason))?;
 
     // [solver]
     let s = &raw.solver;
-    ctx.positive("solver.sigma_threshold", s.sigma_threshold)?;
-    for (key, v) in [
-        ("solver.max_damping", s.max_damping),
-        ("solver.gradient_gain", s.gradient_gain),
-        ("solver.rest_gain", s.rest_gain),
-    ] {
-        if v < 0.0 {
-            return Err(ctx.err(key, format!("must not be negative, got {v}")));
-        }
-    }
     let policy = match s.policy {
         PolicyName::Damp => Policy::Damp {
             threshold: s.sigma_threshold,
@@ -646,6 +621,25 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             threshold: s.sigma_threshold,
         },
     };
+    let params = Params {
+        mask,
+        gain: t.gain,
+        method: s.method,
+        policy,
+        sigma_scale: s.sigma_scale,
+        gradient_gain: s.gradient_gain,
+        avoidance,
+        rest_gain: s.rest_gain,
+        // Nothing a run logs or summarises reads the condition number.
+        condition: false,
+    };
+    if let Err(e) = params.validate(&robot) {
+        let srdf = raw.robot.srdf.is_some();
+        return Err(match e {
+            ControlError::BadParameter { key, reason } => ctx.err(scene_key(key, srdf), reason),
+            other => ctx.err("robot", other.to_string()),
+        });
+    }
 
     // [sim]
     let dt = ctx.positive("sim.dt", raw.sim.dt)?;
@@ -674,18 +668,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         q0,
         obstacles,
         trajectory,
-        params: Params {
-            mask,
-            gain,
-            method: s.method,
-            policy,
-            sigma_scale: s.sigma_scale,
-            gradient_gain: s.gradient_gain,
-            avoidance,
-            rest_gain: s.rest_gain,
-            // Nothing a run logs or summarises reads the condition number.
-            condition: false,
-        },
+        params,
         integrator: s.integrator,
         dt,
         duration,

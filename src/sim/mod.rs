@@ -12,7 +12,7 @@ pub mod summary;
 
 pub use scene::{Expect, Scene, ScriptedObstacle};
 
-use crate::control::controller::{ControlError, Controller};
+use crate::control::{ControlError, Controller};
 use crate::control::report::{Event, Regime, Report};
 use crate::control::task::Target;
 use crate::davies::solver::{Monitor, Policy, Status};

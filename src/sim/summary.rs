@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::control::controller::Method;
+use crate::control::Method;
 use crate::control::report::{Event, Regime};
 use crate::davies::solver::Status;
 use crate::kinematics::LinkId;
