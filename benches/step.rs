@@ -25,8 +25,8 @@ use std::hint::black_box;
 use std::path::Path;
 
 use assur::Controller;
+use assur::control::dense::DenseSolver;
 use assur::control::extended::{self, TaskRows};
-use assur::control::kernel::Kernel;
 use assur::control::task::Target;
 use assur::davies::p6r;
 use assur::davies::solver::Policy;
@@ -53,10 +53,10 @@ fn kernel(c: &mut Criterion) {
     let (link, local) = p6r::elbow(&robot).unwrap();
     let normal = p6r::plane_normal(0.3, -0.2);
     let mut k = robot.workspace();
-    let mut kernel = Kernel::new(robot.dof());
+    let mut kernel = DenseSolver::new(robot.dof());
     let policy = Policy::default();
     // FK and the written-out rows of the seed's system (pose task + the elbow chain).
-    let mut fill = |kernel: &mut Kernel| {
+    let mut fill = |kernel: &mut DenseSolver| {
         robot.update(black_box(&Q), &mut k).unwrap();
         kernel.reset(7);
         extended::task_rows(&robot, &k, &TaskMask::POSE, TaskRows::Screw, &TASK, kernel);

@@ -488,7 +488,12 @@ impl sim::Observer for Warnings {
 }
 
 fn print_summary(s: &Summary) {
-    println!("scene `{}` ({:?}): {}", s.scene, s.method, s.status.as_str());
+    println!(
+        "scene `{}` ({}): {}",
+        s.scene,
+        s.method.as_str(),
+        s.status.as_str()
+    );
     match (&s.min_clearance, &s.min_clearance_at) {
         (Some(c), Some(at)) => println!(
             "  min clearance       {c:.6} m  ({} ↔ {} at t = {:.3} s)",

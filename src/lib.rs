@@ -16,7 +16,7 @@
 //! - [`world`] parry colliders, obstacles and signed distances;
 //! - [`davies`] the general path: kinematic graph, network matrix, partitions, virtual chains,
 //!   annihilator, solver (Eq. 8–19, 22–29) and the P6R closed forms (Eq. 31–32);
-//! - [`control`] the controller, its kernel, the written-out extended rows, avoidance, tasks;
+//! - [`control`] the controller, its dense solver, the written-out extended rows, avoidance, tasks;
 //! - [`sim`] the run loop, integrators, the run summary;
 //! - [`sweep`] singularity maps over two joints, with the P6R's closed-form curves;
 //! - [`io`] URDF, TOML scenes, the Rerun recording (feature `rerun`).

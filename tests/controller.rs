@@ -299,3 +299,61 @@ fn the_condition_number_is_reported_when_asked() {
         "{with_chain} with a chain, {estimated} estimated"
     );
 }
+
+/// `Params::default()` is what a scene with only `[robot]`, `[task]` and `[sim]` gets, field
+/// by field (compared serialised), and both pass the one validation.
+#[test]
+fn the_default_parameters_are_those_of_a_minimal_scene() {
+    let text = r#"
+        [robot]
+        urdf = "urdf/p6r.urdf"
+        initial = { j2 = 0.3, j3 = 1.2, j4 = -1.6, j5 = 0.1, j6 = 0.9 }
+        [task]
+        type = "hold"
+        duration = 1.0
+        [sim]
+        dt = 0.01
+        duration = 1.0
+    "#;
+    let scene = assur::io::scene::parse(text, &crate_path("minimal.toml")).unwrap();
+    let as_json = |p: &Params| serde_json::to_value(p).unwrap();
+    assert_eq!(as_json(&scene.params), as_json(&Params::default()));
+    assert!(Params::default().validate(&scene.robot).is_ok());
+    // The policy damps below 1e-2 for an arm of the seed's size, scaled by the arm's.
+    assert_eq!(Params::default().policy.threshold(), 1e-2);
+}
+
+#[test]
+fn every_parameter_is_checked_in_one_place() {
+    let robot = urdf::load(crate_path("urdf/p6r.urdf"), &Default::default()).unwrap();
+    let refused = |edit: fn(&mut Params)| {
+        let mut p = Params::default();
+        edit(&mut p);
+        key_of(p.validate(&robot).unwrap_err())
+    };
+    assert_eq!(refused(|p| p.gain = -1.0), "gain");
+    assert_eq!(refused(|p| p.gain = f64::INFINITY), "gain");
+    assert_eq!(refused(|p| p.rest_gain = f64::NAN), "rest_gain");
+    assert_eq!(refused(|p| p.gradient_gain = -0.5), "gradient_gain");
+    assert_eq!(
+        refused(|p| p.policy = assur::davies::solver::Policy::Stop { threshold: 0.0 }),
+        "policy.threshold"
+    );
+    assert_eq!(
+        refused(|p| {
+            p.policy = assur::davies::solver::Policy::Damp {
+                threshold: 1e-2,
+                max_damping: -1.0,
+            }
+        }),
+        "policy.max_damping"
+    );
+    assert_eq!(
+        refused(|p| p.avoidance.disabled_pairs = Some(vec![["link2".into(), "link9".into()]])),
+        "avoidance.disabled_pairs"
+    );
+    assert_eq!(
+        refused(|p| p.mask = TaskMask([true, false, true, false, true, false])),
+        "mask"
+    );
+}

@@ -3,8 +3,8 @@
 
 mod common;
 
+use assur::control::dense::DenseSolver;
 use assur::control::extended::{self, TaskRows};
-use assur::control::kernel::Kernel;
 use assur::davies::p6r;
 use assur::davies::solver::{self, Policy};
 use assur::davies::system::RobotSystem;
@@ -22,8 +22,8 @@ fn written_out(
     mask: &TaskMask,
     task: &[f64; 6],
     chains: &[(LinkId, Vector3<f64>, Vector3<f64>, f64)],
-) -> (Kernel, DMatrix<f64>, DVector<f64>) {
-    let mut kernel = Kernel::new(robot.dof());
+) -> (DenseSolver, DMatrix<f64>, DVector<f64>) {
+    let mut kernel = DenseSolver::new(robot.dof());
     let m = mask.count() + chains.len();
     kernel.reset(m);
     extended::task_rows(robot, k, mask, TaskRows::Screw, task, &mut kernel);
@@ -152,7 +152,7 @@ fn normal_rates_from_body_twists_equal_the_rows_times_the_rates() {
         let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
         let x: Vec<f64> = (0..robot.dof()).map(|_| rng.uniform(-2.0, 2.0)).collect();
-        let mut twists = [[0.0; 6]; assur::control::kernel::MAX_DOF + 1];
+        let mut twists = [[0.0; 6]; assur::control::dense::MAX_DOF + 1];
         extended::body_twists(&k, &x, &mut twists);
         let mut row = vec![0.0; robot.dof()];
         for link in 0..robot.links.len() {
@@ -189,7 +189,7 @@ fn the_point_velocity_factor_bounds_the_free_rows_by_the_extended_system() {
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
         let n = robot.dof();
         let task = [0.0; 6];
-        let (mut pv, mut full) = (Kernel::new(n), Kernel::new(n));
+        let (mut pv, mut full) = (DenseSolver::new(n), DenseSolver::new(n));
         pv.reset(6);
         extended::task_rows(
             &robot,
@@ -243,7 +243,7 @@ fn the_null_space_projection_is_the_svds() {
     let mut rng = Rng::new(29);
     let mut compared = 0;
     // One kernel per mask for all the robots: a null vector kept from the last system fails.
-    let mut kernels = [Kernel::new(7), Kernel::new(7)];
+    let mut kernels = [DenseSolver::new(7), DenseSolver::new(7)];
     for _ in 0..100 {
         let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
@@ -276,13 +276,13 @@ fn the_null_space_projection_is_the_svds() {
     assert_eq!(compared, 600);
 }
 
-/// The task's unit null vector (`Kernel::null_direction`) is the SVD's (up to sign), for the pose rows of random P6Rs written into one kernel without an
+/// The task's unit null vector (`DenseSolver::null_direction`) is the SVD's (up to sign), for the pose rows of random P6Rs written into one kernel without an
 /// explicit factorisation: writing rows drops the factor of the last robot's, so the vector
 /// is made from the new rows. A position task (3 × 7) has none.
 #[test]
 fn the_null_direction_is_the_svds_after_each_rewrite() {
     let mut rng = Rng::new(31);
-    let mut kernel = Kernel::new(7);
+    let mut kernel = DenseSolver::new(7);
     for _ in 0..50 {
         let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
@@ -326,9 +326,9 @@ fn the_null_direction_is_the_svds_after_each_rewrite() {
 #[test]
 fn the_warm_started_monitor_follows_a_moving_posture() {
     let mut rng = Rng::new(41);
-    let mut kernel = Kernel::new(7);
+    let mut kernel = DenseSolver::new(7);
     kernel.set_condition(true);
-    let mut plain = Kernel::new(7);
+    let mut plain = DenseSolver::new(7);
     let (mut moving_passes, mut moving_steps) = (0, 0);
     for _ in 0..4 {
         let dims = random_dims(&mut rng);
@@ -413,7 +413,7 @@ fn the_paired_unit_solve_equals_the_two_solves() {
     let policy = Policy::Stop { threshold: 1e-9 };
     let mut compared = 0;
     for n in [5, 6, 7] {
-        let (mut paired, mut single) = (Kernel::new(n), Kernel::new(n));
+        let (mut paired, mut single) = (DenseSolver::new(n), DenseSolver::new(n));
         for trial in 0..20 {
             let a: Vec<f64> = (0..n * n).map(|_| rng.uniform(-1.0, 1.0)).collect();
             let b: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();

@@ -460,8 +460,8 @@ fn joint_limits_hold_and_are_reported() {
 /// safety distance by relaxing the task.
 #[test]
 fn authority_selection_keeps_the_extended_jacobian_regular() {
-    use assur::control::avoidance::Selection;
     use assur::control::MIN_AUTHORITY;
+    use assur::control::avoidance::Selection;
     let mut s = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
     s.obstacles[0].obstacle.pose.translation.vector.y -= 0.02;
     s.params.avoidance.selection = Selection::Nearest;

@@ -5,7 +5,6 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::kinematics::{LinkId, Robot};
-use crate::world::Pair;
 
 /// The law that commands `ż_c` of an active pair.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
@@ -222,56 +221,6 @@ impl Avoidance {
             return Err(("avoidance.attach.point", "must be finite".into()));
         }
         Ok(())
-    }
-
-    /// The indices into `pairs` of those that get a collision chain: the candidates (finite
-    /// `urgency`, lower is more urgent) on a link some joint moves, most urgent first, at most
-    /// `chains_per_obstacle` per obstacle and `min(redundancy, max_chains)` in all, and only
-    /// those that `accept` (called in that order, on the candidates the caps leave: the
-    /// controller's authority test); with a fixed attachment (`fixed`, resolved) only that
-    /// link's pairs. `per_obstacle` is scratch space.
-    #[allow(clippy::too_many_arguments)]
-    pub fn select(
-        &self,
-        robot: &Robot,
-        fixed: Option<LinkId>,
-        pairs: &[Pair],
-        urgency: &[f64],
-        redundancy: usize,
-        per_obstacle: &mut Vec<(usize, usize)>,
-        out: &mut Vec<usize>,
-        mut accept: impl FnMut(usize) -> bool,
-    ) {
-        out.clear();
-        out.extend((0..pairs.len()).filter(|&i| {
-            let p = &pairs[i];
-            let on_link = fixed.is_none_or(|link| p.link == link);
-            on_link && urgency[i].is_finite() && robot.link(p.link).body > 0
-        }));
-        // Unstable sort (no allocation) with the index as tie-break: the order of a stable one.
-        out.sort_unstable_by(|&a, &b| urgency[a].total_cmp(&urgency[b]).then(a.cmp(&b)));
-        per_obstacle.clear();
-        let limit = redundancy.min(self.max_chains.unwrap_or(usize::MAX));
-        let mut kept = 0;
-        out.retain(|&i| {
-            if kept >= limit {
-                return false;
-            }
-            let o = pairs[i].obstacle;
-            let count = match per_obstacle.iter().position(|(k, _)| *k == o) {
-                Some(at) => at,
-                None => {
-                    per_obstacle.push((o, 0));
-                    per_obstacle.len() - 1
-                }
-            };
-            if per_obstacle[count].1 >= self.chains_per_obstacle || !accept(i) {
-                return false;
-            }
-            per_obstacle[count].1 += 1;
-            kept += 1;
-            true
-        });
     }
 
     /// How urgently a pair at `d` whose free motion changes its distance at `d_dot_free()`

@@ -11,8 +11,8 @@
 use nalgebra::Vector3;
 
 use crate::control::avoidance::{self, Law};
+use crate::control::dense::DenseSolver;
 use crate::control::extended as rows;
-use crate::control::kernel::Kernel;
 use crate::control::linalg::dot;
 use crate::control::priority::{self, Outcome, Prioritised};
 use crate::control::report::{Chain, Report};
@@ -133,7 +133,7 @@ impl Constraints {
     /// The constraints of the evaluation `at`, in the order the prioritised solve numbers
     /// them: the chains (rows of `full`, their distances `chain_distance`), the guards, the
     /// self guards, then each joint's position box (`q̇ ≥ −(q − q_lo)/τ`, `q̇ ≤ (q_hi − q)/τ`).
-    pub fn build(&mut self, at: &At, report: &Report, full: &Kernel, chain_distance: &[f64]) {
+    pub fn build(&mut self, at: &At, report: &Report, full: &DenseSolver, chain_distance: &[f64]) {
         let (robot, k, a) = (at.robot, at.k, &at.params.avoidance);
         let task_rows = at.params.mask.count();
         self.list.clear();
@@ -192,7 +192,7 @@ impl Constraints {
 
     /// Writes the row of constraint `c` (not a box) into `row`, `other` as scratch: a chain's
     /// from `full`, a guard's `nᵀJ_p`, a self guard's `nᵀ(J_a − J_b)`.
-    fn write_row(at: &At, full: &Kernel, c: &Constraint, row: &mut [f64], other: &mut [f64]) {
+    fn write_row(at: &At, full: &DenseSolver, c: &Constraint, row: &mut [f64], other: &mut [f64]) {
         let (robot, k) = (at.robot, at.k);
         match c.kind {
             Kind::Chain { row: r, .. } => row.copy_from_slice(full.row(r)),
@@ -219,7 +219,7 @@ impl Constraints {
     /// links' twists under `x` in `self.twists`. A guard that only holds the line (bound ≤ 0)
     /// is checked from the twists, `n·(V + Ω × p)`, without writing its row; a push back out
     /// needs the row for its cap.
-    fn meets(&mut self, at: &At, full: &Kernel, c: &Constraint, x: &[f64]) -> bool {
+    fn meets(&mut self, at: &At, full: &DenseSolver, c: &Constraint, x: &[f64]) -> bool {
         let (robot, twists) = (at.robot, &self.twists);
         let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
             rows::normal_rate(robot, twists, link, p, normal)
@@ -254,7 +254,7 @@ impl Constraints {
 
     /// Whether the rates `x` meet every constraint built, as the prioritised solve would
     /// find (it would return them unchanged).
-    pub fn all_met(&mut self, at: &At, full: &Kernel, x: &[f64]) -> bool {
+    pub fn all_met(&mut self, at: &At, full: &DenseSolver, x: &[f64]) -> bool {
         rows::body_twists(at.k, x, &mut self.twists);
         (0..self.list.len()).all(|i| {
             let c = self.list[i];
@@ -264,7 +264,7 @@ impl Constraints {
 
     /// Writes every constraint built into `prio` (cleared first), in the list's order: the
     /// rows, each guard's push back out capped, then the boxes.
-    pub fn write(&mut self, at: &At, full: &Kernel, prio: &mut Prioritised) {
+    pub fn write(&mut self, at: &At, full: &DenseSolver, prio: &mut Prioritised) {
         prio.clear();
         for c in &self.list {
             if let Kind::JointBox { joint, upper } = c.kind {
@@ -282,7 +282,13 @@ impl Constraints {
     /// After the prioritised solve wrote its rates `x` (`outcome`): marks in `report` the
     /// guards and self guards that bind (at the step, `mark`), and returns how many sides of
     /// the joints' position boxes bind.
-    pub fn binding(&self, prio: &Prioritised, x: &[f64], outcome: Outcome, report: Option<&mut Report>) -> usize {
+    pub fn binding(
+        &self,
+        prio: &Prioritised,
+        x: &[f64],
+        outcome: Outcome,
+        report: Option<&mut Report>,
+    ) -> usize {
         if outcome == Outcome::Exact {
             if let Some(report) = report {
                 report.guards.iter_mut().for_each(|g| g.binding = false);
@@ -311,7 +317,12 @@ impl Constraints {
 /// The row of constraint `i` of the list built last, written as [`Constraints::write`] writes
 /// it (`None` for a box), with its bound as the solve reads it (a push back out capped).
 #[cfg(test)]
-pub(crate) fn written(cs: &mut Constraints, at: &At, full: &Kernel, i: usize) -> Option<(Vec<f64>, f64)> {
+pub(crate) fn written(
+    cs: &mut Constraints,
+    at: &At,
+    full: &DenseSolver,
+    i: usize,
+) -> Option<(Vec<f64>, f64)> {
     let c = cs.list[i];
     if matches!(c.kind, Kind::JointBox { .. }) {
         return None;
@@ -330,7 +341,7 @@ pub(crate) fn written(cs: &mut Constraints, at: &At, full: &Kernel, i: usize) ->
 /// Whether constraint `i` of the list built last is met by `x`, as [`Constraints::all_met`]
 /// checks it.
 #[cfg(test)]
-pub(crate) fn meets_one(cs: &mut Constraints, at: &At, full: &Kernel, i: usize, x: &[f64]) -> bool {
+pub(crate) fn meets_one(cs: &mut Constraints, at: &At, full: &DenseSolver, i: usize, x: &[f64]) -> bool {
     rows::body_twists(at.k, x, &mut cs.twists);
     let c = cs.list[i];
     cs.meets(at, full, &c, x)

@@ -293,9 +293,13 @@ impl Controller {
             evaluation: Evaluation::Step,
         };
         let evaluated = solve::evaluate(&at, &mut self.report, free, &mut self.ws, &mut self.qdot)?;
-        self.verdict = self
-            .watch
-            .finish(&self.robot, &self.params, &self.data, &mut self.report, &evaluated);
+        self.verdict = self.watch.finish(
+            &self.robot,
+            &self.params,
+            &self.data,
+            &mut self.report,
+            &evaluated,
+        );
         Ok(Command {
             qdot: &self.qdot,
             status: self.verdict.status,
@@ -536,9 +540,9 @@ mod tests {
                         .collect();
                     let quick = ws.constraints.all_met(&at, &ws.full, &x);
                     ws.constraints.write(&at, &ws.full, &mut ws.prio);
-                    let solved = ws
-                        .prio
-                        .solve(ws.free.matrix(), ws.free.rhs(), &x, &ws.velocity_limits, None);
+                    let solved =
+                        ws.prio
+                            .solve(ws.free.matrix(), ws.free.rhs(), &x, &ws.velocity_limits, None);
                     assert_eq!(
                         quick,
                         solved == Outcome::Exact,
@@ -565,7 +569,12 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(23);
         // Per kind: (met, not met).
         let mut seen = [(0usize, 0usize); 4];
-        for name in ["p6r_plane", "iiwa_boxes_spheres", "iiwa_self_collision", "p6r_task_locked_link"] {
+        for name in [
+            "p6r_plane",
+            "iiwa_boxes_spheres",
+            "iiwa_self_collision",
+            "p6r_task_locked_link",
+        ] {
             let path = format!("{}/scenes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
             let s = scene::load(&path).unwrap();
             let (samples, mut ctl) = replay(&s, 40, guarded, 3);
@@ -601,7 +610,8 @@ mod tests {
                                 (3, both)
                             }
                             _ => {
-                                let (row, bound) = constraints::written(&mut ws.constraints, &at, &ws.full, i).unwrap();
+                                let (row, bound) =
+                                    constraints::written(&mut ws.constraints, &at, &ws.full, i).unwrap();
                                 assert_eq!(&row[..], ws.prio.row(i), "{name}: row {i} of {kind:?}");
                                 let slot = match kind {
                                     Kind::Chain { .. } => 0,
@@ -609,7 +619,14 @@ mod tests {
                                     _ => 2,
                                 };
                                 let equality = ws.constraints.list()[i].equality;
-                                (slot, crate::control::priority::is_met(bound, equality, crate::control::linalg::dot(&row, &x)))
+                                (
+                                    slot,
+                                    crate::control::priority::is_met(
+                                        bound,
+                                        equality,
+                                        crate::control::linalg::dot(&row, &x),
+                                    ),
+                                )
                             }
                         };
                         assert_eq!(check, written, "{name} t = {t}: constraint {i} ({kind:?})");

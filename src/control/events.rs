@@ -68,7 +68,14 @@ impl Watch {
 
     /// The step's tracking errors, events and regime into `report`, from its evaluation `ev`
     /// at the posture in `k`.
-    pub fn finish(&mut self, robot: &Robot, params: &Params, k: &Kinematics, report: &mut Report, ev: &Evaluated) -> Verdict {
+    pub fn finish(
+        &mut self,
+        robot: &Robot,
+        params: &Params,
+        k: &Kinematics,
+        report: &mut Report,
+        ev: &Evaluated,
+    ) -> Verdict {
         let err = ev.error;
         report.position_error = screw::linear(&err).norm();
         report.orientation_error = if params.mask == TaskMask::POSITION {
@@ -187,7 +194,9 @@ impl Watch {
     /// relaxed step.
     fn relaxation(&mut self, report: &mut Report, ev: &Evaluated) -> Option<f64> {
         let relaxed = match ev.outcome {
-            Outcome::Relaxed { residual, .. } if residual > relaxed_threshold(ev.rates_norm) => Some(residual),
+            Outcome::Relaxed { residual, .. } if residual > relaxed_threshold(ev.rates_norm) => {
+                Some(residual)
+            }
             _ => None,
         };
         match (relaxed, self.was_relaxed) {

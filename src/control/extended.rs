@@ -1,6 +1,6 @@
 //! The extended Jacobian written out for the standard chains (seed Eq. 28–30; DESIGN §1):
 //! the same K N_sa and right-hand side −K N_p q̇_p that [`crate::davies::mechanism`] builds from the
-//! graph, without forming N or computing null spaces, written into a [`Kernel`].
+//! graph, without forming N or computing null spaces, written into a [`DenseSolver`].
 //!
 //! * Full pose task (3P3R, all six joints primary): K = I on the task circuit, so its rows are
 //!   the joint screws at the posture, `J`, and the right-hand side is the task chain's twist
@@ -22,7 +22,7 @@
 
 use nalgebra::Vector3;
 
-use crate::control::kernel::Kernel;
+use crate::control::dense::DenseSolver;
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{Kinematics, LinkId, Robot};
 
@@ -43,14 +43,14 @@ pub fn supports(mask: &TaskMask) -> bool {
 
 /// Writes the task rows `0..mask.count()` of `kernel` and their right-hand side for the task
 /// rates `task = [v_p; ω]` (velocity of the tip point, angular velocity). The kernel must
-/// have been [`Kernel::reset`] to at least that many rows; `mask` must be supported.
+/// have been [`DenseSolver::reset`] to at least that many rows; `mask` must be supported.
 pub fn task_rows(
     robot: &Robot,
     k: &Kinematics,
     mask: &TaskMask,
     layout: TaskRows,
     task: &[f64; 6],
-    kernel: &mut Kernel,
+    kernel: &mut DenseSolver,
 ) {
     debug_assert!(supports(mask));
     let n = robot.dof();

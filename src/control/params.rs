@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::ControlError;
 use crate::control::avoidance::Avoidance;
+use crate::control::dense::MAX_DOF;
 use crate::control::extended;
-use crate::control::kernel::MAX_DOF;
 use crate::control::self_collision::chain_length;
 use crate::davies::solver::{Policy, SEED_CHAIN_LENGTH, SigmaScale};
 use crate::davies::virtual_chain::TaskMask;
@@ -109,7 +109,10 @@ impl Params {
         if self.mask.count() > n {
             return Err(ControlError::bad(
                 "mask",
-                format!("the task needs {} joints but the robot has {n}", self.mask.count()),
+                format!(
+                    "the task needs {} joints but the robot has {n}",
+                    self.mask.count()
+                ),
             ));
         }
         let (max_damping, threshold) = match self.policy {

@@ -22,7 +22,7 @@
 //! `x₀` already meets every constraint it is returned unchanged: the solve is then exactly
 //! the annihilator solve. Nothing allocates after [`Prioritised::reserve`].
 
-use crate::control::linalg::{dot, sized};
+use crate::control::linalg::{cholesky, dot, gram, lower_solve, upper_solve};
 
 /// Relative pivot below which a working set counts as dependent, in the least-squares stage.
 const DEPENDENT: f64 = 1e-10;
@@ -648,75 +648,6 @@ impl Prioritised {
     }
 }
 
-/// `JᵀJ` of the rows `task` (row-major, `n` columns) into the lower triangle of `l` (n × n,
-/// row-major); returns its trace.
-fn gram(task: &[f64], l: &mut [f64], n: usize) -> f64 {
-    sized(n, |n| {
-        // Row by row: each entry sums its terms in the rows' order, from −0 (as `sum` does).
-        let l = &mut l[..n * n];
-        l.fill(-0.0);
-        for row in task.chunks_exact(n) {
-            for (i, li) in l.chunks_exact_mut(n).enumerate() {
-                let ri = row[i];
-                li[..=i].iter_mut().zip(row).for_each(|(lij, rj)| *lij += ri * rj);
-            }
-        }
-        (0..n).fold(0.0, |trace, i| trace + l[i * n + i])
-    })
-}
-
-/// In-place Cholesky of the lower triangle of `a` (n × n, row-major); `false` if not positive.
-fn cholesky(a: &mut [f64], n: usize) -> bool {
-    sized(n, |n| {
-        let a = &mut a[..n * n];
-        for j in 0..n {
-            let (row, below) = a[j * n..].split_at_mut(n);
-            let d = row[j] - row[..j].iter().map(|v| v.powi(2)).sum::<f64>();
-            if d.is_nan() || d <= 0.0 {
-                return false;
-            }
-            let d = d.sqrt();
-            row[j] = d;
-            for other in below.chunks_exact_mut(n) {
-                let s = other[..j].iter().zip(&row[..j]).map(|(x, y)| x * y).sum::<f64>();
-                other[j] = (other[j] - s) / d;
-            }
-        }
-        true
-    })
-}
-
-/// `f(stride, k)` for a triangular solve over k × k with `stride`: through [`sized`] when the
-/// factor is square (the n × n factor of H), so that its loops unroll.
-#[inline(always)]
-fn square_sized(stride: usize, k: usize, mut f: impl FnMut(usize, usize)) {
-    if k == stride {
-        sized(k, |k| f(k, k));
-    } else {
-        f(stride, k);
-    }
-}
-
-/// `y ← L⁻¹ y` (L lower, k × k, row-major with `stride`).
-fn lower_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
-    square_sized(stride, k, |stride, k| {
-        for i in 0..k {
-            let s = (0..i).map(|c| l[i * stride + c] * y[c]).sum::<f64>();
-            y[i] = (y[i] - s) / l[i * stride + i];
-        }
-    });
-}
-
-/// `y ← L⁻ᵀ y` (L lower, k × k, row-major with `stride`).
-fn upper_solve(l: &[f64], stride: usize, k: usize, y: &mut [f64]) {
-    square_sized(stride, k, |stride, k| {
-        for i in (0..k).rev() {
-            let s = (i + 1..k).map(|c| l[c * stride + i] * y[c]).sum::<f64>();
-            y[i] = (y[i] - s) / l[i * stride + i];
-        }
-    });
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -797,7 +728,7 @@ mod tests {
     /// bit for bit.
     #[test]
     fn the_first_stage_along_one_free_direction_is_the_qp_solution() {
-        use crate::control::kernel::Kernel;
+        use crate::control::dense::DenseSolver;
         let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
         let mut uniform = move || {
             seed ^= seed << 13;
@@ -809,7 +740,7 @@ mod tests {
         let limits = [1e3; 7];
         let (mut both, mut closed_only, mut relaxed) = (0, 0, 0);
         for trial in 0..400 {
-            let mut kernel = Kernel::new(n);
+            let mut kernel = DenseSolver::new(n);
             kernel.reset(m);
             kernel.matrix_mut().iter_mut().for_each(|a| *a = uniform());
             let task = kernel.matrix().to_vec();
@@ -821,7 +752,7 @@ mod tests {
             // An exact solution (not the minimum-norm one: any x with J x = v).
             let mut x0 = vec![0.0; n];
             {
-                let mut k = Kernel::new(n);
+                let mut k = DenseSolver::new(n);
                 k.reset(m);
                 k.matrix_mut().copy_from_slice(&task);
                 k.rhs_mut().copy_from_slice(&v);

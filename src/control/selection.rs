@@ -4,7 +4,7 @@
 
 use nalgebra::Vector3;
 
-use crate::control::avoidance::{MIN_AUTHORITY, Selection};
+use crate::control::avoidance::{Avoidance, MIN_AUTHORITY, Selection};
 use crate::control::extended as rows;
 use crate::control::linalg::dot;
 use crate::control::report::{Chain, Contact, Event, Guard, Report};
@@ -26,11 +26,84 @@ fn obstacle_rate(p: &Pair, obstacles: &[Obstacle]) -> f64 {
 
 /// Where a chain on pair `p` attaches at the posture in `k`: the fixed point `attach` when
 /// `p` is on its link, else the witness point.
-fn attachment_point(attach: Option<(LinkId, Vector3<f64>)>, robot: &Robot, k: &Kinematics, p: &Pair) -> Vector3<f64> {
+fn attachment_point(
+    attach: Option<(LinkId, Vector3<f64>)>,
+    robot: &Robot,
+    k: &Kinematics,
+    p: &Pair,
+) -> Vector3<f64> {
     match attach {
         Some((link, local)) if link == p.link => robot.point_on_link(k, link, &local),
         _ => p.point_on_link,
     }
+}
+
+/// Row `k` of `basis` (rows of `n`) with its parts along the unit rows before it removed;
+/// returns its norm then and the row.
+fn orthogonalise(basis: &mut [f64], k: usize, n: usize) -> (f64, &mut [f64]) {
+    let (done, row) = basis.split_at_mut(k * n);
+    let row = &mut row[..n];
+    for b in done.chunks_exact(n) {
+        let d = dot(b, row);
+        row.iter_mut().zip(b).for_each(|(r, x)| *r -= d * x);
+    }
+    let left = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+    (left, row)
+}
+
+/// The pairs a step measured, and how urgently each needs a chain (finite: a candidate;
+/// lower is more urgent).
+struct Candidates<'a> {
+    robot: &'a Robot,
+    /// The link of a fixed attachment: only its pairs get chains.
+    fixed: Option<LinkId>,
+    pairs: &'a [Pair],
+    urgency: &'a [f64],
+    redundancy: usize,
+}
+
+/// The indices into `c.pairs` of those that get a collision chain, into `out`: the candidates
+/// on a link some joint moves, most urgent first, at most `chains_per_obstacle` per obstacle
+/// and `min(redundancy, max_chains)` in all, and only those that `accept` (called in that
+/// order, on the candidates the caps leave: the authority test). `per_obstacle` is scratch.
+fn select(
+    a: &Avoidance,
+    c: &Candidates,
+    per_obstacle: &mut Vec<(usize, usize)>,
+    out: &mut Vec<usize>,
+    mut accept: impl FnMut(usize) -> bool,
+) {
+    let (pairs, urgency) = (c.pairs, c.urgency);
+    out.clear();
+    out.extend((0..pairs.len()).filter(|&i| {
+        let p = &pairs[i];
+        let on_link = c.fixed.is_none_or(|link| p.link == link);
+        on_link && urgency[i].is_finite() && c.robot.link(p.link).body > 0
+    }));
+    // Unstable sort (no allocation) with the index as tie-break: the order of a stable one.
+    out.sort_unstable_by(|&a, &b| urgency[a].total_cmp(&urgency[b]).then(a.cmp(&b)));
+    per_obstacle.clear();
+    let limit = c.redundancy.min(a.max_chains.unwrap_or(usize::MAX));
+    let mut kept = 0;
+    out.retain(|&i| {
+        if kept >= limit {
+            return false;
+        }
+        let o = pairs[i].obstacle;
+        let count = match per_obstacle.iter().position(|(k, _)| *k == o) {
+            Some(at) => at,
+            None => {
+                per_obstacle.push((o, 0));
+                per_obstacle.len() - 1
+            }
+        };
+        if per_obstacle[count].1 >= a.chains_per_obstacle || !accept(i) {
+            return false;
+        }
+        per_obstacle[count].1 += 1;
+        kept += 1;
+        true
+    });
 }
 
 /// Selection's state from step to step and its scratch space (allocated once).
@@ -109,7 +182,14 @@ impl Selector {
 
     /// The contact of pair `i` (measured as `p`: the pair's own witness points, or another of
     /// its witnesses), frozen at the step.
-    pub fn contact(&self, robot: &Robot, k: &Kinematics, i: usize, p: Pair, obstacles: &[Obstacle]) -> Contact {
+    pub fn contact(
+        &self,
+        robot: &Robot,
+        k: &Kinematics,
+        i: usize,
+        p: Pair,
+        obstacles: &[Obstacle],
+    ) -> Contact {
         let local = match self.attach {
             Some((link, local)) if link == p.link => local,
             // The witness point itself, carried by the link.
@@ -153,16 +233,18 @@ impl Selector {
         self.urgencies(at, &report.pairs, obstacles, ws, nearest);
         match method {
             Method::Pseudoinverse => self.selected.clear(),
-            _ if nearest => a.select(
-                at.robot,
-                self.attach.map(|(l, _)| l),
-                &report.pairs,
-                &self.urgency,
-                self.redundancy,
-                &mut self.per_obstacle,
-                &mut self.selected,
-                |_| true,
-            ),
+            _ if nearest => {
+                let candidates = Candidates {
+                    robot: at.robot,
+                    fixed: self.attach.map(|(l, _)| l),
+                    pairs: &report.pairs,
+                    urgency: &self.urgency,
+                    redundancy: self.redundancy,
+                };
+                select(a, &candidates, &mut self.per_obstacle, &mut self.selected, |_| {
+                    true
+                })
+            }
             // The annihilator by authority (the gradient baseline always takes the nearest).
             _ => self.by_authority(at, &report.pairs, obstacles, ws, factored),
         }
@@ -179,7 +261,14 @@ impl Selector {
     }
 
     /// Each pair's urgency (DESIGN §4), from the rate the free motion gives it.
-    fn urgencies(&mut self, at: &At, pairs: &[Pair], obstacles: &[Obstacle], ws: &mut Workspace, nearest: bool) {
+    fn urgencies(
+        &mut self,
+        at: &At,
+        pairs: &[Pair],
+        obstacles: &[Obstacle],
+        ws: &mut Workspace,
+        nearest: bool,
+    ) {
         self.urgency.clear();
         if at.params.method == Method::Pseudoinverse {
             return;
@@ -208,7 +297,14 @@ impl Selector {
     /// Authority: the part of a pair's row nᵀJ_p that neither the task rows nor the rows
     /// already chosen span, relative to the row's norm (DESIGN §4). A pair without it gets no
     /// chain: its distance is fixed by the task, and its row would make K N_sa singular.
-    fn by_authority(&mut self, at: &At, pairs: &[Pair], obstacles: &[Obstacle], ws: &mut Workspace, factored: bool) {
+    fn by_authority(
+        &mut self,
+        at: &At,
+        pairs: &[Pair],
+        obstacles: &[Obstacle],
+        ws: &mut Workspace,
+        factored: bool,
+    ) {
         let (robot, avoidance) = (at.robot, &at.params.avoidance);
         let n = robot.dof();
         let Workspace {
@@ -241,51 +337,43 @@ impl Selector {
             ..
         } = self;
         let attach = *attach;
-        avoidance.select(
+        let candidates = Candidates {
             robot,
-            attach.map(|(l, _)| l),
+            fixed: attach.map(|(l, _)| l),
             pairs,
             urgency,
-            *redundancy,
-            per_obstacle,
-            selected,
-            |i| {
-                let p = &pairs[i];
-                let point = attachment_point(attach, robot, at.k, p);
-                let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
-                rows::normal_row(robot, at.k, p.link, &point, &p.normal, row);
-                let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let d_dot_free = dot(row, free_x) - obstacle_rate(p, obstacles);
-                if !project(row) {
-                    // Task rows singular: no null space to measure in; most urgent first.
-                    authority.push(None);
-                    return true;
-                }
-                let (done, row) = basis.split_at_mut(authority.len() * n);
-                let row = &mut row[..n];
-                for b in done.chunks_exact(n) {
-                    let d = dot(b, row);
-                    row.iter_mut().zip(b).for_each(|(r, x)| *r -= d * x);
-                }
-                let left = row.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let share = if norm > 0.0 { left / norm } else { 0.0 };
-                if share < MIN_AUTHORITY {
-                    return false;
-                }
-                row.iter_mut().for_each(|v| *v /= left);
-                // Self-motion must reach the law's rate within the velocity limits: the
-                // least change is (ż_c − ḋ_free)/|P r| along the unit row. A chain that would
-                // need more is not given (its pair is guarded; the task yields instead of
-                // the velocity limits slowing everything).
-                let change = (avoidance.z_rate(p.distance, d_dot_free) - d_dot_free) / left;
-                let within = (0..n).all(|j| (free_x[j] + change * row[j]).abs() <= velocity[j]);
-                if !within {
-                    return false;
-                }
-                authority.push(Some(share));
-                true
-            },
-        );
+            redundancy: *redundancy,
+        };
+        select(avoidance, &candidates, per_obstacle, selected, |i| {
+            let p = &pairs[i];
+            let point = attachment_point(attach, robot, at.k, p);
+            let row = &mut basis[authority.len() * n..(authority.len() + 1) * n];
+            rows::normal_row(robot, at.k, p.link, &point, &p.normal, row);
+            let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let d_dot_free = dot(row, free_x) - obstacle_rate(p, obstacles);
+            if !project(row) {
+                // Task rows singular: no null space to measure in; most urgent first.
+                authority.push(None);
+                return true;
+            }
+            let (left, row) = orthogonalise(basis, authority.len(), n);
+            let share = if norm > 0.0 { left / norm } else { 0.0 };
+            if share < MIN_AUTHORITY {
+                return false;
+            }
+            row.iter_mut().for_each(|v| *v /= left);
+            // Self-motion must reach the law's rate within the velocity limits: the
+            // least change is (ż_c − ḋ_free)/|P r| along the unit row. A chain that would
+            // need more is not given (its pair is guarded; the task yields instead of
+            // the velocity limits slowing everything).
+            let change = (avoidance.z_rate(p.distance, d_dot_free) - d_dot_free) / left;
+            let within = (0..n).all(|j| (free_x[j] + change * row[j]).abs() <= velocity[j]);
+            if !within {
+                return false;
+            }
+            authority.push(Some(share));
+            true
+        });
     }
 
     /// The activation and release events of the step's chains, against the last step's.

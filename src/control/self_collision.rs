@@ -4,8 +4,8 @@
 
 use nalgebra::Vector3;
 
-use crate::control::avoidance::Avoidance;
 use crate::control::ControlError;
+use crate::control::avoidance::Avoidance;
 use crate::kinematics::{JointKind, Robot};
 use crate::world::{Distances, GeometryError, RobotGeometry, SELF_LOOKAHEAD, SelfPair};
 

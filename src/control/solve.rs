@@ -12,8 +12,8 @@
 
 use crate::control::avoidance::{self, Avoidance};
 use crate::control::constraints::Constraints;
+use crate::control::dense::{DenseSolver, MAX_DOF, Solved};
 use crate::control::extended::{self as rows, TaskRows};
-use crate::control::kernel::{Kernel, MAX_DOF, Solved};
 use crate::control::linalg::dot;
 use crate::control::priority::Outcome;
 use crate::control::report::{Chain, Contact, Report};
@@ -94,7 +94,12 @@ pub(crate) struct Evaluated {
 
 /// The task's error and rates at the posture of `at`; its rows written and solved now unless
 /// `defer` (then [`FreeMotion::Deferred`]).
-pub(crate) fn free_solve(at: &At, target: &Target, ws: &mut Workspace, defer: bool) -> Result<Free, ControlError> {
+pub(crate) fn free_solve(
+    at: &At,
+    target: &Target,
+    ws: &mut Workspace,
+    defer: bool,
+) -> Result<Free, ControlError> {
     let error = screw::pose_error(&at.robot.tip_pose(at.k), &target.pose);
     let rates = task_rates_from_error(target, &error, at.params.gain);
     ws.free_written = false;
@@ -125,8 +130,13 @@ pub(crate) fn free_rows(at: &At, rates: &[f64; 6], ws: &mut Workspace) {
 }
 
 /// The minimum-norm (nearest to `bias`) solution of the task rows written in `free`.
-pub(crate) fn solve_free(params: &Params, bias: &[f64], free: &mut Kernel) -> Result<Solved, ControlError> {
-    solve_biased(free, bias, |f| f.solve_rates(&params.policy)).map_err(|_| ControlError::NonFinite("task rows"))
+pub(crate) fn solve_free(
+    params: &Params,
+    bias: &[f64],
+    free: &mut DenseSolver,
+) -> Result<Solved, ControlError> {
+    solve_biased(free, bias, |f| f.solve_rates(&params.policy))
+        .map_err(|_| ControlError::NonFinite("task rows"))
 }
 
 /// The rest objective's rates `k (q_rest − q)` (zero when off, and for the baselines).
@@ -141,9 +151,9 @@ pub(crate) fn rest_bias(params: &Params, rest: &[f64], q: &[f64], bias: &mut [f6
 /// solution of `A y = b − A bias`, plus `bias`): the rest objective projected into what the
 /// rows leave free, without touching what they impose. A square system is unchanged.
 fn solve_biased(
-    kernel: &mut Kernel,
+    kernel: &mut DenseSolver,
     bias: &[f64],
-    solve: impl FnOnce(&mut Kernel) -> Result<Solved, usize>,
+    solve: impl FnOnce(&mut DenseSolver) -> Result<Solved, usize>,
 ) -> Result<Solved, usize> {
     let biased = kernel.rows() < kernel.columns() && bias.iter().any(|&b| b != 0.0);
     let mut shifts = [0.0; MAX_DOF];
@@ -184,7 +194,9 @@ pub(crate) fn evaluate(
     ws.deferred = deferred.is_some();
     let solved = match (deferred, motion) {
         (Some(solved), _) => solved,
-        (None, FreeMotion::Solved(solved_free)) => solve_rates(at, &mut report.chains, &rates, solved_free, ws, out)?,
+        (None, FreeMotion::Solved(solved_free)) => {
+            solve_rates(at, &mut report.chains, &rates, solved_free, ws, out)?
+        }
         // Deferred, but the extended system is not regular: the free motion after all.
         (None, _) => {
             free_rows(at, &rates, ws);
@@ -265,7 +277,14 @@ fn gradient_step(at: &At, chain: Option<&Chain>, ws: &mut Workspace, out: &mut [
     let a = &at.params.avoidance;
     let (pt, d) = c.contact.at(at.robot, at.k, at.dt);
     let activation = ((a.influence_distance - d) / (a.influence_distance - a.safety_distance)).max(0.0);
-    rows::normal_row(at.robot, at.k, c.contact.link, &pt, &c.contact.normal, &mut ws.gradient);
+    rows::normal_row(
+        at.robot,
+        at.k,
+        c.contact.link,
+        &pt,
+        &c.contact.normal,
+        &mut ws.gradient,
+    );
     if ws.free.project_out_row_space(&mut ws.gradient) {
         let g = at.params.gradient_gain * activation;
         out.iter_mut()
@@ -292,7 +311,14 @@ fn chains_solve(
         let (pt, d) = c.contact.at(at.robot, at.k, at.dt);
         ws.chain_distance[ci] = d;
         let r = task_rows + ci;
-        rows::normal_row(at.robot, at.k, c.contact.link, &pt, &c.contact.normal, full.row_mut(r));
+        rows::normal_row(
+            at.robot,
+            at.k,
+            c.contact.link,
+            &pt,
+            &c.contact.normal,
+            full.row_mut(r),
+        );
         let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
         let z_rate = chain_rate(a, c, d, d_dot_free);
         full.rhs_mut()[r] = z_rate;
@@ -450,7 +476,10 @@ fn enforce(
     };
     if constraints.all_met(at, full, out) {
         // Nothing binds: the rates stay as solved (the prioritised solve would return them).
-        return (Outcome::Exact, mark(report, &ws.constraints, &ws.prio, out, Outcome::Exact));
+        return (
+            Outcome::Exact,
+            mark(report, &ws.constraints, &ws.prio, out, Outcome::Exact),
+        );
     }
     constraints.write(at, full, &mut ws.prio);
     free_rows(at, rates, ws);
@@ -481,7 +510,7 @@ fn enforce(
 /// leave one free direction, for the prioritised solve's first stage: `w` of the one-chain
 /// factor normalised when the free motion was `deferred` to it, else from the LQ of the free
 /// rows in `free`. `false` (nothing written) when there is no such direction.
-fn task_null(deferred: bool, w: &[f64], free: &mut Kernel, unit: &mut [f64]) -> bool {
+fn task_null(deferred: bool, w: &[f64], free: &mut DenseSolver, unit: &mut [f64]) -> bool {
     if deferred {
         let norm = dot(w, w).sqrt();
         if !(norm > 0.0 && norm.is_finite()) {

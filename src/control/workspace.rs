@@ -2,7 +2,7 @@
 //! and vectors they share), made once in [`crate::Controller::new`].
 
 use crate::control::constraints::Constraints;
-use crate::control::kernel::Kernel;
+use crate::control::dense::DenseSolver;
 use crate::control::priority::Prioritised;
 use crate::control::self_collision::chain_length;
 use crate::kinematics::Robot;
@@ -11,8 +11,8 @@ use crate::kinematics::Robot;
 #[derive(Debug)]
 pub(crate) struct Workspace {
     /// The task rows alone (the free motion), and the extended system with the chains.
-    pub free: Kernel,
-    pub full: Kernel,
+    pub free: DenseSolver,
+    pub full: DenseSolver,
     /// The prioritised solve and the constraint list it is given.
     pub prio: Prioritised,
     pub constraints: Constraints,
@@ -56,8 +56,8 @@ impl Workspace {
         let mut list = Constraints::new(n, slowest / chain_length(robot));
         list.reserve(constraints);
         Workspace {
-            free: Kernel::new(n),
-            full: Kernel::new(n),
+            free: DenseSolver::new(n),
+            full: DenseSolver::new(n),
             prio: Prioritised::new(n, constraints),
             constraints: list,
             gradient: vec![0.0; n],

@@ -108,7 +108,7 @@ pub struct Monitor {
     /// Smallest singular value of K N_sa.
     pub sigma_min: f64,
     /// Largest singular value of K N_sa, when computed: always by the SVD; by the kernel's
-    /// warm-started estimate only when asked for (`Kernel::set_condition`, the controller's
+    /// warm-started estimate only when asked for (`DenseSolver::set_condition`, the controller's
     /// `Params::condition`), since nothing in a step's decisions reads it.
     pub sigma_max: Option<f64>,
     /// σ_max / σ_min (`f64::MAX` when σ_min = 0), when σ_max is computed.

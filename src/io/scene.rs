@@ -11,8 +11,8 @@ use thiserror::Error;
 pub use crate::sim::{Expect, Scene, ScriptedObstacle};
 
 use crate::control::avoidance::Avoidance;
-use crate::control::{ControlError, Method, Params};
 use crate::control::task::{Circle, Line, TimeScaling, Trajectory};
+use crate::control::{ControlError, Method, Params};
 use crate::davies::solver::{Policy, SigmaScale};
 use crate::davies::virtual_chain::{TaskMask, plane_frame};
 use crate::io::urdf::{self, LoadOptions};

@@ -4,7 +4,7 @@
 //! closed-form singular families (Eq. 31, corrected) drawn over the map come from [`curves`].
 //!
 //! Each cell is the controller's kernel: FK, the written-out rows, the LU and the
-//! warm-started σ_min iteration ([`Kernel::monitor`]); cells are computed in parallel (rayon),
+//! warm-started σ_min iteration ([`DenseSolver::monitor`]); cells are computed in parallel (rayon),
 //! one workspace per worker, with no allocation per cell.
 
 pub mod curves;
@@ -13,8 +13,8 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use thiserror::Error;
 
+use crate::control::dense::{DenseSolver, MAX_DOF};
 use crate::control::extended::{self, TaskRows};
-use crate::control::kernel::{Kernel, MAX_DOF};
 use crate::davies::solver::Monitor;
 use crate::davies::virtual_chain::{TaskMask, plane_frame};
 use crate::kinematics::{JointKind, Kinematics, LinkId, Robot};
@@ -201,7 +201,7 @@ pub struct Evaluator<'r> {
     normal: Vector3<f64>,
     q: Vec<f64>,
     k: Kinematics,
-    kernel: Kernel,
+    kernel: DenseSolver,
 }
 
 impl<'r> Evaluator<'r> {
@@ -220,7 +220,7 @@ impl<'r> Evaluator<'r> {
             normal: plane_frame(tx, ty) * Vector3::z(),
             q: spec.q.clone(),
             k: robot.workspace(),
-            kernel: Kernel::new(robot.dof()),
+            kernel: DenseSolver::new(robot.dof()),
         }
     }
 
