@@ -157,7 +157,7 @@ fn damped_from(size: f64, scale: assur::davies::solver::SigmaScale) -> f64 {
         a4: 0.3 * size,
         d4: 0.1 * size,
     };
-    let robot = p6r::robot(&dims).unwrap();
+    let robot = assur::io::urdf::p6r(&dims).unwrap();
     let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
     let params = Params {
         policy: Policy::Damp {

@@ -42,7 +42,7 @@ fn pose_task_rows_equal_k_n_sa_of_the_seed_system() {
     for _ in 0..300 {
         let dims = random_dims(&mut rng);
         let (tx, ty) = (rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4));
-        let robot = p6r::robot(&dims).unwrap();
+        let robot = assur::io::urdf::p6r(&dims).unwrap();
         let chain = p6r::elbow_chain(&robot, tx, ty).unwrap();
         let mut sys = RobotSystem::new(&robot, TaskMask::POSE, vec![chain.clone()]).unwrap();
         let q = random_posture(&robot, &mut rng);
@@ -149,7 +149,7 @@ fn other_masks_are_left_to_the_general_solver() {
 fn normal_rates_from_body_twists_equal_the_rows_times_the_rates() {
     let mut rng = Rng::new(91);
     for _ in 0..200 {
-        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let robot = assur::io::urdf::p6r(&random_dims(&mut rng)).unwrap();
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
         let x: Vec<f64> = (0..robot.dof()).map(|_| rng.uniform(-2.0, 2.0)).collect();
         let mut twists = [[0.0; 6]; assur::control::dense::MAX_DOF + 1];
@@ -185,7 +185,7 @@ fn the_point_velocity_factor_bounds_the_free_rows_by_the_extended_system() {
     };
     let mut rng = Rng::new(17);
     for _ in 0..200 {
-        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let robot = assur::io::urdf::p6r(&random_dims(&mut rng)).unwrap();
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
         let n = robot.dof();
         let task = [0.0; 6];
@@ -245,7 +245,7 @@ fn the_null_space_projection_is_the_svds() {
     // One kernel per mask for all the robots: a null vector kept from the last system fails.
     let mut kernels = [DenseSolver::new(7), DenseSolver::new(7)];
     for _ in 0..100 {
-        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let robot = assur::io::urdf::p6r(&random_dims(&mut rng)).unwrap();
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
         let n = robot.dof();
         for (mask, kernel) in [TaskMask::POSE, TaskMask::POSITION].iter().zip(&mut kernels) {
@@ -284,7 +284,7 @@ fn the_null_direction_is_the_svds_after_each_rewrite() {
     let mut rng = Rng::new(31);
     let mut kernel = DenseSolver::new(7);
     for _ in 0..50 {
-        let robot = p6r::robot(&random_dims(&mut rng)).unwrap();
+        let robot = assur::io::urdf::p6r(&random_dims(&mut rng)).unwrap();
         let k = robot.forward(&random_posture(&robot, &mut rng)).unwrap();
         kernel.reset(6);
         let rates = [0.0; 6];
@@ -332,7 +332,7 @@ fn the_warm_started_monitor_follows_a_moving_posture() {
     let (mut moving_passes, mut moving_steps) = (0, 0);
     for _ in 0..4 {
         let dims = random_dims(&mut rng);
-        let robot = p6r::robot(&dims).unwrap();
+        let robot = assur::io::urdf::p6r(&dims).unwrap();
         let chain = p6r::elbow_chain(&robot, rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)).unwrap();
         let q0 = random_posture(&robot, &mut rng);
         let rates: Vec<f64> = (0..robot.dof()).map(|_| rng.uniform(-1.0, 1.0)).collect();

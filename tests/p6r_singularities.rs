@@ -10,7 +10,7 @@ use assur::davies::virtual_chain::TaskMask;
 use common::{Rng, random_dims};
 
 fn seed_system(dims: &Dims, theta_x: f64, theta_y: f64) -> (assur::kinematics::Robot, RobotSystem) {
-    let robot = p6r::robot(dims).unwrap();
+    let robot = assur::io::urdf::p6r(dims).unwrap();
     let chain = p6r::elbow_chain(&robot, theta_x, theta_y).unwrap();
     let sys = RobotSystem::new(&robot, TaskMask::POSE, vec![chain]).unwrap();
     (robot, sys)
@@ -193,7 +193,7 @@ fn annihilator_removes_every_passive_column() {
     for i in 0..300 {
         let (tx, ty) = (rng.uniform(-1.2, 1.2), rng.uniform(-1.2, 1.2));
         let q = random_q(&mut rng);
-        let robot = p6r::robot(&d).unwrap();
+        let robot = assur::io::urdf::p6r(&d).unwrap();
         let chain = p6r::elbow_chain(&robot, tx, ty).unwrap();
         let (mask, chains) = if i % 2 == 0 {
             (TaskMask::POSE, vec![chain])

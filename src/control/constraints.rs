@@ -68,7 +68,7 @@ pub(crate) struct Constraint {
     /// Its row.
     pub kind: Kind,
     /// `a q̇ ≥ bound` (or `=`); a box's lower side. A guard's positive bound (a push back
-    /// out) is capped by its row's norm when the row is known ([`Constraints::restore_rate`]).
+    /// out) is capped by its row's norm when the row is known ([`Scratch::restore_rate`]).
     pub bound: f64,
     /// Whether it is an equality (a chain of the `hold` or `track` law).
     pub equality: bool,
@@ -94,6 +94,12 @@ fn chain_bound(at: &At, c: &Chain, d: f64, rhs: f64) -> (f64, bool) {
 #[derive(Debug)]
 pub(crate) struct Constraints {
     list: Vec<Constraint>,
+    scratch: Scratch,
+}
+
+/// What the checks of the constraints use besides the list.
+#[derive(Debug)]
+struct Scratch {
     /// A push back out (a positive guard bound) is asked at most at `restore_rate |a|²`:
     /// `v_min / L`, the slowest finite velocity limit (at most 10 rad/s) over the chain's
     /// length. A pair on a link with a full lever arm (`|a| ~ L`) may be pushed out at about
@@ -112,10 +118,12 @@ impl Constraints {
     pub fn new(n: usize, restore_rate: f64) -> Self {
         Constraints {
             list: Vec::with_capacity(5 * n),
-            restore_rate,
-            row: vec![0.0; n],
-            other: vec![0.0; n],
-            twists: vec![[0.0; 6]; n + 1],
+            scratch: Scratch {
+                restore_rate,
+                row: vec![0.0; n],
+                other: vec![0.0; n],
+                twists: vec![[0.0; 6]; n + 1],
+            },
         }
     }
 
@@ -190,76 +198,12 @@ impl Constraints {
         }
     }
 
-    /// Writes the row of constraint `c` (not a box) into `row`, `other` as scratch: a chain's
-    /// from `full`, a guard's `nᵀJ_p`, a self guard's `nᵀ(J_a − J_b)`.
-    fn write_row(at: &At, full: &DenseSolver, c: &Constraint, row: &mut [f64], other: &mut [f64]) {
-        let (robot, k) = (at.robot, at.k);
-        match c.kind {
-            Kind::Chain { row: r, .. } => row.copy_from_slice(full.row(r)),
-            Kind::Guard {
-                link, point, normal, ..
-            } => rows::normal_row(robot, k, link, &point, &normal, row),
-            Kind::SelfGuard {
-                a,
-                point_a,
-                b,
-                point_b,
-                normal,
-                ..
-            } => {
-                rows::normal_row(robot, k, a, &point_a, &normal, row);
-                rows::normal_row(robot, k, b, &point_b, &normal, other);
-                row.iter_mut().zip(other.iter()).for_each(|(r, x)| *r -= x);
-            }
-            Kind::JointBox { .. } => unreachable!("a box has no row"),
-        }
-    }
-
-    /// Whether the rates `x` meet constraint `c`, as the prioritised solve tests it, with the
-    /// links' twists under `x` in `self.twists`. A guard that only holds the line (bound ≤ 0)
-    /// is checked from the twists, `n·(V + Ω × p)`, without writing its row; a push back out
-    /// needs the row for its cap.
-    fn meets(&mut self, at: &At, full: &DenseSolver, c: &Constraint, x: &[f64]) -> bool {
-        let (robot, twists) = (at.robot, &self.twists);
-        let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
-            rows::normal_rate(robot, twists, link, p, normal)
-        };
-        match c.kind {
-            Kind::Chain { row, .. } => priority::is_met(c.bound, c.equality, dot(full.row(row), x)),
-            Kind::JointBox { joint, upper } => {
-                priority::is_met(c.bound, false, x[joint]) && priority::is_met(-upper, false, -x[joint])
-            }
-            Kind::Guard {
-                link, point, normal, ..
-            } if c.bound <= 0.0 => priority::is_met(c.bound, false, rate(link, &point, &normal)),
-            Kind::SelfGuard {
-                a,
-                point_a,
-                b,
-                point_b,
-                normal,
-                ..
-            } if c.bound <= 0.0 => priority::is_met(
-                c.bound,
-                false,
-                rate(a, &point_a, &normal) - rate(b, &point_b, &normal),
-            ),
-            Kind::Guard { .. } | Kind::SelfGuard { .. } => {
-                Self::write_row(at, full, c, &mut self.row, &mut self.other);
-                let bound = c.bound.min(self.restore_rate * dot(&self.row, &self.row));
-                priority::is_met(bound, false, dot(&self.row, x))
-            }
-        }
-    }
-
     /// Whether the rates `x` meet every constraint built, as the prioritised solve would
     /// find (it would return them unchanged).
     pub fn all_met(&mut self, at: &At, full: &DenseSolver, x: &[f64]) -> bool {
-        rows::body_twists(at.k, x, &mut self.twists);
-        (0..self.list.len()).all(|i| {
-            let c = self.list[i];
-            self.meets(at, full, &c, x)
-        })
+        rows::body_twists(at.k, x, &mut self.scratch.twists);
+        let scratch = &mut self.scratch;
+        self.list.iter().all(|c| scratch.meets(at, full, c, x))
     }
 
     /// Writes every constraint built into `prio` (cleared first), in the list's order: the
@@ -272,9 +216,9 @@ impl Constraints {
                 continue;
             }
             let row = prio.push(c.bound, c.equality);
-            Self::write_row(at, full, c, row, &mut self.other);
+            write_row(at, full, c, row, &mut self.scratch.other);
             if !matches!(c.kind, Kind::Chain { .. }) {
-                prio.cap_last(self.restore_rate);
+                prio.cap_last(self.scratch.restore_rate);
             }
         }
     }
@@ -314,6 +258,70 @@ impl Constraints {
     }
 }
 
+impl Scratch {
+    /// Whether the rates `x` meet constraint `c`, as the prioritised solve tests it, with the
+    /// links' twists under `x` in `self.twists`. A guard that only holds the line (bound ≤ 0)
+    /// is checked from the twists, `n·(V + Ω × p)`, without writing its row; a push back out
+    /// needs the row for its cap.
+    fn meets(&mut self, at: &At, full: &DenseSolver, c: &Constraint, x: &[f64]) -> bool {
+        let (robot, twists) = (at.robot, &self.twists);
+        let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
+            rows::normal_rate(robot, twists, link, p, normal)
+        };
+        match c.kind {
+            Kind::Chain { row, .. } => priority::is_met(c.bound, c.equality, dot(full.row(row), x)),
+            Kind::JointBox { joint, upper } => {
+                priority::is_met(c.bound, false, x[joint]) && priority::is_met(-upper, false, -x[joint])
+            }
+            Kind::Guard {
+                link, point, normal, ..
+            } if c.bound <= 0.0 => priority::is_met(c.bound, false, rate(link, &point, &normal)),
+            Kind::SelfGuard {
+                a,
+                point_a,
+                b,
+                point_b,
+                normal,
+                ..
+            } if c.bound <= 0.0 => priority::is_met(
+                c.bound,
+                false,
+                rate(a, &point_a, &normal) - rate(b, &point_b, &normal),
+            ),
+            Kind::Guard { .. } | Kind::SelfGuard { .. } => {
+                write_row(at, full, c, &mut self.row, &mut self.other);
+                let bound = c.bound.min(self.restore_rate * dot(&self.row, &self.row));
+                priority::is_met(bound, false, dot(&self.row, x))
+            }
+        }
+    }
+}
+
+/// Writes the row of constraint `c` (not a box) into `row`, `other` as scratch: a chain's
+/// from `full`, a guard's `nᵀJ_p`, a self guard's `nᵀ(J_a − J_b)`.
+fn write_row(at: &At, full: &DenseSolver, c: &Constraint, row: &mut [f64], other: &mut [f64]) {
+    let (robot, k) = (at.robot, at.k);
+    match c.kind {
+        Kind::Chain { row: r, .. } => row.copy_from_slice(full.row(r)),
+        Kind::Guard {
+            link, point, normal, ..
+        } => rows::normal_row(robot, k, link, &point, &normal, row),
+        Kind::SelfGuard {
+            a,
+            point_a,
+            b,
+            point_b,
+            normal,
+            ..
+        } => {
+            rows::normal_row(robot, k, a, &point_a, &normal, row);
+            rows::normal_row(robot, k, b, &point_b, &normal, other);
+            row.iter_mut().zip(other.iter()).for_each(|(r, x)| *r -= x);
+        }
+        Kind::JointBox { .. } => unreachable!("a box has no row"),
+    }
+}
+
 /// The row of constraint `i` of the list built last, written as [`Constraints::write`] writes
 /// it (`None` for a box), with its bound as the solve reads it (a push back out capped).
 #[cfg(test)]
@@ -329,10 +337,10 @@ pub(crate) fn written(
     }
     let mut row = vec![0.0; at.robot.dof()];
     let mut other = vec![0.0; at.robot.dof()];
-    Constraints::write_row(at, full, &c, &mut row, &mut other);
+    write_row(at, full, &c, &mut row, &mut other);
     let bound = match c.kind {
         Kind::Chain { .. } => c.bound,
-        _ if c.bound > 0.0 => c.bound.min(cs.restore_rate * dot(&row, &row)),
+        _ if c.bound > 0.0 => c.bound.min(cs.scratch.restore_rate * dot(&row, &row)),
         _ => c.bound,
     };
     Some((row, bound))
@@ -342,7 +350,6 @@ pub(crate) fn written(
 /// checks it.
 #[cfg(test)]
 pub(crate) fn meets_one(cs: &mut Constraints, at: &At, full: &DenseSolver, i: usize, x: &[f64]) -> bool {
-    rows::body_twists(at.k, x, &mut cs.twists);
-    let c = cs.list[i];
-    cs.meets(at, full, &c, x)
+    rows::body_twists(at.k, x, &mut cs.scratch.twists);
+    cs.scratch.meets(at, full, &cs.list[i], x)
 }

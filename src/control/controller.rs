@@ -131,6 +131,7 @@ impl Controller {
                     exact: true,
                 },
                 regime: Regime::Tracking,
+                clearance: None,
             },
             robot,
             shapes,
@@ -304,7 +305,7 @@ impl Controller {
             qdot: &self.qdot,
             status: self.verdict.status,
             regime: self.verdict.regime,
-            clearance: clearance(&self.robot, &self.report),
+            clearance: self.verdict.clearance,
             monitor: self.verdict.monitor,
             report: &self.report,
         })
@@ -417,17 +418,6 @@ fn free_motion(
     }
     ws.free_x.copy_from_slice(ws.free.x());
     Ok(free)
-}
-
-/// The smallest signed distance of a moving link among the step's pairs and self pairs.
-fn clearance(robot: &Robot, report: &Report) -> Option<f64> {
-    let obstacles = report
-        .pairs
-        .iter()
-        .filter(|p| robot.link(p.link).body > 0)
-        .map(|p| p.distance);
-    let selves = report.self_pairs.iter().map(|p| p.distance);
-    obstacles.chain(selves).reduce(f64::min)
 }
 
 fn check_target(target: &Target) -> Result<(), ControlError> {

@@ -40,6 +40,8 @@ pub(crate) struct Verdict {
     pub status: Status,
     pub monitor: Monitor,
     pub regime: Regime,
+    /// The smallest signed distance of a moving link to an obstacle or another link.
+    pub clearance: Option<f64>,
 }
 
 impl Watch {
@@ -87,7 +89,9 @@ impl Watch {
         let (status, monitor) = (ev.solved.status, ev.solved.monitor);
         let regular = status == Status::Regular;
         self.singularity(k, report, status, monitor);
-        let inside = self.safety(robot, params, report) | self.self_collisions(report);
+        let (inside, nearest) = self.safety(robot, params, report);
+        let (inside_self, nearest_self) = self.self_collisions(report);
+        let inside = inside | inside_self;
         let relaxed = self.relaxation(report, ev);
         let avoiding = !report.chains.is_empty()
             || ev.limits_binding > 0
@@ -112,6 +116,10 @@ impl Watch {
             status,
             monitor,
             regime,
+            clearance: match (nearest, nearest_self) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            },
         }
     }
 
@@ -135,12 +143,13 @@ impl Watch {
     }
 
     /// Safety and collision, edge-triggered per pair (a start below d_s is reported too).
-    /// Returns whether a moving link is inside an obstacle.
-    fn safety(&mut self, robot: &Robot, params: &Params, report: &mut Report) -> bool {
+    /// Returns whether a moving link is inside an obstacle, and the smallest distance.
+    fn safety(&mut self, robot: &Robot, params: &Params, report: &mut Report) -> (bool, Option<f64>) {
         let d_s = params.avoidance.safety_distance;
         self.below_now.clear();
-        let mut inside = false;
+        let (mut inside, mut nearest) = (false, f64::INFINITY);
         for p in report.pairs.iter().filter(|p| robot.link(p.link).body > 0) {
+            nearest = nearest.min(p.distance);
             if p.distance >= d_s {
                 continue;
             }
@@ -168,13 +177,15 @@ impl Watch {
             self.below_now.push((p.link, p.obstacle, now_inside));
         }
         std::mem::swap(&mut self.below, &mut self.below_now);
-        inside
+        (inside, (nearest < f64::INFINITY).then_some(nearest))
     }
 
-    /// Self-collision, edge-triggered per candidate pair. Returns whether two links overlap.
-    fn self_collisions(&mut self, report: &mut Report) -> bool {
+    /// Self-collision, edge-triggered per candidate pair. Returns whether two links overlap,
+    /// and the smallest distance of two links.
+    fn self_collisions(&mut self, report: &mut Report) -> (bool, Option<f64>) {
         self.self_inside_now.clear();
         let mut inside = false;
+        let nearest = report.self_pairs.iter().map(|p| p.distance).reduce(f64::min);
         for p in report.self_pairs.iter().filter(|p| p.distance < 0.0) {
             inside = true;
             if !self.self_inside.contains(&p.candidate) {
@@ -187,7 +198,7 @@ impl Watch {
             self.self_inside_now.push(p.candidate);
         }
         std::mem::swap(&mut self.self_inside, &mut self.self_inside_now);
-        inside
+        (inside, nearest)
     }
 
     /// The task yielding to the constraints, or exact again. Returns the residual of a

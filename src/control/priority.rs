@@ -66,22 +66,25 @@ pub struct Prioritised {
     /// Task rows (m × n) and rates, copied in for the solve.
     task: Vec<f64>,
     rates: Vec<f64>,
-    /// Cholesky factor of H (lower, row-major n × n), unless `identity` (H = I); the
+    /// Cholesky factor `L` of H (lower, row-major n × n), unless `identity` (H = I); the
     /// unconstrained minimum x_u = H⁻¹ f.
-    l: Vec<f64>,
+    h_factor: Vec<f64>,
     identity: bool,
-    xu: Vec<f64>,
-    /// Working set: indices (task rows first as `usize::MAX - r`), their L⁻¹aᵢ, the Schur
-    /// complement's factor (row-major, stride n) with how many of its leading rows are that
-    /// of the working set, the multipliers.
+    unconstrained: Vec<f64>,
+    /// Working set: indices (task rows first as `usize::MAX - r`), their rows whitened by H
+    /// (`L⁻¹aᵢ`), the Schur complement's factor (row-major, stride n) with how many of its
+    /// leading rows are that of the working set, the multipliers.
     active: Vec<usize>,
-    u: Vec<f64>,
-    s: Vec<f64>,
+    whitened: Vec<f64>,
+    schur: Vec<f64>,
     schur_rows: usize,
     lambda: Vec<f64>,
-    w: Vec<f64>,
+    /// The working set's gaps `b_W − A x_u`, solved in place for the multipliers.
+    gap: Vec<f64>,
+    /// The solution.
     x: Vec<f64>,
-    t: Vec<f64>,
+    /// Scratch of `n`: a row whitened, or `Aᵀλ` and then `H⁻¹Aᵀλ`.
+    step: Vec<f64>,
 }
 
 /// [`Prioritised::violation`] of the constraint `a q̇ ≥ bound` (or `= bound`) whose `a q̇` is
@@ -113,17 +116,17 @@ impl Prioritised {
             held: Vec::new(),
             task: vec![0.0; n * n],
             rates: vec![0.0; n],
-            l: vec![0.0; n * n],
+            h_factor: vec![0.0; n * n],
             identity: true,
-            xu: vec![0.0; n],
+            unconstrained: vec![0.0; n],
             active: Vec::with_capacity(n),
-            u: vec![0.0; n * n],
-            s: vec![0.0; n * n],
+            whitened: vec![0.0; n * n],
+            schur: vec![0.0; n * n],
             schur_rows: 0,
             lambda: vec![0.0; n],
-            w: vec![0.0; n],
+            gap: vec![0.0; n],
             x: vec![0.0; n],
-            t: vec![0.0; n],
+            step: vec![0.0; n],
         };
         p.reserve(capacity);
         p
@@ -259,7 +262,7 @@ impl Prioritised {
             Some(w) if v.len() + 1 == self.n && w.len() == self.n => self.along_null(x0, w),
             _ => {
                 self.identity = true;
-                self.xu.copy_from_slice(x0);
+                self.unconstrained.copy_from_slice(x0);
                 self.active_set(v.len())
             }
         };
@@ -409,17 +412,17 @@ impl Prioritised {
     /// unconstrained minimum x_u = H⁻¹ f is x₀ itself, without forming f.
     fn relaxed(&mut self, m: usize, x0: &[f64], floor: f64, exact: bool) -> Outcome {
         let n = self.n;
-        let trace = gram(&self.task[..m * n], &mut self.l, n);
+        let trace = gram(&self.task[..m * n], &mut self.h_factor, n);
         let mu2 = (1e-3 * (trace / n as f64).max(1e-12)).max(floor);
         for (i, x) in x0.iter().enumerate() {
-            self.l[i * n + i] += mu2;
-            self.xu[i] = if exact {
+            self.h_factor[i * n + i] += mu2;
+            self.unconstrained[i] = if exact {
                 *x
             } else {
                 (0..m).map(|r| self.task[r * n + i] * self.rates[r]).sum::<f64>() + mu2 * x
             };
         }
-        if !cholesky(&mut self.l, n) {
+        if !cholesky(&mut self.h_factor, n) {
             return Outcome::Relaxed {
                 residual: f64::NAN,
                 met: false,
@@ -427,8 +430,8 @@ impl Prioritised {
         }
         self.identity = false;
         if !exact {
-            lower_solve(&self.l, n, n, &mut self.xu);
-            upper_solve(&self.l, n, n, &mut self.xu);
+            lower_solve(&self.h_factor, n, n, &mut self.unconstrained);
+            upper_solve(&self.h_factor, n, n, &mut self.unconstrained);
         }
         let met = self.active_set(0);
         let residual = (0..m)
@@ -475,7 +478,7 @@ impl Prioritised {
                 .min_by(|&a, &b| self.lambda[a].total_cmp(&self.lambda[b]));
             if let Some(j) = leaving {
                 self.held[self.active.remove(j)] = false;
-                self.u.copy_within((j + 1) * n..k * n, j * n);
+                self.whitened.copy_within((j + 1) * n..k * n, j * n);
                 self.schur_rows = self.schur_rows.min(j);
                 continue;
             }
@@ -544,7 +547,7 @@ impl Prioritised {
         if k >= n {
             return false;
         }
-        let mut t = std::mem::take(&mut self.t);
+        let mut t = std::mem::take(&mut self.step);
         match self.unit(i) {
             Some((j, sign, _)) => {
                 t.fill(0.0);
@@ -553,10 +556,10 @@ impl Prioritised {
             None => t.copy_from_slice(self.wrow(i).0),
         }
         if !self.identity {
-            lower_solve(&self.l, n, n, &mut t);
+            lower_solve(&self.h_factor, n, n, &mut t);
         }
-        self.u[k * n..(k + 1) * n].copy_from_slice(&t);
-        self.t = t;
+        self.whitened[k * n..(k + 1) * n].copy_from_slice(&t);
+        self.step = t;
         self.active.push(i);
         if self.factor_schur() {
             if let Some(held) = self.held.get_mut(i) {
@@ -578,11 +581,11 @@ impl Prioritised {
         let n = self.n;
         let k = self.active.len();
         for a in self.schur_rows..k {
-            let (done, rest) = self.s.split_at_mut(a * n);
+            let (done, rest) = self.schur.split_at_mut(a * n);
             let row = &mut rest[..=a];
-            let ua = &self.u[a * n..(a + 1) * n];
+            let ua = &self.whitened[a * n..(a + 1) * n];
             for (b, sab) in row.iter_mut().enumerate() {
-                *sab = dot(ua, &self.u[b * n..(b + 1) * n]);
+                *sab = dot(ua, &self.whitened[b * n..(b + 1) * n]);
             }
             for (j, lj) in done.chunks_exact(n).enumerate() {
                 let s = row[..j].iter().zip(&lj[..j]).map(|(x, y)| x * y).sum::<f64>();
@@ -611,39 +614,39 @@ impl Prioritised {
         let k = self.active.len();
         if k == 0 || !self.factor_schur() {
             // An empty working set (or one `enter` did not build, which cannot happen): x_u.
-            self.x.copy_from_slice(&self.xu);
+            self.x.copy_from_slice(&self.unconstrained);
             self.schur_rows = self.schur_rows.min(k);
             return;
         }
         for j in 0..k {
             let i = self.active[j];
-            self.w[j] = match self.unit(i) {
+            self.gap[j] = match self.unit(i) {
                 // `±e_joint · x_u`, as the dot product gives it.
-                Some((joint, sign, b)) => b - sign * self.xu[joint],
+                Some((joint, sign, b)) => b - sign * self.unconstrained[joint],
                 None => {
                     let (a, b) = self.wrow(i);
-                    b - dot(a, &self.xu)
+                    b - dot(a, &self.unconstrained)
                 }
             };
         }
-        lower_solve(&self.s, n, k, &mut self.w[..k]);
-        upper_solve(&self.s, n, k, &mut self.w[..k]);
-        self.lambda[..k].copy_from_slice(&self.w[..k]);
+        lower_solve(&self.schur, n, k, &mut self.gap[..k]);
+        upper_solve(&self.schur, n, k, &mut self.gap[..k]);
+        self.lambda[..k].copy_from_slice(&self.gap[..k]);
         // x = x_u + H⁻¹ Aᵀ λ = x_u + L⁻ᵀ (U λ).
-        self.t.fill(0.0);
+        self.step.fill(0.0);
         for j in 0..k {
             let l = self.lambda[j];
-            self.t
+            self.step
                 .iter_mut()
-                .zip(&self.u[j * n..(j + 1) * n])
+                .zip(&self.whitened[j * n..(j + 1) * n])
                 .for_each(|(t, u)| *t += l * u);
         }
         if !self.identity {
-            upper_solve(&self.l, n, n, &mut self.t);
+            upper_solve(&self.h_factor, n, n, &mut self.step);
         }
         self.x
             .iter_mut()
-            .zip(self.xu.iter().zip(&self.t))
+            .zip(self.unconstrained.iter().zip(&self.step))
             .for_each(|(x, (a, b))| *x = a + b);
     }
 }
@@ -678,7 +681,7 @@ mod tests {
                 p.identity = identity;
                 for i in 0..n {
                     for j in 0..=i {
-                        p.l[i * n + j] = if i == j {
+                        p.h_factor[i * n + j] = if i == j {
                             1.5
                         } else {
                             ((i * 7 + j * 3) % 5) as f64 / 5.0 - 0.4
@@ -697,7 +700,7 @@ mod tests {
                 if k > 0 && (k >= 6 || uniform() < -0.6) {
                     let j = pick % k;
                     kept.active.remove(j);
-                    kept.u.copy_within((j + 1) * n..k * n, j * n);
+                    kept.whitened.copy_within((j + 1) * n..k * n, j * n);
                     kept.schur_rows = kept.schur_rows.min(j);
                     assert!(kept.factor_schur(), "step {step}");
                     left += 1;
@@ -709,7 +712,7 @@ mod tests {
                 let fresh = build(&kept.active);
                 for a in 0..kept.active.len() {
                     let row = a * n..a * n + a + 1;
-                    assert_eq!(kept.s[row.clone()], fresh.s[row], "step {step} row {a}");
+                    assert_eq!(kept.schur[row.clone()], fresh.schur[row], "step {step} row {a}");
                 }
                 compared += 1;
             }

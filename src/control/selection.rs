@@ -174,12 +174,6 @@ impl Selector {
             .position(|p| (p.link, p.obstacle) == (link, obstacle) && p.distance < a.reach())
     }
 
-    /// Where a chain on pair `p` attaches, at the posture in `k`: the fixed point when `p`
-    /// is on its link, else the witness point.
-    fn point(&self, robot: &Robot, k: &Kinematics, p: &Pair) -> Vector3<f64> {
-        attachment_point(self.attach, robot, k, p)
-    }
-
     /// The contact of pair `i` (measured as `p`: the pair's own witness points, or another of
     /// its witnesses), frozen at the step.
     pub fn contact(
@@ -190,21 +184,20 @@ impl Selector {
         p: Pair,
         obstacles: &[Obstacle],
     ) -> Contact {
-        let local = match self.attach {
-            Some((link, local)) if link == p.link => local,
+        let (local, attachment) = match self.attach {
+            Some((link, local)) if link == p.link => (local, robot.point_on_link(k, link, &local)),
             // The witness point itself, carried by the link.
             _ => {
-                robot
-                    .link_pose(k, p.link)
-                    .inverse_transform_point(&p.point_on_link.into())
-                    .coords
+                let pose = robot.link_pose(k, p.link);
+                let local = pose.inverse_transform_point(&p.point_on_link.into()).coords;
+                (local, p.point_on_link)
             }
         };
         Contact {
             pair: i,
             link: p.link,
             local,
-            attachment: self.point(robot, k, &p),
+            attachment,
             normal: p.normal,
             distance: p.distance,
             obstacle_rate: obstacle_rate(&p, obstacles),
@@ -286,7 +279,7 @@ impl Selector {
             }
             // The rate the free motion gives the pair, only where the rule asks for it.
             let d_dot_free = || {
-                let point = self.point(robot, at.k, p);
+                let point = attachment_point(self.attach, robot, at.k, p);
                 rows::normal_rate(robot, twists, p.link, &point, &p.normal) - obstacle_rate(p, obstacles)
             };
             let urgency = a.urgency(p.distance, nearest, d_dot_free);

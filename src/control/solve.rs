@@ -447,6 +447,7 @@ pub(crate) fn factor_chain(
 
 /// How far along `w` the free motion lies from `x_p` (the one-chain factor in `ws.full`):
 /// `wᵀ(bias − x_p)/|w|²`.
+#[inline]
 pub(crate) fn free_along(ws: &Workspace) -> f64 {
     let (xp, w) = (ws.full.x(), &ws.null);
     (dot(w, &ws.bias) - dot(w, xp)) / dot(w, w)

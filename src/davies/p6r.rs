@@ -7,7 +7,6 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::davies::virtual_chain::{CollisionChain, plane_frame};
-use crate::io::urdf::{self, LoadOptions, UrdfError};
 use crate::kinematics::{JointKind, LinkId, Robot};
 use crate::spatial::screw::{self, Screw};
 
@@ -247,11 +246,6 @@ pub fn detect(robot: &Robot) -> Option<Dims> {
     same.then_some(dims)
 }
 
-/// The parameterised P6R as a [`Robot`].
-pub fn robot(dims: &Dims) -> Result<Robot, UrdfError> {
-    urdf::load_str(&urdf_text(dims), None, &LoadOptions::default())
-}
-
 /// The seed's elbow attachment: link 3 (`link3`) where the $4 axis meets it, i.e. the
 /// position of joint `j4` in link 3's frame (`(a3, 0, 0)`).
 pub fn elbow(robot: &Robot) -> Result<(LinkId, Vector3<f64>), crate::kinematics::KinematicsError> {
@@ -284,7 +278,7 @@ mod tests {
 
     #[test]
     fn other_robots_are_not_taken_for_a_p6r() {
-        let mut r = robot(&Dims::REFERENCE).unwrap();
+        let mut r = crate::io::urdf::p6r(&Dims::REFERENCE).unwrap();
         r.joints[4].screw[0] = 0.0;
         r.joints[4].screw[1] = 1.0;
         assert!(detect(&r).is_none());
@@ -301,7 +295,7 @@ mod tests {
                 d4: 0.05,
             },
         ] {
-            let r = robot(&dims).unwrap();
+            let r = crate::io::urdf::p6r(&dims).unwrap();
             for (j, s) in r.joints.iter().zip(table1_screws(&dims)) {
                 assert!((j.screw - s).amax() < 1e-12, "{}: {} vs {}", j.name, j.screw, s);
             }

@@ -228,6 +228,15 @@ pub fn load(path: impl AsRef<Path>, options: &LoadOptions) -> Result<Robot, Urdf
     build(&parsed, path.parent(), options)
 }
 
+/// The seed's P6R with the dimensions `dims` ([`crate::davies::p6r::urdf_text`]), loaded.
+pub fn p6r(dims: &crate::davies::p6r::Dims) -> Result<Robot, UrdfError> {
+    load_str(
+        &crate::davies::p6r::urdf_text(dims),
+        None,
+        &LoadOptions::default(),
+    )
+}
+
 /// Loads a URDF from a string; relative mesh paths resolve against `dir` when given.
 pub fn load_str(text: &str, dir: Option<&Path>, options: &LoadOptions) -> Result<Robot, UrdfError> {
     crate::io::urdf_xml::check(text, None).map_err(UrdfError::Xml)?;

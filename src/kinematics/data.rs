@@ -50,7 +50,7 @@ fn turned_about<const A: usize, const B: usize>(
     s0: &Vector3<f64>,
     theta: f64,
 ) -> Pose {
-    // libm's sincos (FreeBSD's kernels): about half the instructions of glibc's, to 1 ulp.
+    // libm's sincos (FreeBSD's kernels): one call for both, to 1 ulp, cheaper than glibc's.
     let (st, ct) = libm::sincos(theta);
     let st = sign * st;
     // R_k e_a = c e_a + s e_b, R_k e_b = −s e_a + c e_b.

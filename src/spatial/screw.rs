@@ -47,7 +47,7 @@ pub fn prismatic(s: &Unit<Vector3<f64>>) -> Screw {
 /// of the `s_z s_θ` term must be `+` for a rotation (a21 is the transpose partner of a12),
 /// which is what is implemented here.
 pub fn displacement(s: &Unit<Vector3<f64>>, s0: &Vector3<f64>, theta: f64, t: f64) -> Pose {
-    // libm's sincos (FreeBSD's kernels): about half the instructions of glibc's, to 1 ulp.
+    // libm's sincos (FreeBSD's kernels): one call for both, to 1 ulp, cheaper than glibc's.
     let (st, ct) = libm::sincos(theta);
     let vt = 1.0 - ct;
     let (sx, sy, sz) = (s.x, s.y, s.z);

@@ -33,9 +33,9 @@ impl Warm {
 
     /// The start vector, taken out (given back by [`Warm::keep`]): the last vector moved on by
     /// its last change, `2 v − v_before` normalised, when that change is small (successive
-    /// solves of a slowly moving system: the start is then second-order close; over the seed
-    /// scene σ_min's iteration takes 1.2 passes per step from it, 4.3 from the last vector
-    /// alone); the last vector itself after a larger change (a jump).
+    /// solves of a slowly moving system: the start is then second-order close, and the
+    /// iteration needs fewer passes than from the last vector alone); the last vector itself
+    /// after a larger change (a jump).
     pub(super) fn take(&mut self) -> Vec<f64> {
         let (v, before) = (&mut self.last, &mut self.before);
         let change = v

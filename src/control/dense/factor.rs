@@ -283,8 +283,8 @@ pub(super) fn lq_apply_fixed<const M: usize, const N: usize>(
 
 /// [`DenseSolver::lu`] for a size known at compile time (the same operations in the same order, so
 /// the same factor), each elimination step with its column a constant ([`lu_step`]): every
-/// loop has constant bounds and unrolls (7 × 7: 0.66 k instructions instead of 1.41 k with
-/// the step a variable). `None` if the slices do not have the size `N` (at most 7).
+/// loop has constant bounds and unrolls. `None` if the slices do not have the size `N` (at
+/// most 7).
 pub(super) fn lu_fixed<const N: usize>(f: &mut [f64], piv: &mut [usize], dinv: &mut [f64]) -> Option<f64> {
     let (rows, rest) = f.as_chunks_mut::<N>();
     if !rest.is_empty() || piv.len() < N || dinv.len() < N || N > 7 {
