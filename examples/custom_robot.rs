@@ -11,7 +11,7 @@ use assur::spatial::screw::Pose;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 use nalgebra::{Translation3, Vector3};
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn run() -> Result<(), Box<dyn std::error::Error>> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let args: Vec<String> = std::env::args().skip(1).collect();
     let path = args
@@ -81,4 +81,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     logger.finish()?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
+}
+
+/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            let e = e.to_string();
+            // This example takes the tip as its second argument, not as `--tip`.
+            let e = e.replace(
+                "choose one with --tip",
+                "give one as the second argument: custom_robot URDF TIP",
+            );
+            eprintln!("error: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
 }

@@ -4,13 +4,12 @@
 
 use std::time::Instant;
 
-use assur::control::task::Target;
 use assur::spatial::screw::Pose;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
-use assur::{Controller, Params};
+use assur::{Controller, Params, Target};
 use nalgebra::{Translation3, Vector3};
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn run() -> Result<(), Box<dyn std::error::Error>> {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf");
     let robot = assur::io::urdf::load(urdf, &Default::default())?;
     let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull)?;
@@ -54,17 +53,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let command = controller.step(t, &q, &target, std::slice::from_ref(&ball))?;
         tick_times.push(started.elapsed().as_secs_f64());
         if i % 250 == 0 {
-            let nearest = command
-                .report
-                .pairs
-                .iter()
-                .map(|p| p.distance)
-                .fold(f64::INFINITY, f64::min);
+            // The safety verdict: the regime (tracking, avoiding, task_relaxed, damped,
+            // collision) and the smallest clearance; `status` is the singularity policy's.
+            let clearance = command.clearance.unwrap_or(f64::INFINITY);
             println!(
-                "t = {t:5.3} s  status {:<22} chains {}  nearest {nearest:7.4} m  tracking {:.1e} m",
-                format!("{:?}", command.status),
+                "t = {t:5.3} s  regime {:<12} clearance {clearance:7.4} m  chains {}  tracking {:.1e} m  solver {}",
+                command.regime.as_str(),
                 command.report.chains.len(),
                 command.report.position_error,
+                command.status.as_str(),
             );
         }
         // Send `command.qdot` to the drives; here, integrate it.
@@ -80,4 +77,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tick_times.len()
     );
     Ok(())
+}
+
+/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
 }

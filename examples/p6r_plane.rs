@@ -5,7 +5,7 @@ use assur::io::log::RerunLogger;
 use assur::io::scene;
 use assur::sim;
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn run() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/p6r_plane.toml");
     let scene = scene::load(&path)?;
     let rec = rerun::RecordingStreamBuilder::new("assur_p6r_plane").save("p6r_plane.rrd")?;
@@ -29,4 +29,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     Ok(())
+}
+
+/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
 }

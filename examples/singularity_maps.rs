@@ -11,7 +11,7 @@ use assur::davies::p6r;
 use assur::io::plot::{self, Picture, Value};
 use assur::sweep::{self, Axis, Spec, curves};
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn run() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let robot = assur::io::urdf::load(root.join("urdf/p6r.urdf"), &Default::default())?;
     let dims = p6r::detect(&robot).ok_or("urdf/p6r.urdf is the P6R")?;
@@ -53,4 +53,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{} ({})", file.display(), segments.join("; "));
     }
     Ok(())
+}
+
+/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::ExitCode::from(2)
+        }
+    }
 }

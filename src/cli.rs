@@ -514,7 +514,7 @@ fn print_summary(s: &Summary) {
     println!("  min |det|, min σ    {:.4e}, {:.4e}", s.min_abs_det, s.min_sigma);
     if let Some(c) = &s.collision {
         println!(
-            "  COLLISION           {} inside {} at t = {:.3} s, {:.4} m deep at worst",
+            "  COLLISION           {} inside {} at t = {:.3} s, {:.3e} m deep at worst",
             c.link, c.obstacle, c.t, c.depth
         );
     }
@@ -528,8 +528,13 @@ fn print_summary(s: &Summary) {
         r.tracking, r.avoiding, r.task_relaxed, r.damped, r.collision
     );
     println!(
-        "  steps               {} ({} with avoidance), {} limit events, {} velocity-limited, {:.3} s wall",
-        s.steps, s.steps_with_avoidance, s.limit_events, s.velocity_limited_steps, s.wall_time
+        "  steps               {} of dt, {} controller ticks ({} with a collision chain), {} limit events, {} velocity-limited, {:.3} s wall",
+        s.steps,
+        s.steps + 1,
+        s.steps_with_avoidance,
+        s.limit_events,
+        s.velocity_limited_steps,
+        s.wall_time
     );
     for e in &s.expect {
         println!(

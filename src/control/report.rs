@@ -245,11 +245,7 @@ impl Event {
                 sigma_min,
                 families,
             } => {
-                let name = match status {
-                    Status::Regular => "regular",
-                    Status::Damped { .. } => "damped",
-                    Status::Singular => "singular",
-                };
+                let name = status.as_str();
                 let list: Vec<_> = families.iter().collect();
                 format!("singular family entered ({name}): σ_min = {sigma_min:.3e}, families {list:?}")
             }
@@ -259,7 +255,7 @@ impl Event {
                 obstacle: o,
                 distance,
             } => format!(
-                "warning: {} ↔ {} below the safety distance at {distance:.4} m",
+                "{} ↔ {} below the safety distance at {distance:.4} m",
                 link(l),
                 obstacle(o)
             ),
@@ -267,9 +263,19 @@ impl Event {
                 link: l,
                 obstacle: o,
                 depth,
-            } => format!("collision: {} inside {} by {depth:.4} m", link(l), obstacle(o)),
+            } => format!(
+                "collision: {} inside {} by {}",
+                link(l),
+                obstacle(o),
+                metres(*depth)
+            ),
             Event::SelfCollision { a, b, depth } => {
-                format!("self-collision: {} inside {} by {depth:.4} m", link(a), link(b))
+                format!(
+                    "self-collision: {} inside {} by {}",
+                    link(a),
+                    link(b),
+                    metres(*depth)
+                )
             }
             Event::TaskRelaxed { residual } => {
                 format!("task relaxed for safety: task-rate residual {residual:.3e}")
@@ -277,6 +283,16 @@ impl Event {
             Event::TaskRestored => "task exact again".to_string(),
             Event::Stopped => "stop: singular posture, run halted".to_string(),
         }
+    }
+}
+
+/// A length for a message: four decimals in metres, or in scientific notation below 0.1 mm
+/// (a first contact is often micrometres deep: `0.0000 m` would read as none).
+fn metres(v: f64) -> String {
+    if v.abs() >= 1e-4 || v == 0.0 {
+        format!("{v:.4} m")
+    } else {
+        format!("{v:.2e} m")
     }
 }
 

@@ -100,6 +100,17 @@ pub enum Status {
     Singular,
 }
 
+impl Status {
+    /// The snake-case name (`regular`, `damped`, `singular`).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Status::Regular => "regular",
+            Status::Damped { .. } => "damped",
+            Status::Singular => "singular",
+        }
+    }
+}
+
 /// The singularity monitor of one solve.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Monitor {

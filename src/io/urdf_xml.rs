@@ -149,6 +149,13 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
                     .attribute("name")
                     .ok_or_else(|| missing(n, String::new(), "`name` attribute"))?;
                 let of = format!(" of link `{lname}`");
+                for o in n.descendants().filter(|o| o.has_tag_name("origin")) {
+                    for a in ["xyz", "rpy"] {
+                        if let Some(v) = o.attribute(a) {
+                            numbers(v, a, o, &of, &file, line(o))?;
+                        }
+                    }
+                }
                 let geometries = n
                     .descendants()
                     .filter(|g| g.is_element() && g.parent().is_some_and(|p| p.has_tag_name("geometry")));
@@ -349,8 +356,14 @@ fn numbers(
     if !vector && parts.len() != 1 {
         return Err(bad("one number"));
     }
+    // An origin's position is a length: as large as the geometry sizes may be, at most (a
+    // joint 1e308 m away overflows the poses and the distances to infinity and NaN).
+    let length = n.has_tag_name("origin") && attribute == "xyz";
     for p in parts {
         match p.parse::<f64>() {
+            Ok(x) if length && x.abs() > crate::io::urdf::MAX_SIZE => {
+                return Err(bad("three lengths of at most 1e3 m"));
+            }
             Ok(x) if x.is_finite() => {}
             Ok(_) => return Err(bad("a finite number")),
             Err(_) => return Err(bad("a number")),
