@@ -1,15 +1,36 @@
 //! The controller inside your own 1 kHz loop: your joint readings, your obstacle poses and
-//! velocities (here a ball that sweeps past the P6R's elbow), one `Controller::step` per tick.
+//! velocities (here a ball that falls past the P6R's elbow), one `Controller::step` per tick.
 //! No scene file and no Rerun: `cargo run --release --no-default-features --example embed_loop`.
+//! `tests/examples.rs` runs [`simulate`] and asserts what the README says this prints.
 
 use std::time::Instant;
 
 use assur::spatial::screw::Pose;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
-use assur::{Controller, Params, Target};
+use assur::{Controller, Params, Regime, Target};
 use nalgebra::{Translation3, Vector3};
 
-fn run() -> Result<(), Box<dyn std::error::Error>> {
+/// What one printed tick reports.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    /// Time (s).
+    pub t: f64,
+    /// The safety verdict: the regime and the smallest clearance (m).
+    pub regime: Regime,
+    pub clearance: Option<f64>,
+    /// Collision chains held.
+    pub chains: usize,
+    /// The tip's position error (m).
+    pub tracking: f64,
+    /// The singularity policy's status.
+    pub status: &'static str,
+}
+
+/// Runs the 4 s loop, calling `sample` every `every` ticks; returns each tick's duration (s).
+pub fn simulate(
+    every: usize,
+    mut sample: impl FnMut(&Sample),
+) -> Result<Vec<f64>, Box<dyn std::error::Error>> {
     let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/p6r.urdf");
     let robot = assur::io::urdf::load(urdf, &Default::default())?;
     let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull)?;
@@ -52,23 +73,36 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         let started = Instant::now();
         let command = controller.step(t, &q, &target, std::slice::from_ref(&ball))?;
         tick_times.push(started.elapsed().as_secs_f64());
-        if i % 250 == 0 {
-            // The safety verdict: the regime (tracking, avoiding, task_relaxed, damped,
-            // collision) and the smallest clearance; `status` is the singularity policy's.
-            let clearance = command.clearance.unwrap_or(f64::INFINITY);
-            println!(
-                "t = {t:5.3} s  regime {:<12} clearance {clearance:7.4} m  chains {}  tracking {:.1e} m  solver {}",
-                command.regime.as_str(),
-                command.report.chains.len(),
-                command.report.position_error,
-                command.status.as_str(),
-            );
+        if i % every == 0 {
+            sample(&Sample {
+                t,
+                regime: command.regime,
+                clearance: command.clearance,
+                chains: command.report.chains.len(),
+                tracking: command.report.position_error,
+                status: command.status.as_str(),
+            });
         }
         // Send `command.qdot` to the drives; here, integrate it.
         for (qi, v) in q.iter_mut().zip(command.qdot) {
             *qi += v * dt;
         }
     }
+    Ok(tick_times)
+}
+
+fn run() -> Result<(), Box<dyn std::error::Error>> {
+    let mut tick_times = simulate(250, |s| {
+        println!(
+            "t = {:5.3} s  regime {:<12} clearance {:7.4} m  chains {}  tracking {:.1e} m  solver {}",
+            s.t,
+            s.regime.as_str(),
+            s.clearance.unwrap_or(f64::INFINITY),
+            s.chains,
+            s.tracking,
+            s.status,
+        )
+    })?;
     tick_times.sort_by(f64::total_cmp);
     println!(
         "tick: median {:.2} µs, worst {:.2} µs over {} ticks",

@@ -79,3 +79,45 @@ fn a_long_chain_of_fixed_links_loads() {
     let k = robot.forward(&[0.1]).unwrap();
     assert!((robot.tip_pose(&k).translation.vector.z - 7.999).abs() < 1e-9);
 }
+
+/// A URDF of many megabytes (a hundred thousand links) is refused at once by its size, and
+/// one under the size limit with more than 10,000 links by its count, each in one line.
+#[test]
+fn huge_urdfs_are_refused_by_size_and_by_link_count() {
+    let dir = std::env::temp_dir().join(format!("assur-huge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, links: usize| {
+        let mut text = String::from("<robot name=\"big\"><link name=\"base\"/>\n");
+        for i in 0..links {
+            let parent = if i == 0 {
+                "base".to_string()
+            } else {
+                format!("l{}", i / 2)
+            };
+            text.push_str(&format!(
+                "<link name=\"l{i}\"><visual><geometry><box size=\"0.01 0.01 0.01\"/></geometry></visual></link>\n\
+                 <joint name=\"f{i}\" type=\"fixed\"><parent link=\"{parent}\"/><child link=\"l{i}\"/><origin xyz=\"0 0 0.001\"/></joint>\n"
+            ));
+        }
+        text.push_str("</robot>\n");
+        let path = dir.join(name);
+        std::fs::write(&path, &text).unwrap();
+        (path, text.len())
+    };
+    for (name, links, want) in [
+        ("huge.urdf", 100_000, "bytes; a URDF of at most"),
+        (
+            "many.urdf",
+            12_000,
+            "<robot> has 12001 links; at most 10000 are read",
+        ),
+    ] {
+        let (path, bytes) = write(name, links);
+        let out = assur(&["fk", path.to_str().unwrap(), "--q", "0"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name} ({bytes} bytes): {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{name}: {err}");
+        assert!(err.contains(want), "{name}: `{}` lacks `{want}`", err.trim());
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,21 +1,25 @@
 //! Control: the [`Controller`] tick (kinematics → distances → selection → chains → solve →
-//! constraints → command) and its parts: the [`Params`] and their validation, pair selection,
-//! the constraint list, the solve, the [`dense`] solver that factors the extended system, the
-//! written-out [`extended`] rows, the [`avoidance`] laws, the [`priority`] solve that puts
-//! safety before tracking, the [`self_collision`] pairs, the step's [`report`] and events, and
-//! the [`task`] trajectories that produce its targets.
+//! constraints → command).
+//!
+//! What a user's loop needs is re-exported here: [`Controller`], [`Params`], [`Target`],
+//! [`Command`] and the [`Report`] with its parts. Public modules are the layers others build
+//! on: the [`avoidance`] parameters and laws, the [`dense`] solver of the extended system
+//! (the singularity maps use it directly), the written-out [`extended`] rows, the
+//! [`self_collision`] pairs and the [`task`] trajectories. The rest is implementation: the
+//! parameters' validation, pair selection, the constraint list, the solve, the prioritised
+//! solve, the workspace and the events.
 
 pub mod avoidance;
 mod constraints;
-pub mod controller;
+mod controller;
 pub mod dense;
 mod error;
 mod events;
 pub mod extended;
 mod linalg;
-pub mod params;
-pub mod priority;
-pub mod report;
+mod params;
+pub(crate) mod priority;
+mod report;
 mod selection;
 pub mod self_collision;
 mod solve;

@@ -158,11 +158,6 @@ impl Prioritised {
         self.bound.len() + 2 * self.boxes.len()
     }
 
-    /// Whether no constraint is held.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
     /// Adds the bounds `lower ≤ q̇_joint ≤ upper`: the constraints `e_joint q̇ ≥ lower` and
     /// `−e_joint q̇ ≥ −upper`, numbered after every row pushed (push the boxes last). Their
     /// rows are never written: the solve reads them as unit rows.

@@ -103,7 +103,7 @@ pub enum UrdfError {
     #[error("the URDF has no root link")]
     NoRoot,
     /// `--base` names no link.
-    #[error("unknown base link `{name}` (links: {})", .known.join(", "))]
+    #[error("unknown base link `{name}` (links: {})", few(.known))]
     UnknownBase {
         /// The name asked for.
         name: String,
@@ -111,7 +111,7 @@ pub enum UrdfError {
         known: Vec<String>,
     },
     /// `--tip` names no link.
-    #[error("unknown tip link `{name}` (links: {})", .known.join(", "))]
+    #[error("unknown tip link `{name}` (links: {})", few(.known))]
     UnknownTip {
         /// The name asked for.
         name: String,
@@ -119,7 +119,7 @@ pub enum UrdfError {
         known: Vec<String>,
     },
     /// No tip was given and the tree below the base has several leaves.
-    #[error("the tip is ambiguous: leaves below `{base}` are {}; choose one with --tip", .leaves.join(", "))]
+    #[error("the tip is ambiguous: leaves below `{base}` are {}; choose one with --tip", few(.leaves))]
     AmbiguousTip {
         /// Base link.
         base: String,
@@ -235,6 +235,14 @@ pub fn p6r(dims: &crate::davies::p6r::Dims) -> Result<Robot, UrdfError> {
         None,
         &LoadOptions::default(),
     )
+}
+
+/// The first ten names of a list, then how many more (an error stays one readable line).
+fn few(names: &[String]) -> String {
+    match names.len() {
+        0..=10 => names.join(", "),
+        n => format!("{}, … ({} more)", names[..10].join(", "), n - 10),
+    }
 }
 
 /// Loads a URDF from a string; relative mesh paths resolve against `dir` when given.

@@ -11,6 +11,13 @@ use thiserror::Error;
 /// The deepest element nesting accepted (a URDF needs 4; urdf-rs recurses per level).
 pub const MAX_DEPTH: usize = 64;
 
+/// The largest URDF read (bytes): robot descriptions are kilobytes (meshes are separate
+/// files); parsing one of tens of megabytes takes urdf-rs many seconds.
+pub const MAX_BYTES: usize = 8 << 20;
+
+/// The most links (and the most joints) a URDF may have.
+pub const MAX_LINKS: usize = 10_000;
+
 /// What the XML check refused. `file` is empty for a URDF given as a string.
 #[derive(Debug, Error, PartialEq)]
 pub enum XmlError {
@@ -45,6 +52,28 @@ pub enum XmlError {
         line: u32,
         /// Its depth.
         depth: usize,
+    },
+    /// A file larger than [`MAX_BYTES`].
+    #[error(
+        "{file}: {bytes} bytes; a URDF of at most {MAX_BYTES} bytes is read (meshes belong in their own files)"
+    )]
+    TooLarge {
+        /// File.
+        file: String,
+        /// Its size.
+        bytes: usize,
+    },
+    /// More links or joints than [`MAX_LINKS`].
+    #[error("{file} line {line}: <robot> has {count} {what}; at most {MAX_LINKS} are read")]
+    TooMany {
+        /// File.
+        file: String,
+        /// Line of the `<robot>` element.
+        line: u32,
+        /// `links` or `joints`.
+        what: &'static str,
+        /// How many.
+        count: usize,
     },
     /// An attribute (or a child element, written `<parent>`) that must be there is not.
     #[error("{file} line {line}: <{element}>{name} has no {attribute}")]
@@ -104,6 +133,12 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
     let file = path
         .map(|p| p.display().to_string())
         .unwrap_or_else(|| PathBuf::from("<string>").display().to_string());
+    if text.len() > MAX_BYTES {
+        return Err(XmlError::TooLarge {
+            file,
+            bytes: text.len(),
+        });
+    }
     // Depth first, by a scan of the tags: the XML parsers recurse per level, and 15,000
     // nested elements overflow their stack.
     if let Some((line, depth)) = too_deep(text) {
@@ -130,6 +165,20 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
             hint,
         });
     }
+    for what in ["links", "joints"] {
+        let count = root
+            .children()
+            .filter(|n| n.has_tag_name(&what[..what.len() - 1]))
+            .count();
+        if count > MAX_LINKS {
+            return Err(XmlError::TooMany {
+                file,
+                line: line(root),
+                what,
+                count,
+            });
+        }
+    }
     let named = |n: roxmltree::Node| {
         n.attribute("name")
             .map(|v| format!(" of joint `{v}`"))
@@ -152,7 +201,7 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
                 for o in n.descendants().filter(|o| o.has_tag_name("origin")) {
                     for a in ["xyz", "rpy"] {
                         if let Some(v) = o.attribute(a) {
-                            numbers(v, a, o, &of, &file, line(o))?;
+                            numbers(v, a, o, &of, &file, &line)?;
                         }
                     }
                 }
@@ -175,7 +224,7 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
                     for a in ["size", "radius", "length", "scale"] {
                         if let Some(v) = g.attribute(a) {
                             let vector = vectors.contains(&a);
-                            numbers(v, if vector { "xyz" } else { a }, g, &of, &file, line(g)).map_err(
+                            numbers(v, if vector { "xyz" } else { a }, g, &of, &file, &line).map_err(
                                 |_| XmlError::BadNumber {
                                     file: file.clone(),
                                     line: line(g),
@@ -248,7 +297,7 @@ fn check_xml(text: &str, path: Option<&Path>) -> Result<(), XmlError> {
                     };
                     for &a in attrs {
                         if let Some(v) = c.attribute(a) {
-                            numbers(v, a, c, &tag, &file, line(c))?;
+                            numbers(v, a, c, &tag, &file, &line)?;
                         }
                     }
                 }
@@ -337,11 +386,12 @@ fn numbers(
     n: roxmltree::Node,
     name: &str,
     file: &str,
-    line: u32,
+    line: &dyn Fn(roxmltree::Node) -> u32,
 ) -> Result<(), XmlError> {
+    // The line only for a refusal: finding it scans the text from the start.
     let bad = |what| XmlError::BadNumber {
         file: file.to_string(),
-        line,
+        line: line(n),
         element: n.tag_name().name().to_string(),
         name: name.to_string(),
         attribute: attribute.to_string(),

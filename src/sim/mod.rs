@@ -12,9 +12,9 @@ pub mod summary;
 
 pub use scene::{Expect, Scene, ScriptedObstacle};
 
-use crate::control::report::{Event, Regime, Report};
 use crate::control::task::Target;
 use crate::control::{ControlError, Controller};
+use crate::control::{Event, Regime, Report};
 use crate::davies::solver::{Monitor, Policy, Status};
 use crate::kinematics::{JointId, Kinematics};
 use crate::world::Obstacle;

@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use crate::control::Method;
-use crate::control::report::{Event, Regime};
+use crate::control::{Event, Regime};
 use crate::davies::solver::Status;
 use crate::kinematics::LinkId;
 use crate::sim::Scene;
