@@ -2,6 +2,9 @@
 //! recording: `cargo run --release --example custom_robot -- [URDF] [TIP]` (default: the
 //! iiwa 14), then `rerun custom_robot.rrd`.
 
+#[path = "support/exit.rs"]
+mod exit;
+
 use assur::control::task::{Line, TimeScaling, Trajectory};
 use assur::io::log::RerunLogger;
 use assur::io::urdf::{self, LoadOptions};
@@ -83,19 +86,13 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+/// Errors as one line and exit code 2 (`support/exit.rs`); this example takes the tip as its
+/// second argument, not as `--tip`.
 fn main() -> std::process::ExitCode {
-    match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            let e = e.to_string();
-            // This example takes the tip as its second argument, not as `--tip`.
-            let e = e.replace(
-                "choose one with --tip",
-                "give one as the second argument: custom_robot URDF TIP",
-            );
-            eprintln!("error: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    exit::report(run(), |e| {
+        e.replace(
+            "choose one with --tip",
+            "give one as the second argument: custom_robot URDF TIP",
+        )
+    })
 }

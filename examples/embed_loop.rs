@@ -3,6 +3,9 @@
 //! No scene file and no Rerun: `cargo run --release --no-default-features --example embed_loop`.
 //! `tests/examples.rs` runs [`simulate`] and asserts what the README says this prints.
 
+#[path = "support/exit.rs"]
+mod exit;
+
 use std::time::Instant;
 
 use assur::spatial::screw::Pose;
@@ -113,13 +116,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+/// Errors as one line and exit code 2 (`support/exit.rs`).
 fn main() -> std::process::ExitCode {
-    match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    exit::report(run(), |e| e)
 }

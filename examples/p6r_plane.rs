@@ -1,6 +1,9 @@
 //! The seed's scene through the library API, recorded to `p6r_plane.rrd`:
 //! `cargo run --release --example p6r_plane` then `rerun p6r_plane.rrd`.
 
+#[path = "support/exit.rs"]
+mod exit;
+
 use assur::io::log::RerunLogger;
 use assur::io::scene;
 use assur::sim;
@@ -31,13 +34,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+/// Errors as one line and exit code 2 (`support/exit.rs`).
 fn main() -> std::process::ExitCode {
-    match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    exit::report(run(), |e| e)
 }

@@ -5,6 +5,9 @@
 //! `assur sweep urdf/p6r.urdf --q 0,0.3,1.2,-1.6,0.1,0.9,0 --plane-angles 1.5707963267948966,0.15
 //! --joints j3,j4 --png …`).
 
+#[path = "support/exit.rs"]
+mod exit;
+
 use std::path::Path;
 
 use assur::davies::p6r;
@@ -55,13 +58,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Errors as one line (the message, not a debug dump) and exit code 2, as the CLI does.
+/// Errors as one line and exit code 2 (`support/exit.rs`).
 fn main() -> std::process::ExitCode {
-    match run() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    exit::report(run(), |e| e)
 }

@@ -12,11 +12,11 @@ use nalgebra::Vector3;
 
 use crate::control::avoidance::{self, Law};
 use crate::control::dense::DenseSolver;
+use crate::control::evaluation::At;
 use crate::control::extended as rows;
 use crate::control::linalg::dot;
 use crate::control::priority::{self, Outcome, Prioritised};
 use crate::control::report::{Chain, Report};
-use crate::control::solve::At;
 use crate::kinematics::LinkId;
 
 /// A bound the prioritised solve counts as binding when the rates miss it by less than this

@@ -29,11 +29,12 @@
 
 use nalgebra::Vector3;
 
+use crate::control::evaluation::{At, Evaluation};
 use crate::control::events::{Verdict, Watch};
 use crate::control::report::{Regime, Report, SelfGuard};
 use crate::control::selection::Selector;
 use crate::control::self_collision::SelfCollision;
-use crate::control::solve::{self, At, Evaluation, Free, FreeMotion};
+use crate::control::solve::{self, Free, FreeMotion};
 use crate::control::task::Target;
 use crate::control::workspace::Workspace;
 use crate::control::{ControlError, Method, Params};
@@ -496,6 +497,22 @@ mod tests {
         }
     }
 
+    /// The rates of a step of `ctl` and its workspace taken out (put it back after), with the
+    /// constraint list of the step built.
+    fn stepped(
+        ctl: &mut Controller,
+        t: f64,
+        q: &[f64],
+        target: &Target,
+        obstacles: &[Obstacle],
+    ) -> (Vec<f64>, Workspace) {
+        let qdot = ctl.step(t, q, target, obstacles).unwrap().qdot.to_vec();
+        let mut ws = std::mem::replace(&mut ctl.ws, Workspace::new(&ctl.robot, 0));
+        ws.constraints
+            .build(&at_step(ctl), &ctl.report, &ws.full, &ws.chain_distance);
+        (qdot, ws)
+    }
+
     /// A step with a chain, a guard or a self guard.
     fn guarded(r: &Report) -> bool {
         !(r.chains.is_empty() && r.guards.is_empty() && r.self_guards.is_empty())
@@ -514,15 +531,8 @@ mod tests {
             let (seen, mut ctl) = replay(&s, 25, guarded, 5);
             let n = ctl.robot.dof();
             for (t, q, obstacles) in &seen {
-                let qdot = ctl
-                    .step(*t, q, &s.trajectory.sample(*t), obstacles)
-                    .unwrap()
-                    .qdot
-                    .to_vec();
-                let mut ws = std::mem::replace(&mut ctl.ws, Workspace::new(&ctl.robot, 0));
+                let (qdot, mut ws) = stepped(&mut ctl, *t, q, &s.trajectory.sample(*t), obstacles);
                 let at = at_step(&ctl);
-                ws.constraints
-                    .build(&at, &ctl.report, &ws.full, &ws.chain_distance);
                 for trial in 0..40 {
                     let f = trial as f64;
                     let x: Vec<f64> = (0..n)
@@ -571,15 +581,8 @@ mod tests {
             let n = ctl.robot.dof();
             for (t, q, obstacles) in &samples {
                 let q: Vec<f64> = q.iter().map(|v| v + rng.random_range(-0.02..0.02)).collect();
-                let qdot = ctl
-                    .step(*t, &q, &s.trajectory.sample(*t), obstacles)
-                    .unwrap()
-                    .qdot
-                    .to_vec();
-                let mut ws = std::mem::replace(&mut ctl.ws, Workspace::new(&ctl.robot, 0));
+                let (qdot, mut ws) = stepped(&mut ctl, *t, &q, &s.trajectory.sample(*t), obstacles);
                 let at = at_step(&ctl);
-                ws.constraints
-                    .build(&at, &ctl.report, &ws.full, &ws.chain_distance);
                 ws.constraints.write(&at, &ws.full, &mut ws.prio);
                 let rows = ws.prio.len() - 2 * boxes(ws.constraints.list());
                 for _ in 0..20 {

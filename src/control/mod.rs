@@ -14,6 +14,7 @@ mod constraints;
 mod controller;
 pub mod dense;
 mod error;
+mod evaluation;
 mod events;
 pub mod extended;
 mod linalg;

@@ -5,10 +5,10 @@
 use nalgebra::Vector3;
 
 use crate::control::avoidance::{Avoidance, MIN_AUTHORITY, Selection};
+use crate::control::evaluation::At;
 use crate::control::extended as rows;
 use crate::control::linalg::dot;
 use crate::control::report::{Chain, Contact, Event, Guard, Report};
-use crate::control::solve::At;
 use crate::control::workspace::Workspace;
 use crate::control::{Method, Params};
 use crate::kinematics::{Kinematics, LinkId, Robot};

@@ -13,6 +13,7 @@
 use crate::control::avoidance::{self, Avoidance};
 use crate::control::constraints::Constraints;
 use crate::control::dense::{DenseSolver, MAX_DOF, Solved};
+use crate::control::evaluation::At;
 use crate::control::extended::{self as rows, TaskRows};
 use crate::control::linalg::dot;
 use crate::control::priority::Outcome;
@@ -21,35 +22,8 @@ use crate::control::task::{Target, task_rates_from_error};
 use crate::control::workspace::Workspace;
 use crate::control::{ControlError, Method, Params};
 use crate::davies::solver::Status;
-use crate::kinematics::{Kinematics, Robot};
+use crate::kinematics::Robot;
 use crate::spatial::screw;
-
-/// Which evaluation of a tick: the step (it decides the chains and guards, records `ż_c`,
-/// the binding guards and the monitor) or an integrator's stage (chains and guards frozen).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Evaluation {
-    /// The step at the measured posture.
-    Step,
-    /// An intermediate stage, after the step.
-    Stage,
-}
-
-/// Where an evaluation happens: the robot and parameters, the kinematics at the posture
-/// evaluated, the time since the step (0 at the step), and which evaluation it is.
-#[derive(Clone, Copy)]
-pub(crate) struct At<'a> {
-    pub robot: &'a Robot,
-    pub params: &'a Params,
-    pub k: &'a Kinematics,
-    pub dt: f64,
-    pub evaluation: Evaluation,
-}
-
-impl At<'_> {
-    fn at_step(&self) -> bool {
-        self.evaluation == Evaluation::Step
-    }
-}
 
 /// How the free motion (the task alone, nearest to the rest bias) was obtained.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -275,22 +249,22 @@ fn gradient_step(at: &At, chain: Option<&Chain>, ws: &mut Workspace, out: &mut [
         return;
     };
     let a = &at.params.avoidance;
-    let (pt, d) = c.contact.at(at.robot, at.k, at.dt);
+    let d = contact_row(at, &c.contact, &mut ws.gradient);
     let activation = ((a.influence_distance - d) / (a.influence_distance - a.safety_distance)).max(0.0);
-    rows::normal_row(
-        at.robot,
-        at.k,
-        c.contact.link,
-        &pt,
-        &c.contact.normal,
-        &mut ws.gradient,
-    );
     if ws.free.project_out_row_space(&mut ws.gradient) {
         let g = at.params.gradient_gain * activation;
         out.iter_mut()
             .zip(ws.gradient.iter())
             .for_each(|(o, gi)| *o += gi * g);
     }
+}
+
+/// Writes the row `nᵀJ_p` of the frozen `contact` at the posture of `at` into `row`; returns
+/// the contact's distance there.
+fn contact_row(at: &At, contact: &Contact, row: &mut [f64]) -> f64 {
+    let (point, d) = contact.at(at.robot, at.k, at.dt);
+    rows::normal_row(at.robot, at.k, contact.link, &point, &contact.normal, row);
+    d
 }
 
 /// The extended system `[J; nᵀJ_p] q̇ = [v; ż_c]` of the chains (Eq. 18), each `ż_c` from the
@@ -308,17 +282,9 @@ fn chains_solve(
     full.reset(task_rows + chains.len());
     rows::task_rows(at.robot, at.k, &params.mask, TaskRows::Screw, rates, full);
     for (ci, c) in chains.iter_mut().enumerate() {
-        let (pt, d) = c.contact.at(at.robot, at.k, at.dt);
-        ws.chain_distance[ci] = d;
         let r = task_rows + ci;
-        rows::normal_row(
-            at.robot,
-            at.k,
-            c.contact.link,
-            &pt,
-            &c.contact.normal,
-            full.row_mut(r),
-        );
+        let d = contact_row(at, &c.contact, full.row_mut(r));
+        ws.chain_distance[ci] = d;
         let d_dot_free = dot(full.row(r), free.x()) - c.contact.obstacle_rate;
         let z_rate = chain_rate(a, c, d, d_dot_free);
         full.rhs_mut()[r] = z_rate;
@@ -415,15 +381,7 @@ pub(crate) fn factor_chain(
     let full = &mut ws.full;
     full.reset(task_rows + 1);
     rows::task_rows(at.robot, at.k, &params.mask, TaskRows::Screw, rates, full);
-    let (pt, d) = contact.at(at.robot, at.k, at.dt);
-    rows::normal_row(
-        at.robot,
-        at.k,
-        contact.link,
-        &pt,
-        &contact.normal,
-        full.row_mut(task_rows),
-    );
+    let d = contact_row(at, contact, full.row_mut(task_rows));
     full.rhs_mut()[task_rows] = 0.0;
     // `x_p` and `w` in one pass over the factor.
     let (solved, unit) = full
