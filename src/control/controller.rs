@@ -91,12 +91,7 @@ impl Controller {
     /// Builds the controller and every buffer it will use; `params` are checked first
     /// ([`Params::validate`]).
     pub fn new(robot: Robot, shapes: RobotGeometry, params: Params) -> Result<Self, ControlError> {
-        params.validate(&robot)?;
-        let attach = params
-            .avoidance
-            .attach
-            .resolve(&robot)
-            .map_err(|reason| ControlError::bad("avoidance.attach.link", reason))?;
+        let attach = params.validated(&robot)?;
         let params = params.resolved(&robot);
         let (n, links) = (robot.dof(), robot.links.len());
         let self_collision = SelfCollision::new(&robot, &shapes, &params.avoidance)?;

@@ -1,6 +1,7 @@
 //! What the controller is tuned by: [`Params`], its one set of defaults and its one
 //! validation ([`Params::validate`]), which the scene loader calls too.
 
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::control::ControlError;
@@ -10,7 +11,7 @@ use crate::control::extended;
 use crate::control::self_collision::chain_length;
 use crate::davies::solver::{Policy, SEED_CHAIN_LENGTH, SigmaScale};
 use crate::davies::virtual_chain::TaskMask;
-use crate::kinematics::Robot;
+use crate::kinematics::{LinkId, Robot};
 
 /// Which redundancy resolution the controller runs (one spelling everywhere: the snake-case
 /// name, in scenes, on the command line and in summaries).
@@ -93,6 +94,12 @@ impl Params {
     /// Checks every parameter against `robot`: the first that cannot be used is named by its
     /// path in `Params` (`gain`, `policy.threshold`, `avoidance.safety_distance`, …).
     pub fn validate(&self, robot: &Robot) -> Result<(), ControlError> {
+        self.validated(robot).map(|_| ())
+    }
+
+    /// [`Params::validate`], returning the chains' fixed attachment resolved (`None`: the
+    /// witness point).
+    pub(crate) fn validated(&self, robot: &Robot) -> Result<Option<(LinkId, Vector3<f64>)>, ControlError> {
         let n = robot.dof();
         if n > MAX_DOF {
             return Err(ControlError::bad(
@@ -155,8 +162,7 @@ impl Params {
         self.avoidance
             .attach
             .resolve(robot)
-            .map_err(|reason| ControlError::bad("avoidance.attach.link", reason))?;
-        Ok(())
+            .map_err(|reason| ControlError::bad("avoidance.attach.link", reason))
     }
 
     /// The parameters with the policy's threshold resolved for `robot` (DESIGN §4: thresholds

@@ -230,15 +230,15 @@ fn solve_rates(
     if at.at_step() && (params.method != Method::Annihilator || chains.is_empty()) {
         ws.free.complete_monitor(&mut solved_free);
     }
-    out.copy_from_slice(ws.free.x());
     match params.method {
-        Method::Pseudoinverse => Ok(solved_free),
-        Method::GradientProjection => {
-            gradient_step(at, chains.first(), ws, out);
+        Method::Annihilator if !chains.is_empty() => chains_solve(at, chains, rates, ws, out),
+        method => {
+            out.copy_from_slice(ws.free.x());
+            if method == Method::GradientProjection {
+                gradient_step(at, chains.first(), ws, out);
+            }
             Ok(solved_free)
         }
-        Method::Annihilator if chains.is_empty() => Ok(solved_free),
-        Method::Annihilator => chains_solve(at, chains, rates, ws, out),
     }
 }
 
