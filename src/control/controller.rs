@@ -268,6 +268,8 @@ impl Controller {
             self.params.avoidance.report_distance,
             &mut self.report.pairs,
         )?;
+        // The self pairs first: nothing of the obstacles' selection reads them.
+        self.collect_self_guards()?;
         let at = At {
             robot: &self.robot,
             params: &self.params,
@@ -281,14 +283,6 @@ impl Controller {
             .select_chains(&at, &mut self.report, obstacles, &mut self.ws, factored);
         self.selector
             .collect_guards(&at, &mut self.report, obstacles, &self.distances, &self.shapes);
-        self.collect_self_guards()?;
-        let at = At {
-            robot: &self.robot,
-            params: &self.params,
-            k: &self.data,
-            dt: 0.0,
-            evaluation: Evaluation::Step,
-        };
         let evaluated = solve::evaluate(&at, &mut self.report, free, &mut self.ws, &mut self.qdot)?;
         self.verdict = self.watch.finish(
             &self.robot,

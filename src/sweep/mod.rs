@@ -3,9 +3,9 @@
 //! [`crate::control::extended`]) — over a grid of two joints, the others held. The P6R's
 //! closed-form singular families (Eq. 31, corrected) drawn over the map come from [`curves`].
 //!
-//! Each cell is the controller's kernel: FK, the written-out rows, the LU and the
-//! warm-started σ_min iteration ([`DenseSolver::monitor`]); cells are computed in parallel (rayon),
-//! one workspace per worker, with no allocation per cell.
+//! Each cell is the controller's dense solve ([`crate::control::dense`]): FK, the written-out
+//! rows, the LU and the warm-started σ_min iteration ([`DenseSolver::monitor`]); cells are
+//! computed in parallel (rayon), one workspace per worker, with no allocation per cell.
 
 pub mod curves;
 
