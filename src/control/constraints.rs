@@ -34,24 +34,20 @@ pub(crate) enum Kind {
         /// Its row in the extended system.
         row: usize,
     },
-    /// An obstacle guard `nᵀJ_p q̇ ≥ bound` at the attachment `point` of `link`.
+    /// An obstacle guard `nᵀJ_p q̇ ≥ bound` at the attachment `point` (at the posture
+    /// evaluated) of the guard's link, along its normal.
     Guard {
         /// The guard, in [`Report::guards`].
         index: usize,
-        /// The link and the attachment at the posture evaluated.
-        link: LinkId,
         point: Vector3<f64>,
-        normal: Vector3<f64>,
     },
-    /// A self-collision guard `nᵀ(J_a(p_a) − J_b(p_b)) q̇ ≥ bound`.
+    /// A self-collision guard `nᵀ(J_a(p_a) − J_b(p_b)) q̇ ≥ bound` (the links and the normal
+    /// the guard's).
     SelfGuard {
         /// The guard, in [`Report::self_guards`].
         index: usize,
-        a: LinkId,
         point_a: Vector3<f64>,
-        b: LinkId,
         point_b: Vector3<f64>,
-        normal: Vector3<f64>,
     },
     /// A joint's position limits as a damper in joint space: `bound ≤ q̇_joint ≤ upper`.
     JointBox {
@@ -60,6 +56,14 @@ pub(crate) enum Kind {
         /// The upper side (the lower is the constraint's bound).
         upper: f64,
     },
+}
+
+/// Where the constraints' rows come from: the factored extended system (the chains' rows)
+/// and the step's report (each guard's link and normal).
+#[derive(Clone, Copy)]
+pub(crate) struct Source<'a> {
+    pub full: &'a DenseSolver,
+    pub report: &'a Report,
 }
 
 /// One constraint of an evaluation.
@@ -139,9 +143,10 @@ impl Constraints {
     }
 
     /// The constraints of the evaluation `at`, in the order the prioritised solve numbers
-    /// them: the chains (rows of `full`, their distances `chain_distance`), the guards, the
+    /// them: the chains (rows of `src.full`, their distances `chain_distance`), the guards, the
     /// self guards, then each joint's position box (`q̇ ≥ −(q − q_lo)/τ`, `q̇ ≤ (q_hi − q)/τ`).
-    pub fn build(&mut self, at: &At, report: &Report, full: &DenseSolver, chain_distance: &[f64]) {
+    pub fn build(&mut self, at: &At, src: &Source, chain_distance: &[f64]) {
+        let (report, full) = (src.report, src.full);
         let (robot, k, a) = (at.robot, at.k, &at.params.avoidance);
         let task_rows = at.params.mask.count();
         self.list.clear();
@@ -157,12 +162,7 @@ impl Constraints {
         for (index, g) in report.guards.iter().enumerate() {
             let (point, d) = g.contact.at(robot, k, at.dt);
             self.list.push(Constraint {
-                kind: Kind::Guard {
-                    index,
-                    link: g.contact.link,
-                    point,
-                    normal: g.contact.normal,
-                },
+                kind: Kind::Guard { index, point },
                 bound: a.guard_bound(d) + g.contact.obstacle_rate,
                 equality: false,
             });
@@ -172,11 +172,8 @@ impl Constraints {
             self.list.push(Constraint {
                 kind: Kind::SelfGuard {
                     index,
-                    a: g.a,
                     point_a,
-                    b: g.b,
                     point_b,
-                    normal: g.normal,
                 },
                 bound: a.guard_bound_above(d, a.self_safety_distance),
                 equality: false,
@@ -200,15 +197,15 @@ impl Constraints {
 
     /// Whether the rates `x` meet every constraint built, as the prioritised solve would
     /// find (it would return them unchanged).
-    pub fn all_met(&mut self, at: &At, full: &DenseSolver, x: &[f64]) -> bool {
+    pub fn all_met(&mut self, at: &At, src: &Source, x: &[f64]) -> bool {
         rows::body_twists(at.k, x, &mut self.scratch.twists);
         let scratch = &mut self.scratch;
-        self.list.iter().all(|c| scratch.meets(at, full, c, x))
+        self.list.iter().all(|c| scratch.meets(at, src, c, x))
     }
 
     /// Writes every constraint built into `prio` (cleared first), in the list's order: the
     /// rows, each guard's push back out capped, then the boxes.
-    pub fn write(&mut self, at: &At, full: &DenseSolver, prio: &mut Prioritised) {
+    pub fn write(&mut self, at: &At, src: &Source, prio: &mut Prioritised) {
         prio.clear();
         for c in &self.list {
             if let Kind::JointBox { joint, upper } = c.kind {
@@ -216,7 +213,7 @@ impl Constraints {
                 continue;
             }
             let row = prio.push(c.bound, c.equality);
-            write_row(at, full, c, row, &mut self.scratch.other);
+            write_row(at, src, c, row, &mut self.scratch.other);
             if !matches!(c.kind, Kind::Chain { .. }) {
                 prio.cap_last(self.scratch.restore_rate);
             }
@@ -263,33 +260,31 @@ impl Scratch {
     /// links' twists under `x` in `self.twists`. A guard that only holds the line (bound ≤ 0)
     /// is checked from the twists, `n·(V + Ω × p)`, without writing its row; a push back out
     /// needs the row for its cap.
-    fn meets(&mut self, at: &At, full: &DenseSolver, c: &Constraint, x: &[f64]) -> bool {
+    fn meets(&mut self, at: &At, src: &Source, c: &Constraint, x: &[f64]) -> bool {
         let (robot, twists) = (at.robot, &self.twists);
         let rate = |link: LinkId, p: &Vector3<f64>, normal: &Vector3<f64>| {
             rows::normal_rate(robot, twists, link, p, normal)
         };
         match c.kind {
-            Kind::Chain { row, .. } => priority::is_met(c.bound, c.equality, dot(full.row(row), x)),
+            Kind::Chain { row, .. } => priority::is_met(c.bound, c.equality, dot(src.full.row(row), x)),
             Kind::JointBox { joint, upper } => {
                 priority::is_met(c.bound, false, x[joint]) && priority::is_met(-upper, false, -x[joint])
             }
-            Kind::Guard {
-                link, point, normal, ..
-            } if c.bound <= 0.0 => priority::is_met(c.bound, false, rate(link, &point, &normal)),
+            Kind::Guard { index, point } if c.bound <= 0.0 => {
+                let g = &src.report.guards[index].contact;
+                priority::is_met(c.bound, false, rate(g.link, &point, &g.normal))
+            }
             Kind::SelfGuard {
-                a,
+                index,
                 point_a,
-                b,
                 point_b,
-                normal,
-                ..
-            } if c.bound <= 0.0 => priority::is_met(
-                c.bound,
-                false,
-                rate(a, &point_a, &normal) - rate(b, &point_b, &normal),
-            ),
+            } if c.bound <= 0.0 => {
+                let g = &src.report.self_guards[index];
+                let value = rate(g.a, &point_a, &g.normal) - rate(g.b, &point_b, &g.normal);
+                priority::is_met(c.bound, false, value)
+            }
             Kind::Guard { .. } | Kind::SelfGuard { .. } => {
-                write_row(at, full, c, &mut self.row, &mut self.other);
+                write_row(at, src, c, &mut self.row, &mut self.other);
                 let bound = c.bound.min(self.restore_rate * dot(&self.row, &self.row));
                 priority::is_met(bound, false, dot(&self.row, x))
             }
@@ -298,24 +293,23 @@ impl Scratch {
 }
 
 /// Writes the row of constraint `c` (not a box) into `row`, `other` as scratch: a chain's
-/// from `full`, a guard's `nᵀJ_p`, a self guard's `nᵀ(J_a − J_b)`.
-fn write_row(at: &At, full: &DenseSolver, c: &Constraint, row: &mut [f64], other: &mut [f64]) {
+/// from the extended system, a guard's `nᵀJ_p`, a self guard's `nᵀ(J_a − J_b)`.
+fn write_row(at: &At, src: &Source, c: &Constraint, row: &mut [f64], other: &mut [f64]) {
     let (robot, k) = (at.robot, at.k);
     match c.kind {
-        Kind::Chain { row: r, .. } => row.copy_from_slice(full.row(r)),
-        Kind::Guard {
-            link, point, normal, ..
-        } => rows::normal_row(robot, k, link, &point, &normal, row),
+        Kind::Chain { row: r, .. } => row.copy_from_slice(src.full.row(r)),
+        Kind::Guard { index, point } => {
+            let g = &src.report.guards[index].contact;
+            rows::normal_row(robot, k, g.link, &point, &g.normal, row)
+        }
         Kind::SelfGuard {
-            a,
+            index,
             point_a,
-            b,
             point_b,
-            normal,
-            ..
         } => {
-            rows::normal_row(robot, k, a, &point_a, &normal, row);
-            rows::normal_row(robot, k, b, &point_b, &normal, other);
+            let g = &src.report.self_guards[index];
+            rows::normal_row(robot, k, g.a, &point_a, &g.normal, row);
+            rows::normal_row(robot, k, g.b, &point_b, &g.normal, other);
             row.iter_mut().zip(other.iter()).for_each(|(r, x)| *r -= x);
         }
         Kind::JointBox { .. } => unreachable!("a box has no row"),
@@ -325,19 +319,14 @@ fn write_row(at: &At, full: &DenseSolver, c: &Constraint, row: &mut [f64], other
 /// The row of constraint `i` of the list built last, written as [`Constraints::write`] writes
 /// it (`None` for a box), with its bound as the solve reads it (a push back out capped).
 #[cfg(test)]
-pub(crate) fn written(
-    cs: &mut Constraints,
-    at: &At,
-    full: &DenseSolver,
-    i: usize,
-) -> Option<(Vec<f64>, f64)> {
+pub(crate) fn written(cs: &mut Constraints, at: &At, src: &Source, i: usize) -> Option<(Vec<f64>, f64)> {
     let c = cs.list[i];
     if matches!(c.kind, Kind::JointBox { .. }) {
         return None;
     }
     let mut row = vec![0.0; at.robot.dof()];
     let mut other = vec![0.0; at.robot.dof()];
-    write_row(at, full, &c, &mut row, &mut other);
+    write_row(at, src, &c, &mut row, &mut other);
     let bound = match c.kind {
         Kind::Chain { .. } => c.bound,
         _ if c.bound > 0.0 => c.bound.min(cs.scratch.restore_rate * dot(&row, &row)),
@@ -349,7 +338,7 @@ pub(crate) fn written(
 /// Whether constraint `i` of the list built last is met by `x`, as [`Constraints::all_met`]
 /// checks it.
 #[cfg(test)]
-pub(crate) fn meets_one(cs: &mut Constraints, at: &At, full: &DenseSolver, i: usize, x: &[f64]) -> bool {
+pub(crate) fn meets_one(cs: &mut Constraints, at: &At, src: &Source, i: usize, x: &[f64]) -> bool {
     rows::body_twists(at.k, x, &mut cs.scratch.twists);
-    cs.scratch.meets(at, full, &cs.list[i], x)
+    cs.scratch.meets(at, src, &cs.list[i], x)
 }

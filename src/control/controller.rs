@@ -430,7 +430,7 @@ fn check_target(target: &Target) -> Result<(), ControlError> {
 mod tests {
     use super::*;
     use crate::control::avoidance::Law;
-    use crate::control::constraints::{self, Kind};
+    use crate::control::constraints::{self, Kind, Source};
     use crate::control::priority::Outcome;
     use crate::io::scene::{self, Scene};
     use crate::sim::{self, Observer, StepView};
@@ -497,8 +497,14 @@ mod tests {
     ) -> (Vec<f64>, Workspace) {
         let qdot = ctl.step(t, q, target, obstacles).unwrap().qdot.to_vec();
         let mut ws = std::mem::replace(&mut ctl.ws, Workspace::new(&ctl.robot, 0));
-        ws.constraints
-            .build(&at_step(ctl), &ctl.report, &ws.full, &ws.chain_distance);
+        ws.constraints.build(
+            &at_step(ctl),
+            &Source {
+                full: &ws.full,
+                report: &ctl.report,
+            },
+            &ws.chain_distance,
+        );
         (qdot, ws)
     }
 
@@ -527,8 +533,12 @@ mod tests {
                     let x: Vec<f64> = (0..n)
                         .map(|j| qdot[j] * (1.0 + 0.02 * f) + 0.01 * f * ((j as f64 + 1.0) * (f + 0.3)).sin())
                         .collect();
-                    let quick = ws.constraints.all_met(&at, &ws.full, &x);
-                    ws.constraints.write(&at, &ws.full, &mut ws.prio);
+                    let src = Source {
+                        full: &ws.full,
+                        report: &ctl.report,
+                    };
+                    let quick = ws.constraints.all_met(&at, &src, &x);
+                    ws.constraints.write(&at, &src, &mut ws.prio);
                     let solved =
                         ws.prio
                             .solve(ws.free.matrix(), ws.free.rhs(), &x, &ws.velocity_limits, None);
@@ -572,7 +582,11 @@ mod tests {
                 let q: Vec<f64> = q.iter().map(|v| v + rng.random_range(-0.02..0.02)).collect();
                 let (qdot, mut ws) = stepped(&mut ctl, *t, &q, &s.trajectory.sample(*t), obstacles);
                 let at = at_step(&ctl);
-                ws.constraints.write(&at, &ws.full, &mut ws.prio);
+                let src = Source {
+                    full: &ws.full,
+                    report: &ctl.report,
+                };
+                ws.constraints.write(&at, &src, &mut ws.prio);
                 let rows = ws.prio.len() - 2 * boxes(ws.constraints.list());
                 for _ in 0..20 {
                     let spread = rng.random_range(0.0..0.5);
@@ -583,7 +597,7 @@ mod tests {
                     let mut next_box = rows;
                     for i in 0..ws.constraints.list().len() {
                         let kind = ws.constraints.list()[i].kind;
-                        let check = constraints::meets_one(&mut ws.constraints, &at, &ws.full, i, &x);
+                        let check = constraints::meets_one(&mut ws.constraints, &at, &src, i, &x);
                         let (slot, written) = match kind {
                             Kind::JointBox { .. } => {
                                 let both = ws.prio.violation(next_box, &x) <= 0.0
@@ -593,7 +607,7 @@ mod tests {
                             }
                             _ => {
                                 let (row, bound) =
-                                    constraints::written(&mut ws.constraints, &at, &ws.full, i).unwrap();
+                                    constraints::written(&mut ws.constraints, &at, &src, i).unwrap();
                                 assert_eq!(&row[..], ws.prio.row(i), "{name}: row {i} of {kind:?}");
                                 let slot = match kind {
                                     Kind::Chain { .. } => 0,

@@ -11,7 +11,7 @@
 //! ```
 
 use crate::control::avoidance::{self, Avoidance};
-use crate::control::constraints::Constraints;
+use crate::control::constraints::{Constraints, Source};
 use crate::control::dense::{DenseSolver, MAX_DOF, Solved};
 use crate::control::evaluation::At;
 use crate::control::extended::{self as rows, TaskRows};
@@ -428,19 +428,20 @@ fn enforce(
         chain_distance,
         ..
     } = ws;
-    constraints.build(at, report, full, chain_distance);
+    let src = Source { full, report };
+    constraints.build(at, &src, chain_distance);
     let mark = |report: &mut Report, cs: &Constraints, prio, x: &[f64], outcome| {
         let step = at.at_step().then_some(report);
         cs.binding(prio, x, outcome, step)
     };
-    if constraints.all_met(at, full, out) {
+    if constraints.all_met(at, &src, out) {
         // Nothing binds: the rates stay as solved (the prioritised solve would return them).
         return (
             Outcome::Exact,
             mark(report, &ws.constraints, &ws.prio, out, Outcome::Exact),
         );
     }
-    constraints.write(at, full, &mut ws.prio);
+    constraints.write(at, &src, &mut ws.prio);
     free_rows(at, rates, ws);
     let outcome = match status {
         Status::Regular => {
