@@ -165,7 +165,8 @@ pub(crate) fn evaluate(
         FreeMotion::Solved(_) => None,
         _ => deferred_chain(at, &rates, motion, &mut report.chains, ws, out)?,
     };
-    ws.deferred = deferred.is_some();
+    let one_factor = deferred.is_some();
+    ws.deferred = one_factor;
     let solved = match (deferred, motion) {
         (Some(solved), _) => solved,
         (None, FreeMotion::Solved(solved_free)) => {
@@ -179,7 +180,7 @@ pub(crate) fn evaluate(
         }
     };
     let (outcome, limits_binding) = if at.params.method == Method::Annihilator {
-        enforce(at, report, &rates, ws, out, solved.status)
+        enforce(at, report, &rates, ws, out, (solved.status, one_factor))
     } else {
         (Outcome::Exact, 0)
     };
@@ -413,14 +414,16 @@ pub(crate) fn free_along(ws: &Workspace) -> f64 {
 
 /// The last-resort constraints of DESIGN §4 on the exact rates in `out` (the constraint list
 /// built at `at`): when `out` meets them all it is left unchanged; else the prioritised solve
-/// replaces it. Returns how that went and how many sides of the limit boxes bind.
+/// replaces it, from the solve's `status`, with the task's free direction taken from the
+/// one-chain factor when the rates came from it (`one_factor`). Returns how that went and
+/// how many sides of the limit boxes bind.
 fn enforce(
     at: &At,
     report: &mut Report,
     rates: &[f64; 6],
     ws: &mut Workspace,
     out: &mut [f64],
-    status: Status,
+    (status, one_factor): (Status, bool),
 ) -> (Outcome, usize) {
     let Workspace {
         constraints,
@@ -445,7 +448,7 @@ fn enforce(
     free_rows(at, rates, ws);
     let outcome = match status {
         Status::Regular => {
-            let one_free = task_null(ws.deferred, &ws.null, &mut ws.free, &mut ws.unit_null);
+            let one_free = task_null(one_factor, &ws.null, &mut ws.free, &mut ws.unit_null);
             let (free, null) = (&ws.free, one_free.then_some(&ws.unit_null[..]));
             ws.prio
                 .solve(free.matrix(), free.rhs(), out, &ws.velocity_limits, null)

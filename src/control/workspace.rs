@@ -25,8 +25,9 @@ pub(crate) struct Workspace {
     /// Whether `free` holds the task rows at the posture evaluated (a deferred evaluation
     /// writes them only when it needs them).
     pub free_written: bool,
-    /// Whether the last evaluation's one chain was solved from its own factor, and whether
-    /// that factor was the step's speculative one (read by the tests).
+    /// A record for the tests (nothing reads it to decide): whether the last evaluation's
+    /// one chain was solved from its own factor, and whether that factor was the step's
+    /// speculative one.
     pub deferred: bool,
     pub reused: bool,
     /// Each chain's distance at the posture evaluated (for the constraints).
