@@ -320,6 +320,12 @@ fn bad_scenes_name_the_file_the_key_and_the_reason() {
             vec!["solver.rest_gain", "must not be negative"],
         ),
         (
+            "negative_max_damping_under_stop",
+            "[sim]",
+            "[solver]\npolicy = \"stop\"\nmax_damping = -1.0\n[sim]",
+            vec!["solver.max_damping", "must not be negative"],
+        ),
+        (
             "negative_track_gain",
             "influence_distance = 0.15",
             "influence_distance = 0.15\ntrack_gain = -1.0",

@@ -30,6 +30,7 @@ mod workspace;
 pub use avoidance::MIN_AUTHORITY;
 pub use controller::{Command, Controller};
 pub use error::ControlError;
+pub(crate) use params::non_negative;
 pub use params::{Method, Params};
 pub use report::{Chain, Contact, Event, Guard, Regime, Report, SelfGuard};
 pub use task::Target;

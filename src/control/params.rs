@@ -141,12 +141,7 @@ impl Params {
             ("rest_gain", self.rest_gain),
             ("policy.max_damping", max_damping),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ControlError::bad(
-                    key,
-                    format!("must not be negative or infinite, got {v}"),
-                ));
-            }
+            non_negative(key, v)?;
         }
         self.avoidance
             .validate()
@@ -175,5 +170,17 @@ impl Params {
             self.sigma_scale = SigmaScale::Absolute;
         }
         self
+    }
+}
+
+/// The rule of a gain or a damping: finite and not negative (`key` names it in the error).
+pub(crate) fn non_negative(key: &'static str, v: f64) -> Result<(), ControlError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::bad(
+            key,
+            format!("must not be negative or infinite, got {v}"),
+        ))
     }
 }

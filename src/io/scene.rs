@@ -612,6 +612,13 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
 
     // [solver]
     let s = &raw.solver;
+    let srdf = raw.robot.srdf.is_some();
+    let refused = |e: ControlError| match e {
+        ControlError::BadParameter { key, reason } => ctx.err(scene_key(key, srdf), reason),
+        other => ctx.err("robot", other.to_string()),
+    };
+    // Only `damp` reads `max_damping`; a bad value is refused under `stop` too.
+    crate::control::non_negative("policy.max_damping", s.max_damping).map_err(refused)?;
     let policy = match s.policy {
         PolicyName::Damp => Policy::Damp {
             threshold: s.sigma_threshold,
@@ -633,13 +640,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         // Nothing a run logs or summarises reads the condition number.
         condition: false,
     };
-    if let Err(e) = params.validate(&robot) {
-        let srdf = raw.robot.srdf.is_some();
-        return Err(match e {
-            ControlError::BadParameter { key, reason } => ctx.err(scene_key(key, srdf), reason),
-            other => ctx.err("robot", other.to_string()),
-        });
-    }
+    params.validate(&robot).map_err(refused)?;
 
     // [sim]
     let dt = ctx.positive("sim.dt", raw.sim.dt)?;
