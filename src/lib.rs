@@ -26,6 +26,7 @@ pub mod control;
 pub mod davies;
 pub mod io;
 pub mod kinematics;
+pub mod reach;
 pub mod sim;
 pub mod spatial;
 pub mod sweep;

@@ -22,6 +22,7 @@ mod params;
 pub(crate) mod priority;
 mod report;
 mod selection;
+pub mod selfmotion;
 pub mod self_collision;
 mod solve;
 pub mod task;

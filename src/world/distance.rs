@@ -31,6 +31,16 @@ pub struct Pair {
     pub normal: Vector3<f64>,
 }
 
+/// Obstacles seen `seconds` ahead, each moved along its current twist
+/// ([`Distances::measure_ahead`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Ahead<'a> {
+    /// The obstacles at their current poses and twists.
+    pub obstacles: &'a [Obstacle],
+    /// How far ahead (s); 0 is now.
+    pub seconds: f64,
+}
+
 /// How far beyond its cutoff a self pair is measured, so that it can be skipped for the
 /// steps its budget lasts (m; see `SelfCollision`).
 pub const SELF_LOOKAHEAD: f64 = 0.25;
@@ -140,6 +150,23 @@ impl Distances {
         cutoff: f64,
         out: &mut Vec<Pair>,
     ) -> Result<(), GeometryError> {
+        let now = Ahead { obstacles, seconds: 0.0 };
+        self.measure_ahead(robot, k, geometry, now, cutoff, out)
+    }
+
+    /// [`Distances::measure`] with every obstacle moved `ahead.seconds` along its current
+    /// twist ([`Obstacle::pose_after`]): the distances a posture would have then, for the
+    /// look-ahead of the escape and the oracle.
+    pub fn measure_ahead(
+        &mut self,
+        robot: &Robot,
+        k: &Kinematics,
+        geometry: &RobotGeometry,
+        ahead: Ahead<'_>,
+        cutoff: f64,
+        out: &mut Vec<Pair>,
+    ) -> Result<(), GeometryError> {
+        let Ahead { obstacles, seconds } = ahead;
         out.clear();
         self.frames.clear();
         self.poses.clear();
@@ -166,14 +193,15 @@ impl Distances {
             self.obstacles.resize(obstacles.len(), None);
         }
         for (oi, obstacle) in obstacles.iter().enumerate() {
+            let pose = obstacle.pose_after(seconds);
             let cache = match self.obstacles[oi] {
-                Some(c) if c.pose == obstacle.pose => c,
+                Some(c) if c.pose == pose => c,
                 _ => {
-                    let parry = to_parry(&obstacle.shape_pose());
+                    let parry = to_parry(&obstacle.shape_pose_at(&pose));
                     let aabb = (!obstacle.is_plane()).then(|| obstacle.shape.compute_aabb(&parry));
                     let plane_normal = obstacle.shape.as_halfspace().map(|h| parry.rotation * h.normal);
                     let c = ObstacleCache {
-                        pose: obstacle.pose,
+                        pose,
                         parry,
                         aabb,
                         plane_normal,

@@ -306,6 +306,20 @@ impl Obstacle {
         self.pose * self.fix
     }
 
+    /// The pose the obstacle reaches after moving `dt` seconds with its current twist
+    /// (the exponential of the twist; `dt = 0`: the pose itself, exactly).
+    pub fn pose_after(&self, dt: f64) -> Pose {
+        if dt == 0.0 || self.twist.iter().all(|v| *v == 0.0) {
+            return self.pose;
+        }
+        crate::spatial::screw::exp(&(self.twist * dt)) * self.pose
+    }
+
+    /// [`Obstacle::shape_pose`] of the obstacle moved to `pose`.
+    pub(crate) fn shape_pose_at(&self, pose: &Pose) -> Pose {
+        pose * self.fix
+    }
+
     /// Whether this obstacle is an infinite half-space.
     pub fn is_plane(&self) -> bool {
         matches!(self.kind, Geometry::Plane)

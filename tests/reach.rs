@@ -1,0 +1,127 @@
+//! The reachability oracle against brute force (issue 24): on the P6R with one plane, the
+//! self-motion manifold of a pose task is one-dimensional; tracing every branch densely
+//! gives its best clearance, which the oracle's bounded search must find to 1e-3 m.
+
+mod common;
+
+use assur::control::selfmotion::SelfMotion;
+use assur::davies::virtual_chain::TaskMask;
+use assur::reach::{ReachOptions, best_clearance};
+use assur::world::Ahead;
+use common::{Rng, crate_path};
+
+/// Walks the one-dimensional manifold through `q` both ways in arc steps of `h` (rad, along
+/// the unit null vector, each projected back), until a joint limit or `max` steps; returns
+/// the best clearance seen.
+fn trace(
+    scene: &assur::sim::Scene,
+    sm: &mut SelfMotion,
+    target: &assur::spatial::screw::Pose,
+    q: &[f64],
+    h: f64,
+    max: usize,
+) -> f64 {
+    let robot = &scene.robot;
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let now = Ahead {
+        obstacles: &obstacles,
+        seconds: 0.0,
+    };
+    let mut best = f64::NEG_INFINITY;
+    for sign in [1.0, -1.0] {
+        let mut x = q.to_vec();
+        let mut previous: Option<Vec<f64>> = None;
+        for _ in 0..max {
+            let c = sm.clearance(robot, &scene.geometry, &x, now, 1.0).unwrap();
+            best = best.max(c);
+            assert_eq!(sm.basis(robot, &x), 1);
+            let mut d = sm.direction(0).to_vec();
+            // Keep walking the same way.
+            let flip = match &previous {
+                Some(p) => d.iter().zip(p).map(|(a, b)| a * b).sum::<f64>() < 0.0,
+                None => sign < 0.0,
+            };
+            if flip {
+                d.iter_mut().for_each(|v| *v = -*v);
+            }
+            let mut next: Vec<f64> = x.iter().zip(&d).map(|(x, d)| x + h * d).collect();
+            let inside = next
+                .iter()
+                .zip(&robot.joints)
+                .all(|(v, j)| j.limits.contains(*v));
+            if !inside || !sm.project(robot, target, &mut next, 10, 1e-10).within(1e-9) {
+                break;
+            }
+            previous = Some(d);
+            x = next;
+        }
+    }
+    best
+}
+
+#[test]
+fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
+    let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let robot = &scene.robot;
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    // The end of the seed's line: the elbow pushed toward the plane.
+    let target = scene.trajectory.sample(3.0).pose;
+    let mut sm = SelfMotion::new(robot, &scene.geometry, TaskMask::POSE, 1);
+    let mut q = scene.q0.clone();
+    assert!(sm.project(robot, &target, &mut q, 100, 1e-10).within(1e-10));
+    let reach = best_clearance(
+        robot,
+        &scene.geometry,
+        &obstacles,
+        &target,
+        TaskMask::POSE,
+        &q,
+        &ReachOptions::default(),
+    )
+    .unwrap()
+    .expect("the start is on the target");
+    // Brute force: every branch reached from 48 starts in the limits, each traced densely.
+    let mut rng = Rng::new(7);
+    let mut brute = f64::NEG_INFINITY;
+    let mut branches = 0;
+    for start in 0..=48 {
+        let mut x: Vec<f64> = if start == 0 {
+            q.clone()
+        } else {
+            robot
+                .joints
+                .iter()
+                .map(|j| rng.uniform(j.limits.lower, j.limits.upper))
+                .collect()
+        };
+        if !sm.project(robot, &target, &mut x, 100, 1e-10).within(1e-10) {
+            continue;
+        }
+        branches += 1;
+        brute = brute.max(trace(&scene, &mut sm, &target, &x, 2e-3, 20_000));
+    }
+    assert!(branches >= 5, "only {branches} starts reached the target");
+    eprintln!(
+        "oracle {:.6} m, brute force {brute:.6} m over {branches} traced starts; the start's clearance {:.6} m",
+        reach.clearance,
+        sm.clearance(
+            robot,
+            &scene.geometry,
+            &q,
+            Ahead {
+                obstacles: &obstacles,
+                seconds: 0.0
+            },
+            1.0
+        )
+        .unwrap()
+    );
+    assert!(
+        (reach.clearance - brute).abs() <= 1e-3,
+        "oracle {} vs brute force {brute}",
+        reach.clearance
+    );
+    // The posture returned is on the target, within the limits, and has that clearance.
+    assert!(sm.task_error(robot, &reach.posture, &target).within(1e-6));
+    assert!(reach.posture.iter().zip(&robot.joints).all(|(v, j)| j.limits.contains(*v)));
+}
