@@ -282,7 +282,7 @@ mod tests {
     /// A posture already clear stays clear, and the best is never worse than the start's.
     #[test]
     fn never_worse_than_the_start() {
-        let robot = p6r(&Default::default()).unwrap();
+        let robot = p6r(&crate::davies::p6r::Dims::REFERENCE).unwrap();
         let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
         let q = [0.0, 0.3, 1.2, -0.9, 0.4, 0.8, 0.0];
         let target = robot.tip_pose(&robot.forward(&q).unwrap());

@@ -262,7 +262,7 @@ mod tests {
     use crate::world::MeshMode;
 
     fn p6r_robot() -> (Robot, RobotGeometry) {
-        let robot = p6r(&Default::default()).unwrap();
+        let robot = p6r(&crate::davies::p6r::Dims::REFERENCE).unwrap();
         let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
         (robot, shapes)
     }
