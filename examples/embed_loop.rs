@@ -27,6 +27,8 @@ pub struct Sample {
     pub tracking: f64,
     /// The singularity policy's status.
     pub status: &'static str,
+    /// The look-ahead escape, when the tick takes one.
+    pub escape: Option<assur::control::EscapeReport>,
 }
 
 /// Runs the 4 s loop, calling `sample` every `every` ticks; returns each tick's duration (s).
@@ -84,6 +86,7 @@ pub fn simulate(
                 chains: command.report.chains.len(),
                 tracking: command.report.position_error,
                 status: command.status.as_str(),
+                escape: command.report.escape,
             });
         }
         // Send `command.qdot` to the drives; here, integrate it.
@@ -97,13 +100,17 @@ pub fn simulate(
 fn run() -> Result<(), Box<dyn std::error::Error>> {
     let mut tick_times = simulate(250, |s| {
         println!(
-            "t = {:5.3} s  regime {:<12} clearance {:7.4} m  chains {}  tracking {:.1e} m  solver {}",
+            "t = {:5.3} s  regime {:<12} clearance {:7.4} m  chains {}  tracking {:.1e} m  solver {}{}",
             s.t,
             s.regime.as_str(),
             s.clearance.unwrap_or(f64::INFINITY),
             s.chains,
             s.tracking,
             s.status,
+            s.escape.map_or(String::new(), |e| format!(
+                "  escaping (staying: {:.3} m ahead, escape +{:.3} m)",
+                e.stay, e.gain
+            )),
         )
     })?;
     tick_times.sort_by(f64::total_cmp);

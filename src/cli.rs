@@ -518,6 +518,19 @@ fn print_summary(s: &Summary) {
             c.link, c.obstacle, c.t, c.depth
         );
     }
+    if let Some(a) = &s.avoidability {
+        let verdict = if a.avoidable { "avoidable" } else { "unavoidable" };
+        match (a.best_clearance, a.joint_distance) {
+            (Some(c), Some(d)) => println!(
+                "  {verdict:<19} at t = {:.3} s a posture with the tip on target is {c:.4} m clear, {d:.3} away in joint space (reach oracle)",
+                a.t
+            ),
+            _ => println!(
+                "  {verdict:<19} at t = {:.3} s no posture with the tip on target was found (reach oracle)",
+                a.t
+            ),
+        }
+    }
     println!(
         "  time in status      regular {:.3} s, damped {:.3} s, singular {:.3} s",
         s.time_in_status.regular, s.time_in_status.damped, s.time_in_status.singular
@@ -781,6 +794,7 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
         "no_singularity",
         "completes",
         "status",
+        "avoidable",
     ];
     let mut table = comfy_table::Table::new();
     table.load_preset(comfy_table::presets::ASCII_MARKDOWN);
@@ -814,8 +828,13 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
                         .map(|e| format!("{} {}", if e.pass { "ok" } else { "FAIL" }, e.actual))
                         .unwrap_or_else(|| "-".into())
                 };
+                let status = match &s.avoidability {
+                    Some(a) if a.avoidable => format!("{} (avoidable)", s.status.as_str()),
+                    Some(_) => format!("{} (unavoidable)", s.status.as_str()),
+                    None => s.status.as_str().to_string(),
+                };
                 table.add_row(
-                    [name, s.status.as_str().to_string()]
+                    [name, status]
                         .into_iter()
                         .chain(keys.map(cell)),
                 );

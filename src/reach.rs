@@ -62,6 +62,8 @@ pub struct ReachOptions {
     pub tolerance: f64,
     /// Distances are measured up to this (m): a posture with no pair within it scores it.
     pub cutoff: f64,
+    /// The search ends as soon as a posture is this clear (m; infinite: every start runs).
+    pub stop_at: f64,
 }
 
 impl Default for ReachOptions {
@@ -74,6 +76,7 @@ impl Default for ReachOptions {
             min_step: 1e-4,
             tolerance: 1e-7,
             cutoff: 1.0,
+            stop_at: f64::INFINITY,
         }
     }
 }
@@ -137,6 +140,9 @@ pub fn best_clearance(
                 on_target: 0,
             });
         }
+        if best.as_ref().is_some_and(|b| b.clearance >= options.stop_at) {
+            break;
+        }
     }
     Ok(best.map(|b| Reach { on_target, ..b }))
 }
@@ -154,6 +160,12 @@ fn check(o: &ReachOptions) -> Result<(), ReachError> {
                 reason: format!("must be positive and finite, got {v}"),
             });
         }
+    }
+    if !(o.stop_at > 0.0) {
+        return Err(ReachError::Option {
+            key: "stop_at",
+            reason: format!("must be positive, got {}", o.stop_at),
+        });
     }
     Ok(())
 }
@@ -203,7 +215,7 @@ impl Ascent {
         let mut value = sm.clearance(robot, shapes, q, now, o.cutoff)?;
         let mut alpha = o.step;
         for _ in 0..o.iterations {
-            if alpha < o.min_step || value >= o.cutoff {
+            if alpha < o.min_step || value >= o.cutoff.min(o.stop_at) {
                 break;
             }
             // The null space at q, and the nearest pair's gradient nᵀ J_p projected into it

@@ -170,6 +170,8 @@ fn the_baselines_keep_their_figures_since_73b56a0() {
         // Measured since (self-collision); the baselines' motion does not depend on it.
         "min_self_clearance",
         "min_self_clearance_at",
+        // The reachability oracle's verdict, added since.
+        "avoidability",
     ];
     let mut bad = Vec::new();
     let mut compared = 0;

@@ -145,6 +145,45 @@ pub struct Avoidance {
     /// body); when `None`, links less than two joints apart and pairs closer than
     /// `self_safety_distance` at the start.
     pub disabled_pairs: Option<Vec<[String; 2]>>,
+    /// The look-ahead escape over the self-motion (DESIGN §4, "Escape"; `[avoidance.escape]`).
+    pub escape: Escape,
+}
+
+/// The escape over the self-motion (DESIGN §4): when the clearance predicted for staying put
+/// falls below the influence distance within the look-ahead (`step / speed` seconds), both
+/// signs of every null-space direction are tried `step` ahead in projected substeps, each
+/// scored by its smallest clearance with the obstacles moved along their twists to the time
+/// the escape would reach it, and the self-motion is steered toward the best, above the rest
+/// posture and below the task and the guards, in the velocity headroom the task leaves.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Escape {
+    /// Whether the escape runs (the annihilator method only).
+    pub enabled: bool,
+    /// How far each direction is tried (rad along the unit joint-space direction).
+    pub step: f64,
+    /// In how many projected steps.
+    pub substeps: usize,
+    /// The escape's speed along its direction (rad/s), scaled down to the headroom the
+    /// task leaves under the velocity limits.
+    pub speed: f64,
+    /// How often the search runs (s); its direction is kept in between.
+    pub refresh: f64,
+    /// The gain over staying put below which no escape is taken (m).
+    pub margin: f64,
+}
+
+impl Default for Escape {
+    fn default() -> Self {
+        Escape {
+            enabled: true,
+            step: 1.6,
+            substeps: 8,
+            speed: 0.8,
+            refresh: 0.02,
+            margin: 0.001,
+        }
+    }
 }
 
 impl Default for Avoidance {
@@ -165,6 +204,7 @@ impl Default for Avoidance {
             self_collision: true,
             self_safety_distance: 0.01,
             disabled_pairs: None,
+            escape: Escape::default(),
         }
     }
 }
@@ -211,6 +251,14 @@ impl Avoidance {
                 "avoidance.report_distance",
                 "must be at least influence_distance".into(),
             ));
+        }
+        let e = &self.escape;
+        positive("avoidance.escape.step", e.step)?;
+        positive("avoidance.escape.speed", e.speed)?;
+        positive("avoidance.escape.refresh", e.refresh)?;
+        non_negative("avoidance.escape.margin", e.margin)?;
+        if !(1..=16).contains(&e.substeps) {
+            return Err(("avoidance.escape.substeps", format!("must be 1 to 16, got {}", e.substeps)));
         }
         if self.chains_per_obstacle == 0 {
             return Err(("avoidance.chains_per_obstacle", "must be at least 1".into()));

@@ -30,6 +30,7 @@
 use nalgebra::Vector3;
 
 use crate::control::evaluation::{At, Evaluation};
+use crate::control::escape::Escape;
 use crate::control::events::{Verdict, Watch};
 use crate::control::report::{Regime, Report, SelfGuard};
 use crate::control::selection::Selector;
@@ -76,6 +77,8 @@ pub struct Controller {
     /// The self-collision pairs and their temporal coherence.
     self_collision: SelfCollision,
     selector: Selector,
+    /// The look-ahead escape over the self-motion.
+    escape: Escape,
     watch: Watch,
     ws: Workspace,
     qdot: Vec<f64>,
@@ -106,6 +109,7 @@ impl Controller {
         ws.full.set_condition(params.condition);
         let mut c = Controller {
             selector: Selector::new(&robot, &params, attach),
+            escape: Escape::new(&robot, &shapes, params.mask),
             watch: Watch::new(&robot),
             stage_data: robot.workspace(),
             data: robot.workspace_with_link_poses(),
@@ -152,6 +156,7 @@ impl Controller {
             .reserve((2 * pairs + 4 * n + 8).saturating_sub(r.events.len()));
         self.ws.reserve(5 * pairs + self_pairs + 5 * n);
         self.selector.reserve(pairs, count);
+        self.escape.reserve(&self.robot, count);
         self.watch.reserve(pairs, self_pairs);
         self.distances.reserve(count);
     }
@@ -188,6 +193,7 @@ impl Controller {
     /// overlapping pairs), so call it before a loop that must not.
     pub fn start(&mut self, q: &[f64]) -> Result<(), ControlError> {
         self.set_rest(q)?;
+        self.escape.reset();
         self.robot.update(q, &mut self.data)?;
         self.distances.measure(
             &self.robot,
@@ -277,7 +283,24 @@ impl Controller {
             dt: 0.0,
             evaluation: Evaluation::Step,
         };
-        let free = free_motion(&at, &self.selector, &self.report, target, obstacles, &mut self.ws)?;
+        let mut free = free_motion(&at, &self.selector, &self.report, target, obstacles, &mut self.ws)?;
+        // The escape (DESIGN §4): searched when due, scaled to the headroom the free motion
+        // leaves, then part of the preferred rates of every solve of the step.
+        self.report.escape = None;
+        if self.params.method == Method::Annihilator && self.selector.redundancy() > 0 {
+            let a = &self.params.avoidance;
+            self.escape.update(t, &self.robot, &self.shapes, q, obstacles, a)?;
+            if self.escape.active() {
+                let ws = &mut self.ws;
+                self.escape.set_scale(a.escape.speed, &ws.bias, &ws.free_x, &ws.velocity_limits);
+                self.escape.apply(a.escape.speed, &mut ws.bias);
+                self.report.escape = self.escape.report();
+                free = free_motion(&at, &self.selector, &self.report, target, obstacles, ws)?;
+            }
+        }
+        // An escape keeps one direction of the self-motion from the chains.
+        self.selector
+            .reserve_for_escape(usize::from(self.report.escape.is_some()));
         let factored = matches!(free.motion, FreeMotion::Factored { .. });
         self.selector
             .select_chains(&at, &mut self.report, obstacles, &mut self.ws, factored);
@@ -309,6 +332,9 @@ impl Controller {
         self.robot.check_vector("out", out)?;
         self.robot.update(q, &mut self.stage_data)?;
         solve::rest_bias(&self.params, &self.rest, q, &mut self.ws.bias);
+        if self.report.escape.is_some() {
+            self.escape.apply(self.params.avoidance.escape.speed, &mut self.ws.bias);
+        }
         let at = At {
             robot: &self.robot,
             params: &self.params,

@@ -94,6 +94,7 @@ impl Watch {
         let inside = inside | inside_self;
         let relaxed = self.relaxation(report, ev);
         let avoiding = !report.chains.is_empty()
+            || report.escape.is_some()
             || ev.limits_binding > 0
             || report.guards.iter().any(|g| g.binding)
             || report.self_guards.iter().any(|g| g.binding);

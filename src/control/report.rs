@@ -319,4 +319,17 @@ pub struct Report {
     pub velocity_scale: Option<(JointId, f64)>,
     /// Joints whose position-limit guard binds this step.
     pub limits_binding: usize,
+    /// The look-ahead escape over the self-motion, when the step takes one (DESIGN §4).
+    pub escape: Option<EscapeReport>,
+}
+
+/// The escape a step takes (DESIGN §4, "Escape"): what its last search predicted.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct EscapeReport {
+    /// The smallest clearance predicted over the horizon staying put (m).
+    pub stay: f64,
+    /// How much clearer the direction taken is predicted to be (m).
+    pub gain: f64,
+    /// The share of the escape speed the velocity headroom left (0–1).
+    pub scale: f64,
 }

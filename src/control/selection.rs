@@ -112,6 +112,8 @@ pub(crate) struct Selector {
     /// The fixed attachment, resolved (None: the witness point).
     attach: Option<(LinkId, Vector3<f64>)>,
     redundancy: usize,
+    /// Null-space dimensions kept from the chains this step (the escape's, DESIGN §4).
+    reserved: usize,
     /// The pairs (link, obstacle) holding a chain at the last step.
     previous: Vec<(LinkId, usize)>,
     per_obstacle: Vec<(usize, usize)>,
@@ -132,6 +134,7 @@ impl Selector {
         Selector {
             attach,
             redundancy: n - params.mask.count(),
+            reserved: 0,
             previous: Vec::with_capacity(n),
             per_obstacle: Vec::with_capacity(n),
             urgency: Vec::new(),
@@ -153,6 +156,12 @@ impl Selector {
     /// The degrees of freedom the task leaves free.
     pub fn redundancy(&self) -> usize {
         self.redundancy
+    }
+
+    /// Keeps `k` null-space dimensions from the chains of the next selections (the escape's:
+    /// a chain would take the self-motion the escape steers).
+    pub fn reserve_for_escape(&mut self, k: usize) {
+        self.reserved = k.min(self.redundancy);
     }
 
     /// The pair whose chain the step most likely gives: the last step's one chain, when one
@@ -232,7 +241,7 @@ impl Selector {
                     fixed: self.attach.map(|(l, _)| l),
                     pairs: &report.pairs,
                     urgency: &self.urgency,
-                    redundancy: self.redundancy,
+                    redundancy: self.redundancy - self.reserved,
                 };
                 select(a, &candidates, &mut self.per_obstacle, &mut self.selected, |_| {
                     true
@@ -322,6 +331,7 @@ impl Selector {
         let Selector {
             attach,
             redundancy,
+            reserved,
             per_obstacle,
             urgency,
             selected,
@@ -335,7 +345,7 @@ impl Selector {
             fixed: attach.map(|(l, _)| l),
             pairs,
             urgency,
-            redundancy: *redundancy,
+            redundancy: *redundancy - *reserved,
         };
         select(avoidance, &candidates, per_obstacle, selected, |i| {
             let p = &pairs[i];

@@ -36,6 +36,10 @@ pub struct Expect {
     /// The exact final status (`collision`, `safety_violated`, `task_relaxed`,
     /// `singular_stop`, `tracking_lost`, `target_unreachable`, `completed`).
     pub status: Option<RunStatus>,
+    /// Whether the run's violation (collision, safety distance, relaxed task) was avoidable
+    /// by the reachability oracle ([`crate::sim::Avoidability`]): `false` says the scene
+    /// expects a violation no posture with the tip on target could have avoided.
+    pub avoidable: Option<bool>,
 }
 
 /// An obstacle with its scripted motion.

@@ -102,6 +102,23 @@ pub struct ClearanceAt {
     pub t: f64,
 }
 
+/// What the reachability oracle ([`crate::reach`]) says of a run's violation: at the instant
+/// judged (the first step inside an obstacle, the smallest clearance, or the relaxed step
+/// farthest off the target), whether a posture within the limits with the tip on the target
+/// was clear of the safety distance.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Avoidability {
+    /// The instant judged (s).
+    pub t: f64,
+    /// The oracle found a posture with the tip on target at least the safety distance from
+    /// every obstacle.
+    pub avoidable: bool,
+    /// The best clearance it found (m; `None`: no posture reached the target).
+    pub best_clearance: Option<f64>,
+    /// How far that posture is from the run's posture at `t` (joint-space norm).
+    pub joint_distance: Option<f64>,
+}
+
 /// Seconds spent in each solver status.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StatusTime {
@@ -168,6 +185,9 @@ pub struct Summary {
     pub velocity_limited_steps: usize,
     /// Wall-clock time of the loop (s).
     pub wall_time: f64,
+    /// For a run that ends `collision`, `safety_violated` (by an obstacle) or `task_relaxed`:
+    /// whether the oracle calls its violation avoidable.
+    pub avoidability: Option<Avoidability>,
     /// Each expectation with pass/fail.
     pub expect: Vec<ExpectResult>,
 }
@@ -196,6 +216,13 @@ pub struct Accumulator {
     /// Whether a relaxed step had a tracking error beyond the tolerances.
     relaxed_beyond: bool,
     stopped: bool,
+    /// The postures at the instants the oracle may judge: the first step inside an obstacle,
+    /// the smallest clearance, the relaxed step farthest off the target (with its time and
+    /// position error).
+    q_hit: Vec<f64>,
+    q_min: Vec<f64>,
+    q_relaxed: Vec<f64>,
+    relaxed_at: Option<(f64, f64)>,
 }
 
 impl Accumulator {
@@ -227,6 +254,7 @@ impl Accumulator {
                 limit_events: 0,
                 velocity_limited_steps: 0,
                 wall_time: 0.0,
+                avoidability: None,
                 expect: Vec::new(),
             },
             by_obstacle: vec![f64::MAX; scene.obstacles.len()],
@@ -237,6 +265,10 @@ impl Accumulator {
             depth: 0.0,
             relaxed_beyond: false,
             stopped: false,
+            q_hit: scene.q0.clone(),
+            q_min: scene.q0.clone(),
+            q_relaxed: scene.q0.clone(),
+            relaxed_at: None,
         }
     }
 
@@ -250,8 +282,12 @@ impl Accumulator {
             if s.min_clearance.is_none_or(|m| c.distance < m) {
                 s.min_clearance = Some(c.distance);
                 self.at = Some((c.link, c.obstacle, v.t));
+                self.q_min.copy_from_slice(v.q);
             }
             if c.distance < 0.0 {
+                if self.hit.is_none() {
+                    self.q_hit.copy_from_slice(v.q);
+                }
                 self.hit.get_or_insert((c.link, c.obstacle, v.t));
                 self.depth = self.depth.max(-c.distance);
             }
@@ -272,6 +308,10 @@ impl Accumulator {
                 || r.orientation_error > scene.orientation_tolerance
             {
                 self.relaxed_beyond = true;
+                if self.relaxed_at.is_none_or(|(_, e)| r.position_error > e) {
+                    self.relaxed_at = Some((v.t, r.position_error));
+                    self.q_relaxed.copy_from_slice(v.q);
+                }
             }
         }
         s.max_position_error = s.max_position_error.max(r.position_error);
@@ -375,9 +415,53 @@ impl Accumulator {
             RunStatus::TargetUnreachable
         };
         s.wall_time = wall_time;
+        // The instant the oracle judges, by the status.
+        let judged = match s.status {
+            RunStatus::Collision => self.hit.map(|(_, o, t)| (t, o, &self.q_hit)),
+            RunStatus::SafetyViolated => self
+                .at
+                .filter(|_| s.min_clearance.is_some_and(|c| c < floor))
+                .map(|(_, o, t)| (t, o, &self.q_min)),
+            RunStatus::TaskRelaxed => self.relaxed_at.map(|(t, _)| (t, 0, &self.q_relaxed)),
+            _ => None,
+        };
+        s.avoidability = judged.and_then(|(t, _, q)| avoidability(scene, obstacles, t, q));
         s.expect = judge(scene, s);
         self.summary
     }
+}
+
+/// The oracle's verdict at time `t` of a run of `scene` at posture `q` (`obstacles` any
+/// instance of the scene's, moved to `t` here); `None` when the oracle cannot answer (a
+/// geometry query failed).
+fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Option<Avoidability> {
+    let mut at_t = obstacles.to_vec();
+    for (o, s) in at_t.iter_mut().zip(&scene.obstacles) {
+        s.update(t, o);
+    }
+    let target = scene.trajectory.sample(t).pose;
+    let safety = scene.params.avoidance.safety_distance;
+    let options = crate::reach::ReachOptions {
+        // Enough to call it avoidable: clear by the safety distance twice over.
+        stop_at: 2.0 * safety,
+        ..Default::default()
+    };
+    let reach = crate::reach::best_clearance(
+        &scene.robot,
+        &scene.geometry,
+        &at_t,
+        &target,
+        scene.params.mask,
+        q,
+        &options,
+    )
+    .ok()?;
+    Some(Avoidability {
+        t,
+        avoidable: reach.as_ref().is_some_and(|r| r.clearance >= safety),
+        best_clearance: reach.as_ref().map(|r| r.clearance),
+        joint_distance: reach.as_ref().map(|r| r.joint_distance),
+    })
 }
 
 /// Judges the summary against the scene's `[expect]`.
@@ -428,6 +512,15 @@ pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
     if let Some(b) = e.completes {
         let done = s.status == RunStatus::Completed;
         push("completes", b.to_string(), done.to_string(), b == done);
+    }
+    if let Some(b) = e.avoidable {
+        let actual = s.avoidability.as_ref().map(|a| a.avoidable);
+        push(
+            "avoidable",
+            b.to_string(),
+            actual.map_or_else(|| "no violation judged".to_string(), |a| a.to_string()),
+            actual == Some(b),
+        );
     }
     if let Some(st) = &e.status {
         push(

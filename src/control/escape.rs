@@ -1,0 +1,225 @@
+//! The look-ahead escape over the self-motion (DESIGN §4, "Escape").
+//!
+//! First-order authority can be nil where a short self-motion helps a lot: a ball coming at
+//! an elbow toward the shoulder–wrist axis sees a normal orthogonal to the self-motion, yet a
+//! swing of the elbow about that axis clears it by decimetres. So, every `refresh` seconds:
+//!
+//! ```text
+//! stay      the clearance of q with the obstacles moved `horizon` ahead along their twists
+//! trigger   stay < d_i (else no escape: nothing within reach is predicted to come near)
+//! search    for each unit null vector b_i of the task rows at q, both signs: `substeps`
+//!           steps of step/substeps along ±b_i, each projected back onto the tip pose at q
+//!           (Newton); the end's clearance with the obstacles moved `horizon` ahead
+//! choose    the best end, if it beats staying by `margin`: the direction d = unit(q_end − q)
+//! ```
+//!
+//! Between refreshes the direction is kept. The escape enters the solve as preferred rates:
+//! the rest objective's component along `d` is replaced by `s · speed · d`, with `s ∈ [0, 1]`
+//! the largest scale whose free motion keeps every joint within its velocity limit (the task's
+//! own rates are never scaled for it). Preferred rates are projected into what the task and
+//! the chains leave free, so the escape ranks above the rest posture and below the task, the
+//! chains and the guards: in the prioritised solve it is part of the rates the regularisation
+//! stays near. Fixed work: at most `2 r · substeps` projections and `2 r + 1` distance
+//! evaluations a refresh, none allocating.
+
+use crate::control::ControlError;
+use crate::control::avoidance::Avoidance;
+use crate::control::linalg::dot;
+use crate::control::report::EscapeReport;
+use crate::control::selfmotion::SelfMotion;
+use crate::kinematics::Robot;
+use crate::world::{Ahead, Obstacle, RobotGeometry};
+
+/// Newton iterations per projected substep.
+const NEWTON: usize = 4;
+/// A substep's end counts as on the self-motion when its errors are within this (m, rad).
+const ON_MANIFOLD: f64 = 1e-5;
+/// The preference for the direction already taken, in margins.
+const KEEP: f64 = 3.0;
+/// Share of a joint's velocity limit the escape may fill, with the free motion.
+const HEADROOM: f64 = 0.9;
+
+/// The escape's state and buffers.
+#[derive(Clone, Debug)]
+pub(crate) struct Escape {
+    sm: SelfMotion,
+    trial: Vec<f64>,
+    best: Vec<f64>,
+    /// The unit joint-space direction of the escape, when `active`.
+    direction: Vec<f64>,
+    active: bool,
+    /// Whether the last search took a direction (kept in `direction`).
+    was_active: bool,
+    /// The predicted clearances of the last search: staying, and the best end.
+    stay: f64,
+    gain: f64,
+    /// The time of the next search.
+    next: f64,
+    /// The scale of the step's escape speed (velocity headroom), for its stages.
+    scale: f64,
+}
+
+impl Escape {
+    pub fn new(robot: &Robot, shapes: &RobotGeometry, mask: crate::davies::virtual_chain::TaskMask) -> Self {
+        let n = robot.dof();
+        Escape {
+            sm: SelfMotion::new(robot, shapes, mask, 64),
+            trial: vec![0.0; n],
+            best: vec![0.0; n],
+            direction: vec![0.0; n],
+            active: false,
+            was_active: false,
+            stay: f64::INFINITY,
+            gain: 0.0,
+            next: f64::NEG_INFINITY,
+            scale: 0.0,
+        }
+    }
+
+    /// Room for `obstacles` obstacles.
+    pub fn reserve(&mut self, robot: &Robot, obstacles: usize) {
+        self.sm.reserve(robot, obstacles);
+    }
+
+    /// Forgets the direction: the next step searches again.
+    pub fn reset(&mut self) {
+        self.active = false;
+        self.was_active = false;
+        self.next = f64::NEG_INFINITY;
+    }
+
+    /// Whether the step escapes.
+    pub fn active(&self) -> bool {
+        self.active
+    }
+
+    /// What the step's escape is, for the report (`None`: not escaping).
+    pub fn report(&self) -> Option<EscapeReport> {
+        self.active.then_some(EscapeReport {
+            stay: self.stay,
+            gain: self.gain,
+            scale: self.scale,
+        })
+    }
+
+    /// At the step (time `t`, posture `q`): searches again when due, else keeps the direction.
+    pub fn update(
+        &mut self,
+        t: f64,
+        robot: &Robot,
+        shapes: &RobotGeometry,
+        q: &[f64],
+        obstacles: &[Obstacle],
+        a: &Avoidance,
+    ) -> Result<(), ControlError> {
+        let e = &a.escape;
+        if !e.enabled || obstacles.is_empty() || e.speed == 0.0 {
+            self.active = false;
+            self.was_active = false;
+            return Ok(());
+        }
+        if t < self.next {
+            return Ok(());
+        }
+        self.next = t + e.refresh;
+        let cutoff = a.reach();
+        let h = e.step / e.substeps as f64;
+        // The time at which the escape reaches each substep's posture, at its speed.
+        let dt = h / e.speed;
+        // Staying put, scored as the paths are: the smallest clearance over the substeps'
+        // times, with the obstacles moved along their twists.
+        let mut stay = f64::INFINITY;
+        for i in 1..=e.substeps {
+            let then = Ahead {
+                obstacles,
+                seconds: dt * i as f64,
+            };
+            stay = stay.min(self.sm.clearance(robot, shapes, q, then, cutoff)?);
+        }
+        self.stay = stay;
+        self.active = false;
+        self.gain = 0.0;
+        if stay >= a.influence_distance {
+            self.was_active = false;
+            return Ok(());
+        }
+        let tip = robot.tip_pose(self.sm.kinematics());
+        let r = self.sm.basis(robot, q);
+        let was = self.was_active;
+        let mut best = stay + e.margin;
+        let mut found = false;
+        for c in 0..2 * r {
+            let sign = if c % 2 == 0 { h } else { -h };
+            self.trial.copy_from_slice(q);
+            let mut score = f64::INFINITY;
+            for i in 1..=e.substeps {
+                let b = self.sm.direction(c / 2);
+                self.trial.iter_mut().zip(b).for_each(|(x, b)| *x += sign * b);
+                // The basis stays that of q: the projection does not touch it.
+                if !self.sm.project(robot, &tip, &mut self.trial, NEWTON, ON_MANIFOLD).within(ON_MANIFOLD) {
+                    score = f64::NEG_INFINITY;
+                    break;
+                }
+                let then = Ahead {
+                    obstacles,
+                    seconds: dt * i as f64,
+                };
+                score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, cutoff)?);
+            }
+            // Keeping on the way already taken is preferred (no reversal on a near tie).
+            let along: f64 = self.trial.iter().zip(q).zip(&self.direction).map(|((x, q), d)| (x - q) * d).sum();
+            if was && along > 0.0 {
+                score += KEEP * e.margin;
+            }
+            if score > best {
+                best = score;
+                self.best.copy_from_slice(&self.trial);
+                found = true;
+            }
+        }
+        self.active = found;
+        self.was_active = found;
+        if self.active {
+            self.gain = best - self.stay;
+            self.direction.iter_mut().zip(self.best.iter().zip(q)).for_each(|(d, (b, q))| *d = b - q);
+            let norm = dot(&self.direction, &self.direction).sqrt();
+            if norm > 0.0 && norm.is_finite() {
+                self.direction.iter_mut().for_each(|d| *d /= norm);
+            } else {
+                self.active = false;
+            }
+        }
+        Ok(())
+    }
+
+    /// The scale of the escape speed for the step: the largest `s ∈ [0, 1]` with
+    /// `|x_i + s·Δ_i| ≤ 0.9 limit_i` (or no larger than `|x_i|` where the free motion `x`
+    /// already exceeds it), `Δ` the change [`Escape::apply`] makes to the preferred rates
+    /// `bias`. Kept for the step's stages.
+    pub fn set_scale(&mut self, speed: f64, bias: &[f64], free: &[f64], limits: &[f64]) {
+        let along = dot(bias, &self.direction);
+        let mut s: f64 = 1.0;
+        for ((&x, &d), &limit) in free.iter().zip(&self.direction).zip(limits) {
+            let delta = (speed - along) * d;
+            if delta == 0.0 || !limit.is_finite() {
+                continue;
+            }
+            let room = (HEADROOM * limit).max(x.abs());
+            // |x + s δ| ≤ room for s in [0, 1]: the binding side is the one δ moves toward.
+            let to = if delta > 0.0 { (room - x) / delta } else { (-room - x) / delta };
+            s = s.min(to.max(0.0));
+        }
+        self.scale = s;
+    }
+
+    /// Replaces the component along the escape direction of the preferred rates `bias` by
+    /// `scale · speed` (nothing when the escape is not active).
+    pub fn apply(&self, speed: f64, bias: &mut [f64]) {
+        if !self.active {
+            return;
+        }
+        let along = dot(bias, &self.direction);
+        let change = self.scale * (speed - along);
+        bias.iter_mut().zip(&self.direction).for_each(|(b, d)| *b += change * d);
+    }
+}
