@@ -833,11 +833,7 @@ fn check(paths: &[PathBuf]) -> Result<i32> {
                     Some(_) => format!("{} (unavoidable)", s.status.as_str()),
                     None => s.status.as_str().to_string(),
                 };
-                table.add_row(
-                    [name, status]
-                        .into_iter()
-                        .chain(keys.map(cell)),
-                );
+                table.add_row([name, status].into_iter().chain(keys.map(cell)));
                 if !run_passed(&scene, &s) && code == 0 {
                     code = 1;
                 }

@@ -126,13 +126,21 @@ pub fn best_clearance(
         } else {
             draw(robot, &mut rng, &mut q);
         }
-        if !sm.project(robot, target, &mut q, 100, options.tolerance).within(options.tolerance) {
+        if !sm
+            .project(robot, target, &mut q, 100, options.tolerance)
+            .within(options.tolerance)
+        {
             continue;
         }
         on_target += 1;
         let clearance = ascent.run(robot, shapes, &mut sm, (target, now), &mut q, options)?;
         if best.as_ref().is_none_or(|b| clearance > b.clearance) {
-            let joint_distance = q.iter().zip(from).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+            let joint_distance = q
+                .iter()
+                .zip(from)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
             best = Some(Reach {
                 clearance,
                 posture: q.clone(),
@@ -161,7 +169,7 @@ fn check(o: &ReachOptions) -> Result<(), ReachError> {
             });
         }
     }
-    if !(o.stop_at > 0.0) {
+    if o.stop_at.is_nan() || o.stop_at <= 0.0 {
         return Err(ReachError::Option {
             key: "stop_at",
             reason: format!("must be positive, got {}", o.stop_at),
@@ -179,8 +187,16 @@ fn draw(robot: &Robot, rng: &mut ChaCha8Rng, q: &mut [f64]) {
         } else {
             1.0
         };
-        let lo = if j.limits.lower.is_finite() { j.limits.lower } else { -wide };
-        let hi = if j.limits.upper.is_finite() { j.limits.upper } else { wide };
+        let lo = if j.limits.lower.is_finite() {
+            j.limits.lower
+        } else {
+            -wide
+        };
+        let hi = if j.limits.upper.is_finite() {
+            j.limits.upper
+        } else {
+            wide
+        };
         *qi = if hi > lo { rng.random_range(lo..=hi) } else { lo };
     }
 }
@@ -228,14 +244,20 @@ impl Ascent {
                 if c < 2 * r {
                     let sign = if c % 2 == 0 { 1.0 } else { -1.0 };
                     let d = sm.direction(c / 2);
-                    self.trial.iter_mut().zip(q.iter().zip(d)).for_each(|(t, (q, d))| *t = q + sign * alpha * d);
+                    self.trial
+                        .iter_mut()
+                        .zip(q.iter().zip(d))
+                        .for_each(|(t, (q, d))| *t = q + sign * alpha * d);
                 } else {
                     self.trial
                         .iter_mut()
                         .zip(q.iter().zip(&self.direction))
                         .for_each(|(t, (q, d))| *t = q + alpha * d);
                 }
-                if !sm.project(robot, target, &mut self.trial, 20, o.tolerance).within(o.tolerance) {
+                if !sm
+                    .project(robot, target, &mut self.trial, 20, o.tolerance)
+                    .within(o.tolerance)
+                {
                     continue;
                 }
                 let v = sm.clearance(robot, shapes, &self.trial, now, o.cutoff)?;
@@ -273,13 +295,19 @@ impl Ascent {
         for i in 0..r {
             let b = sm.direction(i);
             let along: f64 = b.iter().zip(&self.direction).map(|(b, g)| b * g).sum();
-            projected[..n].iter_mut().zip(b).for_each(|(p, b)| *p += along * b);
+            projected[..n]
+                .iter_mut()
+                .zip(b)
+                .for_each(|(p, b)| *p += along * b);
         }
         let norm = projected[..n].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(norm > 1e-12) {
+        if norm.is_nan() || norm <= 1e-12 {
             return false;
         }
-        self.direction.iter_mut().zip(&projected[..n]).for_each(|(d, p)| *d = p / norm);
+        self.direction
+            .iter_mut()
+            .zip(&projected[..n])
+            .for_each(|(d, p)| *d = p / norm);
         true
     }
 }
@@ -298,7 +326,10 @@ mod tests {
         let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
         let q = [0.0, 0.3, 1.2, -0.9, 0.4, 0.8, 0.0];
         let target = robot.tip_pose(&robot.forward(&q).unwrap());
-        let pose = Pose::from_parts(Translation3::new(0.6, 0.0, 0.6), UnitQuaternion::identity().into());
+        let pose = Pose::from_parts(
+            Translation3::new(0.6, 0.0, 0.6),
+            UnitQuaternion::identity().into(),
+        );
         let ball = Obstacle::new("ball", Geometry::Sphere { radius: 0.1 }, pose).unwrap();
         let mut sm = SelfMotion::new(&robot, &shapes, TaskMask::POSE, 1);
         let now = Ahead {
@@ -310,9 +341,17 @@ mod tests {
             starts: 4,
             ..Default::default()
         };
-        let reach = best_clearance(&robot, &shapes, std::slice::from_ref(&ball), &target, TaskMask::POSE, &q, &options)
-            .unwrap()
-            .unwrap();
+        let reach = best_clearance(
+            &robot,
+            &shapes,
+            std::slice::from_ref(&ball),
+            &target,
+            TaskMask::POSE,
+            &q,
+            &options,
+        )
+        .unwrap()
+        .unwrap();
         assert!(reach.clearance >= start, "{} < {start}", reach.clearance);
         assert!(sm.task_error(&robot, &reach.posture, &target).within(1e-6));
     }

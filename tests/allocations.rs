@@ -51,13 +51,16 @@ struct Seen {
     damped: usize,
     /// Ticks where a guard binds (the prioritised solve runs).
     binding: usize,
+    /// Ticks that take the look-ahead escape.
+    escaping: usize,
     allocations: u64,
 }
 
 /// Runs `ticks` control ticks of `scene` (RK4 stages included) outside `sim::run`, counting
 /// the allocations of the ticks alone.
-fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool) -> Seen {
+fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool, escape: bool) -> Seen {
     let mut s = scene::load(crate_path(file)).unwrap();
+    s.params.avoidance.escape.enabled = escape;
     if authority {
         s.params.avoidance.selection = assur::control::avoidance::Selection::Authority;
     }
@@ -94,6 +97,9 @@ fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool) -> Seen {
         if cmd.report.guards.iter().any(|g| g.binding) {
             seen.binding += 1;
         }
+        if cmd.report.escape.is_some() {
+            seen.escaping += 1;
+        }
         integrate::step(
             s.integrator,
             t,
@@ -112,31 +118,39 @@ fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool) -> Seen {
 #[test]
 fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
     let runs = [
-        ("scenes/p6r_plane.toml", 1500, false, false),
-        ("scenes/p6r_singular_stop.toml", 1200, true, false),
-        ("scenes/iiwa_boxes_spheres.toml", 800, false, false),
-        ("scenes/iiwa_position_two_chains.toml", 800, false, false),
-        ("scenes/p6r_moving_plane.toml", 800, false, false),
+        ("scenes/p6r_plane.toml", 1500, false, false, false),
+        ("scenes/p6r_singular_stop.toml", 1200, true, false, false),
+        ("scenes/iiwa_boxes_spheres.toml", 800, false, false, false),
+        ("scenes/iiwa_position_two_chains.toml", 800, false, false, false),
+        ("scenes/p6r_moving_plane.toml", 800, false, false, false),
         // Selection by authority (its projections and Gram–Schmidt basis) allocates nothing.
-        ("scenes/p6r_plane.toml", 1500, false, true),
-        ("scenes/iiwa_position_two_chains.toml", 800, false, true),
+        ("scenes/p6r_plane.toml", 1500, false, true, false),
+        ("scenes/iiwa_position_two_chains.toml", 800, false, true, false),
         // A guard binding (link7, fixed by the task): the prioritised solve with its boxes.
-        ("scenes/p6r_task_locked_link.toml", 1500, false, false),
+        ("scenes/p6r_task_locked_link.toml", 1500, false, false, false),
+        // The look-ahead escape searching and steering (opt-in).
+        ("scenes/p6r_falling_ball.toml", 1500, false, false, true),
+        ("scenes/iiwa_position_two_chains.toml", 1500, false, false, true),
     ];
     let mut total = Seen::default();
-    for (file, ticks, damp, authority) in runs {
-        let seen = tick_scene(file, ticks, damp, authority);
+    for (file, ticks, damp, authority, escape) in runs {
+        let seen = tick_scene(file, ticks, damp, authority, escape);
         assert_eq!(seen.allocations, 0, "{file}: {seen:?}");
         total.ticks += seen.ticks;
         total.with_chains += seen.with_chains;
         total.without_chains += seen.without_chains;
         total.damped += seen.damped;
         total.binding += seen.binding;
+        total.escaping += seen.escaping;
     }
     println!("allocation-free ticks: {total:?}");
     assert!(
-        total.with_chains > 100 && total.without_chains > 100 && total.damped > 10 && total.binding > 100,
-        "the runs must cover chains active, inactive and damped, and guards binding: {total:?}"
+        total.with_chains > 100
+            && total.without_chains > 100
+            && total.damped > 10
+            && total.binding > 100
+            && total.escaping > 100,
+        "the runs must cover chains active, inactive and damped, guards binding and escapes: {total:?}"
     );
 }
 

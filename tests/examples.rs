@@ -31,7 +31,9 @@ fn embed_loop_prints_the_verdict_the_readme_describes() {
     let escaping = samples.iter().filter(|s| s.escape.is_some()).count();
     assert!(escaping > 1000, "{escaping} ticks escaped");
     assert!(
-        samples.iter().all(|s| s.escape.is_none() || s.regime != Regime::Tracking),
+        samples
+            .iter()
+            .all(|s| s.escape.is_none() || s.regime != Regime::Tracking),
         "an escaping tick says `tracking`"
     );
 }

@@ -39,7 +39,8 @@ fn shape() -> impl Strategy<Value = String> {
 fn summary_is_finite(s: &sim::Summary) -> Result<(), String> {
     let text = serde_json::to_string(s).map_err(|e| e.to_string())?;
     // serde_json writes NaN and infinities as null; no summary field is optional-and-null
-    // except those that say "none" (min_clearance and its place, collision).
+    // except those that say "none" (min_clearance and its place, collision, the oracle's
+    // verdict of a run without a violation).
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
     let allowed = [
         "min_clearance",
@@ -47,6 +48,7 @@ fn summary_is_finite(s: &sim::Summary) -> Result<(), String> {
         "collision",
         "min_self_clearance",
         "min_self_clearance_at",
+        "avoidability",
     ];
     for (k, x) in v.as_object().unwrap() {
         if x.is_null() && !allowed.contains(&k.as_str()) {

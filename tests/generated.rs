@@ -243,7 +243,9 @@ impl Observer for Watch {
 fn three_hundred_generated_scenes_never_violate_safety_silently() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let arms = arms();
-    let mut table: BTreeMap<(&str, &str, &str), usize> = BTreeMap::new();
+    // Runs, and how many of them the reachability oracle calls avoidable.
+    let mut table: BTreeMap<(&str, &str, &str), (usize, usize)> = BTreeMap::new();
+    let mut named = Vec::new();
     let mut failures = Vec::new();
     let mut fixed_collisions = Vec::new();
     let mut worst: Vec<(f64, String, &str)> = Vec::new();
@@ -281,9 +283,16 @@ fn three_hundred_generated_scenes_never_violate_safety_silently() {
         } else {
             "fixed obstacles"
         };
-        *table
+        let entry = table
             .entry((arm.name, kind, summary.status.as_str()))
-            .or_default() += 1;
+            .or_default();
+        entry.0 += 1;
+        if summary.avoidability.as_ref().is_some_and(|a| a.avoidable) {
+            entry.1 += 1;
+        }
+        if summary.status != RunStatus::Completed && !moving {
+            named.push(format!("{} {}", s.name, summary.status.as_str()));
+        }
         worst.push((watch.0, s.name.clone(), summary.status.as_str()));
         let finite = watch.1
             && summary.max_position_error.is_finite()
@@ -303,9 +312,10 @@ fn three_hundred_generated_scenes_never_violate_safety_silently() {
         }
     }
     println!("status by robot over {runs} scenes:");
-    for ((arm, kind, status), n) in &table {
-        println!("  {arm:<15} {kind:<17} {status:<20} {n}");
+    for ((arm, kind, status), (n, avoidable)) in &table {
+        println!("  {arm:<15} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle)");
     }
+    println!("fixed-obstacle scenes not completed: {named:?}");
     // Among fixed obstacles a collision is the controller's own doing; each is named (known
     // case: a link lying flat on a plane whose single witness point jumps between its ends).
     println!("collisions with fixed obstacles only: {fixed_collisions:?}");

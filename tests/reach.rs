@@ -45,10 +45,7 @@ fn trace(
                 d.iter_mut().for_each(|v| *v = -*v);
             }
             let mut next: Vec<f64> = x.iter().zip(&d).map(|(x, d)| x + h * d).collect();
-            let inside = next
-                .iter()
-                .zip(&robot.joints)
-                .all(|(v, j)| j.limits.contains(*v));
+            let inside = next.iter().zip(&robot.joints).all(|(v, j)| j.limits.contains(*v));
             if !inside || !sm.project(robot, target, &mut next, 10, 1e-10).within(1e-9) {
                 break;
             }
@@ -123,5 +120,11 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
     );
     // The posture returned is on the target, within the limits, and has that clearance.
     assert!(sm.task_error(robot, &reach.posture, &target).within(1e-6));
-    assert!(reach.posture.iter().zip(&robot.joints).all(|(v, j)| j.limits.contains(*v)));
+    assert!(
+        reach
+            .posture
+            .iter()
+            .zip(&robot.joints)
+            .all(|(v, j)| j.limits.contains(*v))
+    );
 }

@@ -158,7 +158,9 @@ pub struct Avoidance {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Escape {
-    /// Whether the escape runs (the annihilator method only).
+    /// Whether the escape runs (the annihilator method only). Off by default for now: on, it
+    /// fixes the falling-ball case of `examples/embed_loop.rs` but moves one suite scene's
+    /// tracking error past its expectation (see docs/escape.md).
     pub enabled: bool,
     /// How far each direction is tried (rad along the unit joint-space direction).
     pub step: f64,
@@ -176,10 +178,10 @@ pub struct Escape {
 impl Default for Escape {
     fn default() -> Self {
         Escape {
-            enabled: true,
+            enabled: false,
             step: 1.6,
             substeps: 8,
-            speed: 0.8,
+            speed: 1.0,
             refresh: 0.02,
             margin: 0.001,
         }
@@ -258,7 +260,10 @@ impl Avoidance {
         positive("avoidance.escape.refresh", e.refresh)?;
         non_negative("avoidance.escape.margin", e.margin)?;
         if !(1..=16).contains(&e.substeps) {
-            return Err(("avoidance.escape.substeps", format!("must be 1 to 16, got {}", e.substeps)));
+            return Err((
+                "avoidance.escape.substeps",
+                format!("must be 1 to 16, got {}", e.substeps),
+            ));
         }
         if self.chains_per_obstacle == 0 {
             return Err(("avoidance.chains_per_obstacle", "must be at least 1".into()));

@@ -29,9 +29,10 @@
 
 use nalgebra::Vector3;
 
-use crate::control::evaluation::{At, Evaluation};
 use crate::control::escape::Escape;
+use crate::control::evaluation::{At, Evaluation};
 use crate::control::events::{Verdict, Watch};
+use crate::control::priority::Outcome;
 use crate::control::report::{Regime, Report, SelfGuard};
 use crate::control::selection::Selector;
 use crate::control::self_collision::SelfCollision;
@@ -289,10 +290,12 @@ impl Controller {
         self.report.escape = None;
         if self.params.method == Method::Annihilator && self.selector.redundancy() > 0 {
             let a = &self.params.avoidance;
-            self.escape.update(t, &self.robot, &self.shapes, q, obstacles, a)?;
+            self.escape
+                .update(t, &self.robot, &self.shapes, q, obstacles, a)?;
             if self.escape.active() {
                 let ws = &mut self.ws;
-                self.escape.set_scale(a.escape.speed, &ws.bias, &ws.free_x, &ws.velocity_limits);
+                self.escape
+                    .set_scale(a.escape.speed, &ws.bias, &ws.free_x, &ws.velocity_limits);
                 self.escape.apply(a.escape.speed, &mut ws.bias);
                 self.report.escape = self.escape.report();
                 free = free_motion(&at, &self.selector, &self.report, target, obstacles, ws)?;
@@ -307,6 +310,11 @@ impl Controller {
         self.selector
             .collect_guards(&at, &mut self.report, obstacles, &self.distances, &self.shapes);
         let evaluated = solve::evaluate(&at, &mut self.report, free, &mut self.ws, &mut self.qdot)?;
+        // The escape ranks below the task: a step whose task yielded while escaping stops the
+        // escape until the next search.
+        if self.report.escape.is_some() && matches!(evaluated.outcome, Outcome::Relaxed { .. }) {
+            self.escape.yield_to_task();
+        }
         self.verdict = self.watch.finish(
             &self.robot,
             &self.params,
@@ -333,7 +341,8 @@ impl Controller {
         self.robot.update(q, &mut self.stage_data)?;
         solve::rest_bias(&self.params, &self.rest, q, &mut self.ws.bias);
         if self.report.escape.is_some() {
-            self.escape.apply(self.params.avoidance.escape.speed, &mut self.ws.bias);
+            self.escape
+                .apply(self.params.avoidance.escape.speed, &mut self.ws.bias);
         }
         let at = At {
             robot: &self.robot,

@@ -23,7 +23,8 @@
 //! evaluations a refresh, none allocating.
 
 use crate::control::ControlError;
-use crate::control::avoidance::Avoidance;
+use crate::control::avoidance::{Avoidance, FULL_AUTHORITY};
+use crate::control::extended as rows;
 use crate::control::linalg::dot;
 use crate::control::report::EscapeReport;
 use crate::control::selfmotion::SelfMotion;
@@ -45,6 +46,7 @@ pub(crate) struct Escape {
     sm: SelfMotion,
     trial: Vec<f64>,
     best: Vec<f64>,
+    row: Vec<f64>,
     /// The unit joint-space direction of the escape, when `active`.
     direction: Vec<f64>,
     active: bool,
@@ -66,6 +68,7 @@ impl Escape {
             sm: SelfMotion::new(robot, shapes, mask, 64),
             trial: vec![0.0; n],
             best: vec![0.0; n],
+            row: vec![0.0; n],
             direction: vec![0.0; n],
             active: false,
             was_active: false,
@@ -91,6 +94,11 @@ impl Escape {
     /// Whether the step escapes.
     pub fn active(&self) -> bool {
         self.active
+    }
+
+    /// Stops the escape until the next search (the task yielded while escaping).
+    pub fn yield_to_task(&mut self) {
+        self.active = false;
     }
 
     /// What the step's escape is, for the report (`None`: not escaping).
@@ -126,25 +134,35 @@ impl Escape {
         let h = e.step / e.substeps as f64;
         // The time at which the escape reaches each substep's posture, at its speed.
         let dt = h / e.speed;
+        let r = self.sm.basis(robot, q);
         // Staying put, scored as the paths are: the smallest clearance over the substeps'
-        // times, with the obstacles moved along their twists.
+        // times, with the obstacles moved along their twists; and the authority of the pair
+        // that sets it.
         let mut stay = f64::INFINITY;
+        let mut authority = 1.0;
         for i in 1..=e.substeps {
             let then = Ahead {
                 obstacles,
                 seconds: dt * i as f64,
             };
-            stay = stay.min(self.sm.clearance(robot, shapes, q, then, cutoff)?);
+            let c = self.sm.clearance(robot, shapes, q, then, cutoff)?;
+            if c < stay {
+                stay = c;
+                authority = self.authority(robot, r);
+            }
         }
         self.stay = stay;
         self.active = false;
         self.gain = 0.0;
-        if stay >= a.influence_distance {
+        // Nothing predicted within the influence distance, or a pair a chain can move: no
+        // escape (the chain's first-order law is the seed's, and it suffices). An escape under
+        // way goes on until nothing is predicted within the influence distance (a pair's
+        // authority changes as the escape moves; switching on it would chatter).
+        if stay >= a.influence_distance || (authority >= FULL_AUTHORITY && !self.was_active) {
             self.was_active = false;
             return Ok(());
         }
         let tip = robot.tip_pose(self.sm.kinematics());
-        let r = self.sm.basis(robot, q);
         let was = self.was_active;
         let mut best = stay + e.margin;
         let mut found = false;
@@ -156,7 +174,11 @@ impl Escape {
                 let b = self.sm.direction(c / 2);
                 self.trial.iter_mut().zip(b).for_each(|(x, b)| *x += sign * b);
                 // The basis stays that of q: the projection does not touch it.
-                if !self.sm.project(robot, &tip, &mut self.trial, NEWTON, ON_MANIFOLD).within(ON_MANIFOLD) {
+                if !self
+                    .sm
+                    .project(robot, &tip, &mut self.trial, NEWTON, ON_MANIFOLD)
+                    .within(ON_MANIFOLD)
+                {
                     score = f64::NEG_INFINITY;
                     break;
                 }
@@ -167,7 +189,13 @@ impl Escape {
                 score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, cutoff)?);
             }
             // Keeping on the way already taken is preferred (no reversal on a near tie).
-            let along: f64 = self.trial.iter().zip(q).zip(&self.direction).map(|((x, q), d)| (x - q) * d).sum();
+            let along: f64 = self
+                .trial
+                .iter()
+                .zip(q)
+                .zip(&self.direction)
+                .map(|((x, q), d)| (x - q) * d)
+                .sum();
             if was && along > 0.0 {
                 score += KEEP * e.margin;
             }
@@ -181,7 +209,10 @@ impl Escape {
         self.was_active = found;
         if self.active {
             self.gain = best - self.stay;
-            self.direction.iter_mut().zip(self.best.iter().zip(q)).for_each(|(d, (b, q))| *d = b - q);
+            self.direction
+                .iter_mut()
+                .zip(self.best.iter().zip(q))
+                .for_each(|(d, (b, q))| *d = b - q);
             let norm = dot(&self.direction, &self.direction).sqrt();
             if norm > 0.0 && norm.is_finite() {
                 self.direction.iter_mut().for_each(|d| *d /= norm);
@@ -190,6 +221,29 @@ impl Escape {
             }
         }
         Ok(())
+    }
+
+    /// The authority (DESIGN §4) of the nearest pair of the last clearance measured at the
+    /// posture of the `r` basis vectors: the share of its row `nᵀ J_p` in the null space.
+    /// 1 when there is no pair (nothing to escape from).
+    fn authority(&mut self, robot: &Robot, r: usize) -> f64 {
+        let Some(p) = self.sm.nearest(robot).copied() else {
+            return 1.0;
+        };
+        rows::normal_row(
+            robot,
+            self.sm.kinematics(),
+            p.link,
+            &p.point_on_link,
+            &p.normal,
+            &mut self.row,
+        );
+        let norm = dot(&self.row, &self.row).sqrt();
+        if norm.is_nan() || norm <= 0.0 {
+            return 0.0;
+        }
+        let inside: f64 = (0..r).map(|i| dot(self.sm.direction(i), &self.row).powi(2)).sum();
+        inside.sqrt() / norm
     }
 
     /// The scale of the escape speed for the step: the largest `s ∈ [0, 1]` with
@@ -206,7 +260,11 @@ impl Escape {
             }
             let room = (HEADROOM * limit).max(x.abs());
             // |x + s δ| ≤ room for s in [0, 1]: the binding side is the one δ moves toward.
-            let to = if delta > 0.0 { (room - x) / delta } else { (-room - x) / delta };
+            let to = if delta > 0.0 {
+                (room - x) / delta
+            } else {
+                (-room - x) / delta
+            };
             s = s.min(to.max(0.0));
         }
         self.scale = s;
@@ -220,6 +278,8 @@ impl Escape {
         }
         let along = dot(bias, &self.direction);
         let change = self.scale * (speed - along);
-        bias.iter_mut().zip(&self.direction).for_each(|(b, d)| *b += change * d);
+        bias.iter_mut()
+            .zip(&self.direction)
+            .for_each(|(b, d)| *b += change * d);
     }
 }

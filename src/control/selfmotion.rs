@@ -276,7 +276,9 @@ mod tests {
         let q0 = [0.1, 0.3, 1.2, -0.9, 0.4, 0.8, 0.2];
         let target = robot.tip_pose(&robot.forward(&q0).unwrap());
         let mut q = q0;
-        q.iter_mut().enumerate().for_each(|(i, v)| *v += 0.05 * (i as f64 - 3.0));
+        q.iter_mut()
+            .enumerate()
+            .for_each(|(i, v)| *v += 0.05 * (i as f64 - 3.0));
         assert!(!sm.task_error(&robot, &q, &target).within(1e-3));
         let e = sm.project(&robot, &target, &mut q, 30, 1e-10);
         assert!(e.within(1e-10), "{e:?}");

@@ -20,7 +20,8 @@ use crate::kinematics::{JointId, Kinematics};
 use crate::world::Obstacle;
 use integrate::Stages;
 pub use summary::{
-    Accumulator, Avoidability, ClearanceAt, CollisionAt, ExpectResult, RegimeTime, RunStatus, StatusTime, Summary, judge,
+    Accumulator, Avoidability, ClearanceAt, CollisionAt, ExpectResult, RegimeTime, RunStatus, StatusTime,
+    Summary, judge,
 };
 
 /// Why a run could not proceed (bad numbers are caught when the scene loads; this is the

@@ -422,7 +422,15 @@ impl Accumulator {
                 .at
                 .filter(|_| s.min_clearance.is_some_and(|c| c < floor))
                 .map(|(_, o, t)| (t, o, &self.q_min)),
-            RunStatus::TaskRelaxed => self.relaxed_at.map(|(t, _)| (t, 0, &self.q_relaxed)),
+            // A relaxation the oracle can judge: an obstacle's guard was at its bound (one of
+            // the robot's own pairs may have relaxed it instead, which the oracle does not see).
+            RunStatus::TaskRelaxed
+                if s.min_clearance.is_some_and(|c| {
+                    c <= scene.params.avoidance.safety_distance + scene.clearance_tolerance
+                }) =>
+            {
+                self.relaxed_at.map(|(t, _)| (t, 0, &self.q_relaxed))
+            }
             _ => None,
         };
         s.avoidability = judged.and_then(|(t, _, q)| avoidability(scene, obstacles, t, q));

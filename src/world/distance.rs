@@ -150,7 +150,10 @@ impl Distances {
         cutoff: f64,
         out: &mut Vec<Pair>,
     ) -> Result<(), GeometryError> {
-        let now = Ahead { obstacles, seconds: 0.0 };
+        let now = Ahead {
+            obstacles,
+            seconds: 0.0,
+        };
         self.measure_ahead(robot, k, geometry, now, cutoff, out)
     }
 
