@@ -513,3 +513,50 @@ fn authority_selection_keeps_the_extended_jacobian_regular() {
     );
     assert_eq!(by_authority.status, RunStatus::TaskRelaxed);
 }
+
+/// The look-ahead escape (issue 24, DESIGN §4) on the situations where first-order authority
+/// sees no way: the P6R under a falling ball (`examples/embed_loop.rs`), the Panda with a
+/// ball coming at its elbow toward the shoulder–wrist axis and along it. The minimum-norm
+/// baseline goes inside the ball; the default method with the escape completes (clearance ≥
+/// d_s − 1 mm, pose within 1e-3 m); without the escape it does not, and the reachability
+/// oracle calls that violation avoidable.
+#[test]
+fn the_escape_keeps_task_and_clearance_where_first_order_authority_fails() {
+    for file in [
+        "scenes/p6r_falling_ball.toml",
+        "scenes/panda_elbow_toward.toml",
+        "scenes/panda_elbow_along.toml",
+    ] {
+        let mut s = scene::load(crate_path(file)).unwrap();
+        assert!(s.params.avoidance.escape.enabled, "{file}");
+        let d_s = s.params.avoidance.safety_distance;
+        let with = sim::run(&s, None).unwrap();
+        assert_eq!(with.status, RunStatus::Completed, "{file}: {with:?}");
+        assert!(
+            with.min_clearance.is_some_and(|c| c >= d_s - 1e-3),
+            "{file}: {:?}",
+            with.min_clearance
+        );
+        assert!(
+            with.max_position_error <= 1e-3,
+            "{file}: {}",
+            with.max_position_error
+        );
+        s.params.avoidance.escape.enabled = false;
+        let without = sim::run(&s, None).unwrap();
+        assert_ne!(
+            without.status,
+            RunStatus::Completed,
+            "{file}: first order alone completed"
+        );
+        let verdict = without.avoidability.as_ref().expect("a violation is judged");
+        assert!(verdict.avoidable, "{file}: {verdict:?}");
+        s.params.method = Method::Pseudoinverse;
+        let baseline = sim::run(&s, None).unwrap();
+        assert!(
+            baseline.min_clearance.is_some_and(|c| c < 0.0),
+            "{file}: the baseline stays out at {:?}",
+            baseline.min_clearance
+        );
+    }
+}
