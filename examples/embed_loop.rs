@@ -42,9 +42,9 @@ pub fn simulate(
     let mut params = Params::default();
     params.avoidance.safety_distance = 0.05;
     params.avoidance.influence_distance = 0.15;
-    // The look-ahead escape over the self-motion (DESIGN §4): without it the first-order
-    // avoidance lets this ball reach the elbow.
-    params.avoidance.escape.enabled = true;
+    // The look-ahead escape over the self-motion (DESIGN §4) is on by default; without it
+    // (`params.avoidance.escape.enabled = false`) the first-order avoidance lets this ball
+    // reach the elbow.
     let mut controller = Controller::new(robot, shapes, params)?;
 
     // "Measured" posture: here integrated from the commands, on a real arm the encoders.

@@ -150,7 +150,7 @@ pub struct Avoidance {
 }
 
 /// The escape over the self-motion (DESIGN §4): when the clearance predicted for staying put
-/// falls below the influence distance within the look-ahead (`step / speed` seconds), both
+/// falls below the safety distance within the look-ahead (`horizon`), both
 /// signs of every null-space direction are tried `step` ahead in projected substeps, each
 /// scored by its smallest clearance with the obstacles moved along their twists to the time
 /// the escape would reach it, and the self-motion is steered toward the best, above the rest
@@ -158,10 +158,11 @@ pub struct Avoidance {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Escape {
-    /// Whether the escape runs (the annihilator method only). Off by default for now: on, it
-    /// fixes the falling-ball case of `examples/embed_loop.rs` but moves one suite scene's
-    /// tracking error past its expectation (see docs/escape.md).
+    /// Whether the escape runs (the annihilator method only).
     pub enabled: bool,
+    /// How far ahead the obstacles are seen (s): each path's last substep is judged with the
+    /// obstacles moved this far along their twists, the others in proportion.
+    pub horizon: f64,
     /// How far each direction is tried (rad along the unit joint-space direction).
     pub step: f64,
     /// In how many projected steps.
@@ -171,19 +172,21 @@ pub struct Escape {
     pub speed: f64,
     /// How often the search runs (s); its direction is kept in between.
     pub refresh: f64,
-    /// The gain over staying put below which no escape is taken (m).
+    /// The gain over staying put below which no escape is taken, as a share of the band
+    /// `influence_distance − safety_distance` (scale-free).
     pub margin: f64,
 }
 
 impl Default for Escape {
     fn default() -> Self {
         Escape {
-            enabled: false,
+            enabled: true,
+            horizon: 2.0,
             step: 1.6,
             substeps: 8,
             speed: 1.0,
             refresh: 0.02,
-            margin: 0.001,
+            margin: 0.1,
         }
     }
 }
@@ -255,6 +258,7 @@ impl Avoidance {
             ));
         }
         let e = &self.escape;
+        positive("avoidance.escape.horizon", e.horizon)?;
         positive("avoidance.escape.step", e.step)?;
         positive("avoidance.escape.speed", e.speed)?;
         positive("avoidance.escape.refresh", e.refresh)?;

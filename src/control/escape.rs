@@ -5,12 +5,17 @@
 //! swing of the elbow about that axis clears it by decimetres. So, every `refresh` seconds:
 //!
 //! ```text
-//! stay      the clearance of q with the obstacles moved `horizon` ahead along their twists
-//! trigger   stay < d_i (else no escape: nothing within reach is predicted to come near)
-//! search    for each unit null vector b_i of the task rows at q, both signs: `substeps`
-//!           steps of step/substeps along ±b_i, each projected back onto the tip pose at q
-//!           (Newton); the end's clearance with the obstacles moved `horizon` ahead
-//! choose    the best end, if it beats staying by `margin`: the direction d = unit(q_end − q)
+//! look-ahead  the horizon T, in `substeps` times t_i = i T / substeps
+//! stay        the smallest clearance of q at the t_i, obstacles moved along their twists
+//! trigger     stay < d_s for a pair with less than full authority (< 0.1); under way, the
+//!             escape goes on while stay < d_i
+//! search      for each unit null vector b_i of the task rows at q, both signs: `substeps`
+//!             steps of step/substeps along ±b_i, each projected back onto the tip pose at q
+//!             (Newton); the path's score is its smallest clearance, each substep's posture
+//!             with the obstacles at its t_i (the escape's speed is not read: a faster
+//!             escape gets there sooner); the direction already taken gets 3 margins more
+//! choose      the best path, if it beats staying by `margin` × (d_i − d_s): the direction
+//!             d = unit(q_end − q)
 //! ```
 //!
 //! Between refreshes the direction is kept. The escape enters the solve as preferred rates:
@@ -19,8 +24,9 @@
 //! own rates are never scaled for it). Preferred rates are projected into what the task and
 //! the chains leave free, so the escape ranks above the rest posture and below the task, the
 //! chains and the guards: in the prioritised solve it is part of the rates the regularisation
-//! stays near. Fixed work: at most `2 r · substeps` projections and `2 r + 1` distance
-//! evaluations a refresh, none allocating.
+//! stays near. A tick whose task yields while escaping stops the escape until the next search.
+//! Fixed work: at most `2 r · substeps` projections (4 Newton iterations each) and
+//! `(2 r + 1) · substeps` distance evaluations a refresh, none allocating.
 
 use crate::control::ControlError;
 use crate::control::avoidance::{Avoidance, FULL_AUTHORITY};
@@ -132,39 +138,42 @@ impl Escape {
         self.next = t + e.refresh;
         let cutoff = a.reach();
         let h = e.step / e.substeps as f64;
-        // The time at which the escape reaches each substep's posture, at its speed.
-        let dt = h / e.speed;
+        // The time each substep's posture is judged at.
+        let dt = e.horizon / e.substeps as f64;
         let r = self.sm.basis(robot, q);
         // Staying put, scored as the paths are: the smallest clearance over the substeps'
-        // times, with the obstacles moved along their twists; and the authority of the pair
-        // that sets it.
+        // times, with the obstacles moved along their twists; and the smallest authority among
+        // the pairs predicted below the safety distance on the way.
         let mut stay = f64::INFINITY;
-        let mut authority = 1.0;
+        let mut authority: f64 = 1.0;
         for i in 1..=e.substeps {
             let then = Ahead {
                 obstacles,
                 seconds: dt * i as f64,
             };
             let c = self.sm.clearance(robot, shapes, q, then, cutoff)?;
-            if c < stay {
-                stay = c;
-                authority = self.authority(robot, r);
+            stay = stay.min(c);
+            if c < a.safety_distance {
+                authority = authority.min(self.authority(robot, r));
             }
         }
         self.stay = stay;
         self.active = false;
         self.gain = 0.0;
-        // Nothing predicted within the influence distance, or a pair a chain can move: no
-        // escape (the chain's first-order law is the seed's, and it suffices). An escape under
-        // way goes on until nothing is predicted within the influence distance (a pair's
-        // authority changes as the escape moves; switching on it would chatter).
-        if stay >= a.influence_distance || (authority >= FULL_AUTHORITY && !self.was_active) {
+        // An escape starts when staying is predicted to come below the safety distance, for a
+        // pair a chain cannot move (authority below full: the chain's first-order law is the
+        // seed's, and where it has authority it suffices). Under way, it goes on until nothing
+        // is predicted within the influence distance (a pair's authority changes as the escape
+        // moves; switching on it, or on d_s, would chatter).
+        let starts = stay < a.safety_distance && authority < FULL_AUTHORITY;
+        if stay >= a.influence_distance || !(starts || self.was_active) {
             self.was_active = false;
             return Ok(());
         }
         let tip = robot.tip_pose(self.sm.kinematics());
         let was = self.was_active;
-        let mut best = stay + e.margin;
+        let margin = e.margin * (a.influence_distance - a.safety_distance);
+        let mut best = stay + margin;
         let mut found = false;
         for c in 0..2 * r {
             let sign = if c % 2 == 0 { h } else { -h };
@@ -197,7 +206,7 @@ impl Escape {
                 .map(|((x, q), d)| (x - q) * d)
                 .sum();
             if was && along > 0.0 {
-                score += KEEP * e.margin;
+                score += KEEP * margin;
             }
             if score > best {
                 best = score;
