@@ -560,3 +560,78 @@ fn the_escape_keeps_task_and_clearance_where_first_order_authority_fails() {
         );
     }
 }
+
+/// Below the safety distance with redundancy left, the link is pushed back out (issue 24):
+/// the UR5 (6 joints) under a position task (redundancy 3) holds its tip while a ball sits
+/// 3 mm inside the safety distance of the nearest link. Within 0.5 s the clearance is back
+/// above d_s less the tolerance, and it stays there; the tip holds to 1e-3 m.
+#[test]
+fn a_link_started_inside_the_safety_distance_is_pushed_back_out() {
+    use assur::control::task::Trajectory;
+    use assur::world::{Distances, Geometry, Obstacle};
+    struct Clearance(Vec<(f64, f64)>);
+    impl sim::Observer for Clearance {
+        fn step(&mut self, s: &sim::Scene, v: &sim::StepView<'_>) {
+            let d = v
+                .report
+                .pairs
+                .iter()
+                .filter(|p| s.robot.link(p.link).body > 0)
+                .map(|p| p.distance)
+                .fold(f64::INFINITY, f64::min);
+            self.0.push((v.t, d));
+        }
+    }
+    let mut s = scene::load(crate_path("scenes/ur5_ball.toml")).unwrap();
+    let (robot, d_s) = (&s.robot, s.params.avoidance.safety_distance);
+    let k = robot.forward(&s.q0).unwrap();
+    s.trajectory = Trajectory::Hold(robot.tip_pose(&k));
+    // A ball placed by the forearm, then moved along the pair's normal to d_s − 3 mm.
+    let forearm = robot.link_id("forearm_link").unwrap();
+    let centre = robot.link_pose(&k, forearm).translation.vector + nalgebra::Vector3::new(0.0, 0.25, 0.1);
+    let radius = 0.05;
+    let place = |c: nalgebra::Vector3<f64>| {
+        Obstacle::new(
+            "ball",
+            Geometry::Sphere { radius },
+            assur::spatial::screw::Pose::from_parts(c.into(), Default::default()),
+        )
+        .unwrap()
+    };
+    let mut distances = Distances::new(&s.geometry, 1);
+    let mut pairs = Vec::new();
+    let mut c = centre;
+    for _ in 0..20 {
+        distances
+            .measure(robot, &k, &s.geometry, &[place(c)], 1.0, &mut pairs)
+            .unwrap();
+        let p = pairs
+            .iter()
+            .filter(|p| robot.link(p.link).body > 0)
+            .min_by(|a, b| a.distance.total_cmp(&b.distance))
+            .copied()
+            .unwrap();
+        c += p.normal * (p.distance - (d_s - 0.003));
+    }
+    s.obstacles[0].obstacle = place(c);
+    s.duration = 2.0;
+    let mut seen = Clearance(Vec::new());
+    let summary = sim::run(&s, Some(&mut seen)).unwrap();
+    let start = seen.0[0].1;
+    assert!((start - (d_s - 0.003)).abs() < 1e-6, "starts at {start}");
+    let floor = d_s - s.clearance_tolerance;
+    let back = seen.0.iter().find(|(_, d)| *d >= floor).map(|(t, _)| *t);
+    assert!(back.is_some_and(|t| t <= 0.5), "back above {floor} m at {back:?}");
+    let after = seen
+        .0
+        .iter()
+        .filter(|(t, _)| *t >= back.unwrap())
+        .map(|(_, d)| *d)
+        .fold(f64::INFINITY, f64::min);
+    assert!(after >= floor, "came back down to {after} m");
+    assert!(
+        summary.max_position_error <= 1e-3,
+        "tip {}",
+        summary.max_position_error
+    );
+}

@@ -341,10 +341,20 @@ impl Avoidance {
     }
 
     /// The commanded distance rate `ż_c` for a pair at distance `d` whose free motion
-    /// (the solution without this pair) changes the distance at `d_dot_free`.
+    /// (the solution without this pair) changes the distance at `d_dot_free`. Below the safety
+    /// distance the damper pushes out at least as fast as a guard does: back to `d_s` within
+    /// the guard horizon τ, at most at the approach speed ξ (the cap alone, whose slope is
+    /// ξ/(d_i − d_s), took `(d_i − d_s)/ξ` = 0.8 s per e-fold by default).
     pub fn z_rate(&self, d: f64, d_dot_free: f64) -> f64 {
         match self.law {
-            Law::Damper => d_dot_free.max(self.cap(d)),
+            Law::Damper => {
+                let out = if d < self.safety_distance {
+                    ((self.safety_distance - d) / self.guard_horizon).min(self.approach_speed)
+                } else {
+                    f64::NEG_INFINITY
+                };
+                d_dot_free.max(self.cap(d)).max(out)
+            }
             Law::Hold => 0.0,
             Law::Track => self.track_gain * (self.track_distance - d),
         }
@@ -387,8 +397,13 @@ mod tests {
         assert!((a.z_rate(0.15, -1.0) + 0.1).abs() < 1e-15);
         // At the safety distance the approach speed allowed is zero.
         assert_eq!(a.z_rate(0.05, -1.0), 0.0);
-        // Below it the law pushes away.
+        // Below it the law pushes away, back within the guard horizon, at most at ξ.
         assert!(a.z_rate(0.03, -1.0) > 0.0);
+        assert_eq!(a.z_rate(0.03, -1.0), a.approach_speed);
+        let just = a.z_rate(0.05 - 1e-4, -1.0);
+        assert!((just - 1e-4 / a.guard_horizon).abs() < 1e-12, "{just}");
+        // Continuous at d_s.
+        assert!(a.z_rate(0.05 - 1e-12, -1.0).abs() < 1e-9);
     }
 
     #[test]
