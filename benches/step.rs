@@ -15,6 +15,10 @@
 //!   `sim::run`, reported per step (target ≤ 8 µs), and the same logged to memory;
 //! * `obstacles/iiwa_4` and `obstacles/iiwa_256`: one iiwa tick among its scene's obstacles
 //!   plus far ones (target: 256 ≤ 3 × 4);
+//! * `escape/p6r_falling_ball_escaping`: the ticks of `scenes/p6r_falling_ball.toml` where
+//!   the look-ahead escape runs, in order (a search every 20 ms, the direction reused in
+//!   between), against `escape/p6r_falling_ball_without_escape` at the same postures (target:
+//!   ≤ 3 ×), and `escape/p6r_falling_ball_search_every_tick` (one search's cost);
 //! * `kernel/p6r_rates_only` (the same without the σ estimates: what an RK4 stage pays) and
 //!   `kernel/p6r_rows_only` (FK + rows), to split the kernel's time;
 //! * the general graph path and the exact monitor, for reference.
@@ -235,6 +239,52 @@ fn controller(c: &mut Criterion) {
     );
 }
 
+/// The ticks of `p6r_falling_ball` (the P6R holds its pose while a ball falls past its
+/// elbow) where the escape runs, replayed in order: with the escape (searching every 20 ms,
+/// its direction reused in between), without it at the same postures, and searching at every
+/// tick (the cost of one search).
+fn escape(c: &mut Criterion) {
+    let s = scene::load(root().join("scenes/p6r_falling_ball.toml")).unwrap();
+    let mut run = Escaping::default();
+    sim::run(&s, Some(&mut run)).unwrap();
+    assert!(run.0.len() > 500, "{} escaping ticks", run.0.len());
+    let mut g = c.benchmark_group("escape");
+    for (name, enabled, refresh) in [
+        ("p6r_falling_ball_escaping", true, 0.02),
+        ("p6r_falling_ball_without_escape", false, 0.02),
+        ("p6r_falling_ball_search_every_tick", true, 1e-9),
+    ] {
+        let mut params = s.params.clone();
+        params.avoidance.escape.enabled = enabled;
+        params.avoidance.escape.refresh = refresh;
+        let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), params).unwrap();
+        ctl.reserve_obstacles(s.obstacles.len());
+        ctl.start(&s.q0).unwrap();
+        let mut next = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let (t, q, target, obstacles) = &run.0[next];
+                next = (next + 1) % run.0.len();
+                let cmd = ctl.step(*t, black_box(q), target, obstacles).unwrap();
+                black_box(cmd.qdot[0])
+            })
+        });
+    }
+    g.finish();
+}
+
+/// The steps of a run whose tick escapes: time, posture, target and obstacles, in order.
+#[derive(Default)]
+struct Escaping(Vec<(f64, Vec<f64>, Target, Vec<Obstacle>)>);
+
+impl Observer for Escaping {
+    fn step(&mut self, _: &Scene, v: &StepView<'_>) {
+        if v.report.escape.is_some() {
+            self.0.push((v.t, v.q.to_vec(), *v.target, v.obstacles.to_vec()));
+        }
+    }
+}
+
 /// `count` spheres 3–8 m from the base, scattered on a spiral: far from every link.
 fn far_obstacles(count: usize) -> Vec<Obstacle> {
     (0..count)
@@ -290,5 +340,5 @@ fn scene_runs(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, kernel, controller, obstacles, scene_runs);
+criterion_group!(benches, kernel, controller, escape, obstacles, scene_runs);
 criterion_main!(benches);

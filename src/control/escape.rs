@@ -132,7 +132,9 @@ impl Escape {
             self.was_active = false;
             return Ok(());
         }
-        if t < self.next {
+        // Between searches the direction is kept; a time before the last search (a loop
+        // restarted) searches again.
+        if t < self.next && t >= self.next - e.refresh {
             return Ok(());
         }
         self.next = t + e.refresh;
