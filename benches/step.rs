@@ -11,6 +11,8 @@
 //!   `controller/p6r_guard_binding`: a tick of `scenes/p6r_task_locked_link.toml` where the
 //!   guard of link7 (fixed by the pose task, so guarded and not chained) binds and the
 //!   prioritised solve runs (the avoidance issue's budget: within 2 × the tick's 3 µs);
+//! * `controller/panda_rail_8_joints` against `controller/panda_7_joints`: the Panda on its
+//!   rail and without it, the same balls and line (target: 8 joints ≤ 1.5 × 7);
 //! * `scene/p6r_plane_rk4`: the whole `scenes/p6r_plane.toml` run (1751 RK4 steps) through
 //!   `sim::run`, reported per step (target ≤ 8 µs), and the same logged to memory;
 //! * `obstacles/iiwa_4` and `obstacles/iiwa_256`: one iiwa tick among its scene's obstacles
@@ -40,7 +42,7 @@ use assur::io::scene::Scene;
 use assur::io::{scene, urdf};
 use assur::sim::{self, Observer, StepView};
 use assur::spatial::screw::Pose;
-use assur::world::{Geometry, Obstacle};
+use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{Translation3, Vector3};
 
@@ -227,6 +229,24 @@ fn controller(c: &mut Criterion) {
         })
     });
     g.finish();
+    // The Panda on its rail (8 joints) and the same Panda without it (7 joints), the same
+    // balls and line (the rail at 0 puts the base where the Panda's is): the dense solver's
+    // generic path against its fixed-size 7-joint one.
+    let rail = scene::load(root().join("scenes/panda_rail_two_balls.toml")).unwrap();
+    tick(c, "controller", "panda_rail_8_joints", &rail, Vec::new(), false);
+    let mut arm = rail.clone();
+    let options = urdf::LoadOptions {
+        tip: Some("panda_hand".into()),
+        ..Default::default()
+    };
+    arm.robot = urdf::load(
+        root().join("urdf/example-robot-data/robots/panda_description/urdf/panda.urdf"),
+        &options,
+    )
+    .unwrap();
+    arm.geometry = RobotGeometry::new(&arm.robot, MeshMode::ConvexHull).unwrap();
+    arm.q0 = rail.q0[1..].to_vec();
+    tick(c, "controller", "panda_7_joints", &arm, Vec::new(), false);
     // The same tick without the self-collision checks (what they cost).
     s.params.avoidance.self_collision = false;
     tick(
