@@ -142,13 +142,13 @@ impl Escape {
         let h = e.step / e.substeps as f64;
         // The time each substep's posture is judged at.
         let dt = e.horizon / e.substeps as f64;
-        let r = self.sm.basis(robot, q);
         // Staying put, scored as the paths are: the smallest clearance over the substeps'
-        // times, with the obstacles moved along their twists; and the smallest authority among
-        // the pairs predicted below the safety distance on the way.
+        // times, with the obstacles moved along their twists (once, when none moves).
+        let moving = obstacles.iter().any(|o| o.twist.iter().any(|v| *v != 0.0));
+        let times = if moving { e.substeps } else { 1 };
         let mut stay = f64::INFINITY;
-        let mut authority: f64 = 1.0;
-        for i in 1..=e.substeps {
+        let mut below = 0u32;
+        for i in 1..=times {
             let then = Ahead {
                 obstacles,
                 seconds: dt * i as f64,
@@ -156,21 +156,36 @@ impl Escape {
             let c = self.sm.clearance(robot, shapes, q, then, cutoff)?;
             stay = stay.min(c);
             if c < a.safety_distance {
-                authority = authority.min(self.authority(robot, r));
+                below |= 1 << i;
             }
         }
         self.stay = stay;
         self.active = false;
         self.gain = 0.0;
-        // An escape starts when staying is predicted to come below the safety distance, for a
-        // pair a chain cannot move (authority below full: the chain's first-order law is the
-        // seed's, and where it has authority it suffices). Under way, it goes on until nothing
-        // is predicted within the influence distance (a pair's authority changes as the escape
-        // moves; switching on it, or on d_s, would chatter).
-        let starts = stay < a.safety_distance && authority < FULL_AUTHORITY;
-        if stay >= a.influence_distance || !(starts || self.was_active) {
+        if stay >= a.influence_distance || (stay >= a.safety_distance && !self.was_active) {
             self.was_active = false;
             return Ok(());
+        }
+        let r = self.sm.basis(robot, q);
+        // An escape starts when staying is predicted to come below the safety distance, for a
+        // pair a chain cannot move: the smallest authority among the pairs predicted below it
+        // is less than full (where a chain has authority, its first-order law is the seed's,
+        // and it suffices). Under way, it goes on until nothing is predicted within the
+        // influence distance (a pair's authority changes as the escape moves; switching on it,
+        // or on d_s, would chatter).
+        if !self.was_active {
+            let mut authority: f64 = 1.0;
+            for i in (1..=times).filter(|i| below & (1 << i) != 0) {
+                let then = Ahead {
+                    obstacles,
+                    seconds: dt * i as f64,
+                };
+                self.sm.clearance(robot, shapes, q, then, cutoff)?;
+                authority = authority.min(self.authority(robot, r));
+            }
+            if authority >= FULL_AUTHORITY {
+                return Ok(());
+            }
         }
         let tip = robot.tip_pose(self.sm.kinematics());
         let was = self.was_active;
