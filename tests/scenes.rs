@@ -635,3 +635,30 @@ fn a_link_started_inside_the_safety_distance_is_pushed_back_out() {
         summary.max_position_error
     );
 }
+
+/// The Panda on a 1.4 m rail (8 joints, redundancy 2 under the pose task) carries its hand
+/// along the rail past two balls (issue 24): the baseline drives the elbow into its ball; the
+/// default keeps both balls at the safety distance less 1 mm and the pose within 1e-3 m, the
+/// chains' self-motion giving way within the velocity limits before the task would.
+#[test]
+fn the_panda_on_a_rail_passes_two_balls_with_the_pose_held() {
+    let mut s = scene::load(crate_path("scenes/panda_rail_two_balls.toml")).unwrap();
+    assert_eq!(s.robot.dof(), 8);
+    let d_s = s.params.avoidance.safety_distance;
+    let run = sim::run(&s, None).unwrap();
+    assert_eq!(run.status, RunStatus::Completed, "{run:?}");
+    assert!(run.min_clearance.is_some_and(|c| c >= d_s - 1e-3));
+    assert!(run.max_position_error <= 1e-3 && run.max_orientation_error <= 1e-3);
+    assert!(
+        run.max_active_chains == 2,
+        "two chains: {}",
+        run.max_active_chains
+    );
+    s.params.method = Method::Pseudoinverse;
+    let baseline = sim::run(&s, None).unwrap();
+    assert!(
+        baseline.min_clearance.is_some_and(|c| c < 0.0),
+        "{:?}",
+        baseline.min_clearance
+    );
+}

@@ -248,7 +248,40 @@ impl Prioritised {
         limits: &[f64],
         null: Option<&[f64]>,
     ) -> Outcome {
+        self.staged(task, v, x0, (limits, false), null)
+    }
+
+    /// [`Prioritised::solve`] with the velocity limits as constraints of stage 1 too, for
+    /// rates `x0` that exceed them only through their self-motion: the self-motion then gives
+    /// way within the limits while the task stays exact and every constraint holds (stage 1),
+    /// and only if that is impossible does the task yield (stage 2, as in `solve`).
+    pub fn solve_boxed(
+        &mut self,
+        task: &[f64],
+        v: &[f64],
+        x0: &[f64],
+        limits: &[f64],
+        null: Option<&[f64]>,
+    ) -> Outcome {
+        self.staged(task, v, x0, (limits, true), null)
+    }
+
+    /// The stages of [`Prioritised::solve`]; with `boxed`, the velocity limits' boxes are
+    /// constraints from stage 1 on.
+    fn staged(
+        &mut self,
+        task: &[f64],
+        v: &[f64],
+        x0: &[f64],
+        (limits, boxed): (&[f64], bool),
+        null: Option<&[f64]>,
+    ) -> Outcome {
+        let kept = self.len();
+        if boxed {
+            self.push_limits(limits);
+        }
         if self.meets(x0) {
+            self.truncate(kept);
             return Outcome::Exact;
         }
         self.load(task, v);
@@ -268,17 +301,15 @@ impl Prioritised {
                 .all(|((x, x0), l)| x.abs() <= l.max(x0.abs()))
         };
         if exact && within(&self.x) {
+            self.truncate(kept);
             return Outcome::SelfMotion;
         }
         // 2. The task yields within the velocity limits (boxes −l ≤ q̇ ≤ l for this stage
         // only), so the relaxed rates are not scaled down afterwards — unless the limits and
         // the constraints contradict each other: then the constraints alone (safety first;
         // the rates are scaled down after).
-        let kept = self.len();
-        for (i, &l) in limits.iter().enumerate() {
-            if l.is_finite() {
-                self.push_box(i, -l, l);
-            }
+        if !boxed {
+            self.push_limits(limits);
         }
         let outcome = self.relaxed(v.len(), x0, 0.0, true);
         let within_limits = self.len() > kept;
@@ -286,6 +317,15 @@ impl Prioritised {
         match outcome {
             Outcome::Relaxed { met: false, .. } if within_limits => self.relaxed(v.len(), x0, 0.0, true),
             _ => outcome,
+        }
+    }
+
+    /// The boxes `−l ≤ q̇ ≤ l` of the finite velocity limits `limits`.
+    fn push_limits(&mut self, limits: &[f64]) {
+        for (i, &l) in limits.iter().enumerate() {
+            if l.is_finite() {
+                self.push_box(i, -l, l);
+            }
         }
     }
 

@@ -437,7 +437,13 @@ fn enforce(
         let step = at.at_step().then_some(report);
         cs.binding(prio, x, outcome, step)
     };
-    if constraints.all_met(at, &src, out) {
+    // Rates beyond a velocity limit only through their self-motion (the free motion is within
+    // the limits): the self-motion gives way within the limits in the prioritised solve,
+    // before the task does, instead of the whole vector being scaled down with the task.
+    let limits = &ws.velocity_limits;
+    let within = |x: &[f64]| x.iter().zip(limits).all(|(v, l)| v.abs() <= *l);
+    let boxed = status == Status::Regular && !within(out) && within(&ws.free_x);
+    if !boxed && constraints.all_met(at, &src, out) {
         // Nothing binds: the rates stay as solved (the prioritised solve would return them).
         return (
             Outcome::Exact,
@@ -450,8 +456,12 @@ fn enforce(
         Status::Regular => {
             let one_free = task_null(one_factor, &ws.null, &mut ws.free, &mut ws.unit_null);
             let (free, null) = (&ws.free, one_free.then_some(&ws.unit_null[..]));
-            ws.prio
-                .solve(free.matrix(), free.rhs(), out, &ws.velocity_limits, null)
+            let (task, v, limits) = (free.matrix(), free.rhs(), &ws.velocity_limits);
+            if boxed {
+                ws.prio.solve_boxed(task, v, out, limits, null)
+            } else {
+                ws.prio.solve(task, v, out, limits, null)
+            }
         }
         // Near a singular posture the task is only met in the least-squares sense, with the
         // solver's damping.
