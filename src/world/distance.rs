@@ -307,14 +307,17 @@ impl Distances {
     }
 
     /// The other witness points of a measured pair (DESIGN §4: a link side-on to a face has
-    /// its nearest point jump between its ends): the vertices of the collider's support
-    /// feature toward the obstacle (parry's polygonal feature: a cylinder's side segment, a
-    /// box's face), each with its own distance and normal from a point projection onto the
-    /// obstacle. Those closer than `prediction` and not the pair's own point go into `out`
-    /// (not cleared), as pairs of the same link and obstacle. Colliders parry has no feature
-    /// map for (balls) give none; a hull's support feature is one facet, usually small, so
-    /// a hull gains little. Call after [`Distances::measure`] at the same
-    /// posture. Allocation-free.
+    /// its nearest point jump between its ends): up to four vertices of the collider facing
+    /// the obstacle, each with its own distance and normal from a point projection onto the
+    /// obstacle. For a primitive, the vertices of its support feature toward the obstacle
+    /// (parry's polygonal feature: a cylinder's side segment, a box's face); for a convex
+    /// hull (a mesh link), whose support feature is one small facet, the hull's vertices
+    /// within `prediction − distance` of its support plane toward the obstacle, spread out
+    /// (each the farthest from the pair's point and those already taken), so a link lying
+    /// along a face is guarded at both ends. Those closer than `prediction` and not the
+    /// pair's own point go into `out` (not cleared), as pairs of the same link and obstacle.
+    /// Balls give none. Call after [`Distances::measure`] at the same posture.
+    /// Allocation-free.
     pub fn witnesses(
         &self,
         geometry: &RobotGeometry,
@@ -332,13 +335,28 @@ impl Distances {
             return;
         };
         let n = to_parry_vector(&pair.normal);
-        let Some((map, border)) = collider.shape.as_polygonal_feature_map() else {
+        let pose = to_parry(frame);
+        // The vertices to project: a hull's spread over the side facing the obstacle, else
+        // the support feature's.
+        let mut vertices = [PVec::ZERO; MAX_WITNESSES];
+        let (count, border) = if let Some(hull) = collider.shape.as_convex_polyhedron() {
+            let toward = pose.rotation.inverse() * -n;
+            let own = pose.inverse_transform_point(to_parry_vector(&pair.point_on_link));
+            let slack = (prediction - pair.distance).clamp(0.0, SIDE_ON);
+            (
+                facing_vertices(hull.points(), toward, own, slack, &mut vertices),
+                0.0,
+            )
+        } else if let Some((map, border)) = collider.shape.as_polygonal_feature_map() {
+            let mut feature = PolygonalFeature::default();
+            map.local_support_feature(pose.rotation.inverse() * -n, &mut feature);
+            let count = feature.num_vertices.min(MAX_WITNESSES);
+            vertices[..count].copy_from_slice(&feature.vertices[..count]);
+            (count, border)
+        } else {
             return;
         };
-        let pose = to_parry(frame);
-        let mut feature = PolygonalFeature::default();
-        map.local_support_feature(pose.rotation.inverse() * -n, &mut feature);
-        for v in &feature.vertices[..feature.num_vertices.min(4)] {
+        for v in &vertices[..count] {
             let core = pose.transform_point(*v);
             let proj = obstacle.shape.project_point(&cache.parry, core, true);
             let gap = core - proj.point;
@@ -366,6 +384,55 @@ impl Distances {
     }
 }
 
+/// The most witness points [`Distances::witnesses`] adds for one pair.
+const MAX_WITNESSES: usize = 4;
+/// The most a hull adds (its spread vertices: the far ends of the side facing the obstacle).
+const HULL_WITNESSES: usize = 2;
+/// How far behind a hull's support plane toward the obstacle a vertex may be and still count
+/// as lying on the facing side (m): a link side-on to a face.
+const SIDE_ON: f64 = 2e-3;
+
+/// Up to [`MAX_WITNESSES`] of a hull's `points` (local frame) within `slack` of its support
+/// plane in the direction `toward`, spread out: each the candidate farthest from `own` (the
+/// pair's witness, local) and the points already taken. Returns how many were written.
+fn facing_vertices(
+    points: &[PVec],
+    toward: PVec,
+    own: PVec,
+    slack: f64,
+    out: &mut [PVec; MAX_WITNESSES],
+) -> usize {
+    let top = points
+        .iter()
+        .map(|p| p.dot(toward))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let facing = |p: &&PVec| p.dot(toward) >= top - slack;
+    let mut count = 0;
+    while count < HULL_WITNESSES {
+        let spread = |p: &PVec| {
+            out[..count]
+                .iter()
+                .map(|q| (*p - *q).length())
+                .fold((*p - own).length(), f64::min)
+        };
+        let Some((best, far)) = points
+            .iter()
+            .filter(facing)
+            .map(|p| (*p, spread(p)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            break;
+        };
+        // Nothing left apart from the points taken (1 mm).
+        if far < 1e-3 {
+            break;
+        }
+        out[count] = best;
+        count += 1;
+    }
+    count
+}
+
 /// Signed distance between two obstacle-style shapes at poses (for tests and tools).
 pub fn shape_distance(a: &Obstacle, b: &Obstacle) -> Option<f64> {
     query::contact(
@@ -386,6 +453,61 @@ mod tests {
     use parry3d_f64::shape::SharedShape;
 
     use super::*;
+
+    /// A hull lying along a plane (a 0.5 m prism, 12 sides, radius 4 cm, 2 cm above the plane,
+    /// its axis parallel to it): the pair's one witness is at some point of the bottom line;
+    /// the extra witnesses add the line's far end, each at the pair's distance, so both ends
+    /// are guarded. A primitive's feature path is untouched.
+    #[test]
+    fn a_hull_along_a_plane_is_witnessed_at_both_ends() {
+        use crate::kinematics::LinkId;
+        let robot = crate::io::urdf::p6r(&crate::davies::p6r::Dims::REFERENCE).unwrap();
+        let q = [0.0, 0.3, 1.2, -0.9, 0.4, 0.8, 0.0];
+        let k = robot.forward(&q).unwrap();
+        let link = robot.link_id("link3").unwrap();
+        let mut points = Vec::new();
+        for i in 0..12 {
+            let a = i as f64 * std::f64::consts::TAU / 12.0;
+            for x in [0.0, 0.5] {
+                points.push(PVec::new(x, 0.04 * a.cos(), 0.04 * a.sin()));
+            }
+        }
+        let geometry = RobotGeometry {
+            colliders: vec![super::super::shape::Collider {
+                link,
+                local: Pose::identity(),
+                shape: SharedShape::convex_hull(&points).unwrap(),
+            }],
+        };
+        let frame = robot.link_pose(&k, link);
+        let z = frame.rotation * Vector3::z();
+        let plane_pose = Pose::from_parts((frame.translation.vector - z * 0.06).into(), frame.rotation);
+        let plane = Obstacle::new("plane", super::super::shape::Geometry::Plane, plane_pose).unwrap();
+        let obstacles = [plane];
+        let mut d = Distances::new(&geometry, 1);
+        let mut pairs = Vec::new();
+        d.measure(&robot, &k, &geometry, &obstacles, 1.0, &mut pairs)
+            .unwrap();
+        assert_eq!(pairs.len(), 1);
+        let pair = pairs[0];
+        assert!((pair.distance - 0.02).abs() < 1e-9, "{}", pair.distance);
+        let mut extra = Vec::new();
+        d.witnesses(&geometry, &obstacles, &pair, 0.05, &mut extra);
+        let along = |p: &Vector3<f64>| (frame.rotation.inverse() * (p - frame.translation.vector)).x;
+        // Both ends of the bottom line, at the pair's distance, among the pair and its extras.
+        let all: Vec<&Pair> = std::iter::once(&pair).chain(&extra).collect();
+        for end in [0.0, 0.5] {
+            assert!(
+                all.iter()
+                    .any(|p| (along(&p.point_on_link) - end).abs() < 1e-6 && (p.distance - 0.02).abs() < 1e-9),
+                "no witness at x = {end}: {all:?}"
+            );
+        }
+        for w in &extra {
+            assert!(w.distance < 0.05 && w.link == LinkId(link.0), "{w:?}");
+        }
+        assert!(!extra.is_empty() && extra.len() <= MAX_WITNESSES);
+    }
 
     /// The base-frame half-space contact equals parry's own query (relative pose, dispatch,
     /// back to the base frame) for boxes, cylinders, capsules, balls and a hull in tilted
