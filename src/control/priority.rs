@@ -14,8 +14,12 @@
 //! Both are strictly convex QPs, solved by a range-space active set: with the working set
 //! `W` (rows `A`), `H q̇ = f + Aᵀλ` and `(A H⁻¹ Aᵀ) λ = b_W − A H⁻¹ f`. An inequality whose
 //! multiplier turns negative leaves `W`, the most violated one enters, until none is
-//! violated. A constraint that would make `A H⁻¹ Aᵀ` singular (dependent on the working set)
-//! is set aside; if it stays violated the solve says it did not meet every constraint. When
+//! violated. In stage 1, a violated constraint that cannot enter (the working set is full, or
+//! it depends on it) is exchanged for an inequality of the working set, the least needed by
+//! its multiplier first, when that one is then met; only if none can make room does the task
+//! yield. In stage 2 a constraint that would make `A H⁻¹ Aᵀ` singular (dependent on the
+//! working set) is set aside; if it stays violated the solve says it did not meet every
+//! constraint. When
 //! the task leaves one free direction `w` (7 joints and a pose), stage 1 needs no active set:
 //! the rates that keep the task are `x₀ + α w`, each constraint bounds α, and the α nearest
 //! to 0 is the QP's solution in closed form. When
@@ -512,9 +516,7 @@ impl Prioritised {
                 })
                 .min_by(|&a, &b| self.lambda[a].total_cmp(&self.lambda[b]));
             if let Some(j) = leaving {
-                self.held[self.active.remove(j)] = false;
-                self.whitened.copy_within((j + 1) * n..k * n, j * n);
-                self.schur_rows = self.schur_rows.min(j);
+                self.leave(j);
                 continue;
             }
             match self.most_violated() {
@@ -522,6 +524,11 @@ impl Prioritised {
                 Some(i) => {
                     if self.active.len() >= n || !self.enter(i) {
                         if task > 0 {
+                            // The task exact: exchange it for an inequality of the working set
+                            // it can replace, else the task yields (stage 2).
+                            if self.exchange(i) {
+                                continue;
+                            }
                             return false;
                         }
                         self.held[i] = true;
@@ -530,6 +537,50 @@ impl Prioritised {
             }
         }
         false
+    }
+
+    /// Constraint `i`, violated, cannot enter the working set (it is full, or `i` depends on
+    /// it): tries the working set's inequalities in the order of their multipliers (the least
+    /// needed first), each taken out for `i`; the first whose solve then meets it stays out
+    /// (`true`). Otherwise the working set is as it was, in another order (`false`).
+    fn exchange(&mut self, i: usize) -> bool {
+        let k = self.active.len();
+        let mut order = [(0usize, 0.0f64); crate::control::dense::MAX_DOF];
+        let mut count = 0;
+        for j in 0..k {
+            let c = self.active[j];
+            if c < TASK && !self.is_equality(c) && count < order.len() {
+                order[count] = (c, self.lambda[j]);
+                count += 1;
+            }
+        }
+        order[..count].sort_by(|a, b| a.1.total_cmp(&b.1));
+        for &(c, _) in &order[..count] {
+            let Some(at) = self.active.iter().position(|&a| a == c) else {
+                continue;
+            };
+            self.leave(at);
+            if self.enter(i) {
+                self.solve_working();
+                if self.violation(c, &self.x) <= 0.0 {
+                    return true;
+                }
+                let last = self.active.len() - 1;
+                self.leave(last);
+            }
+            if !self.enter(c) {
+                return false;
+            }
+        }
+        false
+    }
+
+    /// Takes the constraint at position `j` out of the working set.
+    fn leave(&mut self, j: usize) {
+        let (n, k) = (self.n, self.active.len());
+        self.held[self.active.remove(j)] = false;
+        self.whitened.copy_within((j + 1) * n..k * n, j * n);
+        self.schur_rows = self.schur_rows.min(j);
     }
 
     /// The constraint outside the working set (and not set aside) that `x` violates most
@@ -859,10 +910,11 @@ mod tests {
                 }
             }
         }
-        // Measured: 63 by both, 7 by the closed form alone (the active set enters the most
-        // violated guard first and cannot exchange it), 330 relaxed.
+        // Measured: 70 by both, none by the closed form alone, 330 relaxed. Before the active
+        // set exchanged constraints: 63 / 7 / 330 (it entered the most violated guard first,
+        // then could not make room for the one the solution needs).
         let counts = format!("{both} both, {closed_only} closed only, {relaxed} relaxed");
-        assert!(both >= 40 && relaxed >= 100, "{counts}");
+        assert!(both >= 40 && relaxed >= 100 && closed_only == 0, "{counts}");
     }
 
     /// Two joints, a one-row task `q̇₁ + q̇₂ = 1`, exact solution (0.5, 0.5).
