@@ -8,7 +8,8 @@
 //! the summary); a link that went inside an obstacle is reported as `collision`, never as
 //! anything milder. Every scene starts clear of the safety distance.
 //! `cargo test --release --test generated -- --nocapture` prints the statuses by robot and
-//! by fixed or moving obstacles, and the collisions among fixed obstacles.
+//! by fixed or moving obstacles (by aim, in the aimed suite), how many violations the
+//! reachability oracle calls avoidable, and the collisions among fixed obstacles.
 
 mod common;
 
@@ -239,28 +240,25 @@ impl Observer for Watch {
     }
 }
 
-#[test]
-fn three_hundred_generated_scenes_never_violate_safety_silently() {
-    let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let arms = arms();
-    // Runs, and how many of them the reachability oracle calls avoidable.
-    let mut table: BTreeMap<(&str, &str, &str), (usize, usize)> = BTreeMap::new();
-    let mut named = Vec::new();
-    let mut failures = Vec::new();
-    let mut fixed_collisions = Vec::new();
-    let mut worst: Vec<(f64, String, &str)> = Vec::new();
-    let mut runs = 0;
-    let mut index = 0;
-    while runs < 300 {
-        let arm = &arms[index % arms.len()];
-        index += 1;
-        assert!(index < 600, "too few clear starts were drawn");
-        let geometry = RobotGeometry::new(&arm.robot, MeshMode::ConvexHull).unwrap();
-        let Some(s) = scene(arm, &geometry, &mut rng, index) else {
-            continue;
-        };
+/// What a suite's runs gave: statuses by robot and kind (with how many the oracle calls
+/// avoidable), the rule's failures, the collisions among fixed obstacles, the lowest
+/// clearances.
+#[derive(Default)]
+struct Tally {
+    table: BTreeMap<(&'static str, &'static str, &'static str), (usize, usize)>,
+    named: Vec<String>,
+    failures: Vec<String>,
+    fixed_collisions: Vec<String>,
+    worst: Vec<(f64, String, &'static str)>,
+    runs: usize,
+}
+
+impl Tally {
+    /// Runs `s` (of `arm`, tallied under `kind` when given, else fixed or moving obstacles)
+    /// and checks the rule of the module docs.
+    fn run(&mut self, arm: &'static str, kind: Option<&'static str>, s: &Scene) {
         let mut watch = Watch(f64::INFINITY, true);
-        let summary = sim::run(&s, Some(&mut watch)).unwrap();
+        let summary = sim::run(s, Some(&mut watch)).unwrap();
         // `ASSUR_SCENE="6R (position)#15"` prints that scene's summary.
         if std::env::var("ASSUR_SCENE").is_ok_and(|n| n == s.name) {
             println!("{}", serde_json::to_string_pretty(&summary).unwrap());
@@ -273,60 +271,216 @@ fn three_hundred_generated_scenes_never_violate_safety_silently() {
                 );
             }
         }
-        runs += 1;
+        self.runs += 1;
         let moving = s.obstacles.iter().any(|o| !o.keys.is_empty());
         if watch.0 < 0.0 && !moving {
-            fixed_collisions.push(format!("{} ({:?})", s.name, summary.collision));
+            self.fixed_collisions
+                .push(format!("{} ({:?})", s.name, summary.collision));
         }
-        let kind = if moving {
+        let kind = kind.unwrap_or(if moving {
             "moving obstacles"
         } else {
             "fixed obstacles"
-        };
-        let entry = table
-            .entry((arm.name, kind, summary.status.as_str()))
+        });
+        let entry = self
+            .table
+            .entry((arm, kind, summary.status.as_str()))
             .or_default();
         entry.0 += 1;
         if summary.avoidability.as_ref().is_some_and(|a| a.avoidable) {
             entry.1 += 1;
         }
         if summary.status != RunStatus::Completed && !moving {
-            named.push(format!("{} {}", s.name, summary.status.as_str()));
+            self.named.push(format!("{} {}", s.name, summary.status.as_str()));
         }
-        worst.push((watch.0, s.name.clone(), summary.status.as_str()));
+        self.worst
+            .push((watch.0, s.name.clone(), summary.status.as_str()));
         let finite = watch.1
             && summary.max_position_error.is_finite()
             && summary.min_sigma.is_finite()
             && summary.min_clearance.is_none_or(f64::is_finite);
         if !finite {
-            failures.push(format!("{}: a non-finite number", s.name));
+            self.failures.push(format!("{}: a non-finite number", s.name));
         }
         if summary.status == RunStatus::Completed && watch.0 < SAFETY - SLACK {
-            failures.push(format!("{}: completed at clearance {:.4}", s.name, watch.0));
+            self.failures
+                .push(format!("{}: completed at clearance {:.4}", s.name, watch.0));
         }
         if watch.0 < 0.0 && summary.status != RunStatus::Collision {
-            failures.push(format!(
+            self.failures.push(format!(
                 "{}: went {:.4} m inside, status {:?}",
                 s.name, -watch.0, summary.status
             ));
         }
     }
-    println!("status by robot over {runs} scenes:");
-    for ((arm, kind, status), (n, avoidable)) in &table {
-        println!("  {arm:<15} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle)");
+
+    /// Prints the table and the lists, and asserts the rule held in every run.
+    fn report(mut self) {
+        println!("status by robot over {} scenes:", self.runs);
+        let (mut violations, mut avoidable_total) = (0, 0);
+        for ((arm, kind, status), (n, avoidable)) in &self.table {
+            println!(
+                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle)"
+            );
+            if ["collision", "safety_violated", "task_relaxed"].contains(status) {
+                violations += n;
+                avoidable_total += avoidable;
+            }
+        }
+        println!("violations the oracle calls avoidable: {avoidable_total} of {violations}");
+        println!("fixed-obstacle scenes not completed: {:?}", self.named);
+        // Among fixed obstacles a collision is the controller's own doing; each is named.
+        println!(
+            "collisions with fixed obstacles only: {:?}",
+            self.fixed_collisions
+        );
+        self.worst.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (c, name, status) in self.worst.iter().take(5) {
+            println!("  lowest clearance {c:.5} m in {name} ({status})");
+        }
+        assert!(
+            self.failures.is_empty(),
+            "{} of {} scenes:\n{}",
+            self.failures.len(),
+            self.runs,
+            self.failures.join("\n")
+        );
     }
-    println!("fixed-obstacle scenes not completed: {named:?}");
-    // Among fixed obstacles a collision is the controller's own doing; each is named (known
-    // case: a link lying flat on a plane whose single witness point jumps between its ends).
-    println!("collisions with fixed obstacles only: {fixed_collisions:?}");
-    worst.sort_by(|a, b| a.0.total_cmp(&b.0));
-    for (c, name, status) in worst.iter().take(5) {
-        println!("  lowest clearance {c:.5} m in {name} ({status})");
+}
+
+#[test]
+fn three_hundred_generated_scenes_never_violate_safety_silently() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let arms = arms();
+    let mut tally = Tally::default();
+    let mut index = 0;
+    while tally.runs < 300 {
+        let arm = &arms[index % arms.len()];
+        index += 1;
+        assert!(index < 600, "too few clear starts were drawn");
+        let geometry = RobotGeometry::new(&arm.robot, MeshMode::ConvexHull).unwrap();
+        let Some(s) = scene(arm, &geometry, &mut rng, index) else {
+            continue;
+        };
+        tally.run(arm.name, None, &s);
     }
-    assert!(
-        failures.is_empty(),
-        "{} of {runs} scenes:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    tally.report();
+}
+
+/// The aimed suite (issue 24): 120 scenes over four robots — the three above and the Panda
+/// on its rail (8 joints, pose task) — each with one ball moving at a link, aimed relative to
+/// the self-motion at the start: along it (`tangent`: the link's self-motion velocity),
+/// orthogonal to it (`toward`: the normal the first-order authority cannot use, as a ball
+/// aimed at an elbow's swing axis), or passing the link orthogonally to both (`along`). The
+/// rule is the 300 scenes' rule; the table says how many violations the oracle calls
+/// avoidable. `cargo test --release --test generated aimed -- --nocapture`.
+#[test]
+fn a_hundred_and_twenty_aimed_scenes_never_violate_safety_silently() {
+    use assur::control::selfmotion::SelfMotion;
+    let mut arms = arms();
+    arms.push(Arm {
+        name: "panda rail (pose)",
+        robot: urdf::load(
+            crate_path("urdf/panda_rail.urdf"),
+            &LoadOptions {
+                tip: Some("panda_hand".into()),
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+        nominal: vec![0.0, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
+        position_only: false,
+    });
+    let mut rng = ChaCha8Rng::seed_from_u64(24);
+    let mut tally = Tally::default();
+    let mut index = 0;
+    while tally.runs < 120 {
+        let arm = &arms[index % arms.len()];
+        index += 1;
+        assert!(index < 400, "too few clear starts were drawn");
+        let geometry = RobotGeometry::new(&arm.robot, MeshMode::ConvexHull).unwrap();
+        let robot = &arm.robot;
+        let q0: Vec<f64> = arm
+            .nominal
+            .iter()
+            .zip(&robot.joints)
+            .map(|(q, j)| (q + rng.random_range(-0.2..0.2)).clamp(j.limits.lower, j.limits.upper))
+            .collect();
+        let k = robot.forward(&q0).unwrap();
+        let mask = if arm.position_only {
+            assur::davies::virtual_chain::TaskMask::POSITION
+        } else {
+            assur::davies::virtual_chain::TaskMask::POSE
+        };
+        let mut sm = SelfMotion::new(robot, &geometry, mask, 1);
+        let r = sm.basis(robot, &q0);
+        let w: Vec<f64> = sm.direction(rng.random_range(0..r)).to_vec();
+        // A moving link and its self-motion velocity at the link origin.
+        let links: Vec<LinkId> = (0..robot.links.len())
+            .map(LinkId)
+            .filter(|&l| robot.link(l).body > 1 && geometry.links().contains(&l))
+            .collect();
+        let link = links[rng.random_range(0..links.len())];
+        let p = robot.link_pose(&k, link).translation.vector;
+        let jp = robot.point_jacobian(&k, link, &p);
+        let s = jp * nalgebra::DVector::from_column_slice(&w);
+        let Some(tangent) = s.try_normalize(1e-3) else {
+            continue;
+        };
+        let other = tangent
+            .cross(&unit(&mut rng))
+            .try_normalize(1e-6)
+            .unwrap_or(Vector3::z());
+        let third = tangent.cross(&other);
+        let family = index % 3;
+        let radius = rng.random_range(0.04..0.08);
+        let speed = rng.random_range(0.05..0.15);
+        let duration = 3.0;
+        let gap = rng.random_range(0.15..0.3);
+        // Start and direction of the ball's motion.
+        let (start, direction, name) = match family {
+            0 => (p + tangent * (gap + radius), -tangent, "tangent"),
+            1 => (p + other * (gap + radius), -other, "toward"),
+            _ => (
+                p + other * (SAFETY + radius + 0.03) - third * speed * duration / 2.0,
+                third,
+                "along",
+            ),
+        };
+        let ball = Obstacle::new(
+            "ball",
+            Geometry::Sphere { radius },
+            Pose::from_parts(Translation3::from(start), Default::default()),
+        )
+        .unwrap();
+        if start_clearance(robot, &geometry, &q0, std::slice::from_ref(&ball)) <= SAFETY + 0.01 {
+            continue;
+        }
+        let end = Pose::from_parts(
+            Translation3::from(start + direction * speed * duration),
+            Default::default(),
+        );
+        let mut s = Scene::new(
+            format!("{} {name}#{index}", arm.name),
+            robot.clone(),
+            geometry.clone(),
+            q0,
+            Trajectory::Hold(robot.tip_pose(&k)),
+        );
+        s.obstacles = vec![ScriptedObstacle {
+            obstacle: ball,
+            keys: vec![(0.0, ball_pose(start)), (duration, end)],
+        }];
+        s.params.mask = mask;
+        s.params.avoidance.safety_distance = SAFETY;
+        s.params.avoidance.influence_distance = 0.12;
+        s.duration = duration + 0.5;
+        s.dt = 0.004;
+        tally.run(arm.name, Some(name), &s);
+    }
+    tally.report();
+}
+
+fn ball_pose(at: Vector3<f64>) -> Pose {
+    Pose::from_parts(Translation3::from(at), Default::default())
 }
