@@ -64,6 +64,12 @@ pub struct ReachOptions {
     pub cutoff: f64,
     /// The search ends as soon as a posture is this clear (m; infinite: every start runs).
     pub stop_at: f64,
+    /// Collider pairs of the robot's own links (indices into the colliders) a posture must
+    /// keep `self_safety` apart to count (empty: the robot's own links are not checked); see
+    /// [`self_pairs`].
+    pub self_pairs: Vec<(usize, usize)>,
+    /// The distance those pairs must keep (m).
+    pub self_safety: f64,
 }
 
 impl Default for ReachOptions {
@@ -77,6 +83,8 @@ impl Default for ReachOptions {
             tolerance: 1e-7,
             cutoff: 1.0,
             stop_at: f64::INFINITY,
+            self_pairs: Vec::new(),
+            self_safety: 0.0,
         }
     }
 }
@@ -133,6 +141,10 @@ pub fn best_clearance(
             continue;
         }
         on_target += 1;
+        sm.clearance(robot, shapes, &q, now, options.cutoff)?;
+        if !sm.self_clear(robot, shapes, &options.self_pairs, options.self_safety)? {
+            continue;
+        }
         let clearance = ascent.run(robot, shapes, &mut sm, (target, now), &mut q, options)?;
         if best.as_ref().is_none_or(|b| clearance > b.clearance) {
             let joint_distance = q
@@ -169,6 +181,12 @@ fn check(o: &ReachOptions) -> Result<(), ReachError> {
             });
         }
     }
+    if !(o.self_safety.is_finite() && o.self_safety >= 0.0) {
+        return Err(ReachError::Option {
+            key: "self_safety",
+            reason: format!("must be finite and not negative, got {}", o.self_safety),
+        });
+    }
     if o.stop_at.is_nan() || o.stop_at <= 0.0 {
         return Err(ReachError::Option {
             key: "stop_at",
@@ -176,6 +194,39 @@ fn check(o: &ReachOptions) -> Result<(), ReachError> {
         });
     }
     Ok(())
+}
+
+/// The self-collision pairs the oracle checks for a robot run from `q0`: the candidates of
+/// [`crate::control::self_collision::SelfCollision`] under `avoidance` (none when its
+/// `self_collision` is off), less those already closer than `self_safety_distance` at `q0`
+/// (touching by design), as the controller drops them.
+pub fn self_pairs(
+    robot: &Robot,
+    shapes: &RobotGeometry,
+    avoidance: &crate::control::avoidance::Avoidance,
+    q0: &[f64],
+) -> Result<Vec<(usize, usize)>, ReachError> {
+    let candidates = crate::control::self_collision::SelfCollision::new(robot, shapes, avoidance)
+        .map_err(|e| ReachError::Option {
+            key: "self_pairs",
+            reason: e.to_string(),
+        })?
+        .candidates()
+        .to_vec();
+    let k = robot.forward(q0)?;
+    let mut distances = crate::world::Distances::new(shapes, 0);
+    distances.measure(robot, &k, shapes, &[], 0.0, &mut Vec::new())?;
+    let floor = avoidance.self_safety_distance;
+    let mut kept = Vec::with_capacity(candidates.len());
+    for (i, &pair) in candidates.iter().enumerate() {
+        let touching = distances
+            .self_contact(robot, shapes, i, pair, floor)?
+            .is_some_and(|p| p.distance < floor);
+        if !touching {
+            kept.push(pair);
+        }
+    }
+    Ok(kept)
 }
 
 /// A posture drawn uniformly in the joint limits (an unbounded revolute joint in ±π, an
@@ -261,7 +312,7 @@ impl Ascent {
                     continue;
                 }
                 let v = sm.clearance(robot, shapes, &self.trial, now, o.cutoff)?;
-                if v > found {
+                if v > found && sm.self_clear(robot, shapes, &o.self_pairs, o.self_safety)? {
                     found = v;
                     self.best.copy_from_slice(&self.trial);
                 }
@@ -353,6 +404,51 @@ mod tests {
         .unwrap()
         .unwrap();
         assert!(reach.clearance >= start, "{} < {start}", reach.clearance);
+        assert!(sm.task_error(&robot, &reach.posture, &target).within(1e-6));
+    }
+
+    /// With the robot's own pairs checked (the iiwa, a ball by its elbow), the posture found
+    /// keeps them apart too.
+    #[test]
+    fn a_clear_posture_keeps_the_robots_own_links_apart() {
+        let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/iiwa14.urdf");
+        let robot = crate::io::urdf::load(urdf, &Default::default()).unwrap();
+        let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
+        let q = [0.2, 0.6, 0.3, -1.3, 0.2, 0.9, 0.0];
+        let k = robot.forward(&q).unwrap();
+        let target = robot.tip_pose(&k);
+        let elbow = robot
+            .link_pose(&k, robot.link_id("iiwa_link_4").unwrap())
+            .translation
+            .vector;
+        let pose = Pose::from_parts(
+            (elbow + nalgebra::Vector3::new(0.0, 0.12, 0.0)).into(),
+            UnitQuaternion::identity().into(),
+        );
+        let ball = [Obstacle::new("ball", Geometry::Sphere { radius: 0.05 }, pose).unwrap()];
+        let avoidance = crate::control::avoidance::Avoidance::default();
+        let pairs = self_pairs(&robot, &shapes, &avoidance, &q).unwrap();
+        assert!(!pairs.is_empty());
+        let options = ReachOptions {
+            starts: 6,
+            self_pairs: pairs.clone(),
+            self_safety: avoidance.self_safety_distance,
+            ..Default::default()
+        };
+        let reach = best_clearance(&robot, &shapes, &ball, &target, TaskMask::POSE, &q, &options)
+            .unwrap()
+            .unwrap();
+        let mut sm = SelfMotion::new(&robot, &shapes, TaskMask::POSE, 1);
+        let now = Ahead {
+            obstacles: &ball,
+            seconds: 0.0,
+        };
+        let c = sm.clearance(&robot, &shapes, &reach.posture, now, 1.0).unwrap();
+        assert!((c - reach.clearance).abs() < 1e-12);
+        assert!(
+            sm.self_clear(&robot, &shapes, &pairs, avoidance.self_safety_distance)
+                .unwrap()
+        );
         assert!(sm.task_error(&robot, &reach.posture, &target).within(1e-6));
     }
 }

@@ -240,6 +240,25 @@ impl SelfMotion {
             .fold(cutoff, f64::min))
     }
 
+    /// Whether the posture of the last [`SelfMotion::clearance`] keeps every collider pair of
+    /// `pairs` (indices into the colliders) at least `floor` apart: the robot's own links.
+    pub fn self_clear(
+        &self,
+        robot: &Robot,
+        shapes: &RobotGeometry,
+        pairs: &[(usize, usize)],
+        floor: f64,
+    ) -> Result<bool, GeometryError> {
+        for (i, &pair) in pairs.iter().enumerate() {
+            if let Some(p) = self.distances.self_contact(robot, shapes, i, pair, floor)?
+                && p.distance < floor
+            {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
     /// The pair of the last [`SelfMotion::clearance`] with the smallest distance (a moving
     /// link), if any was within the cutoff.
     pub fn nearest(&self, robot: &Robot) -> Option<&Pair> {

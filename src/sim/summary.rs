@@ -449,9 +449,13 @@ fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Opt
     }
     let target = scene.trajectory.sample(t).pose;
     let safety = scene.params.avoidance.safety_distance;
+    let a = &scene.params.avoidance;
     let options = crate::reach::ReachOptions {
         // Enough to call it avoidable: clear by the safety distance twice over.
         stop_at: 2.0 * safety,
+        // A clear posture must not bring the robot's own links together either.
+        self_pairs: crate::reach::self_pairs(&scene.robot, &scene.geometry, a, &scene.q0).ok()?,
+        self_safety: a.self_safety_distance,
         ..Default::default()
     };
     let reach = crate::reach::best_clearance(
