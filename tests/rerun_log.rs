@@ -99,6 +99,7 @@ fn memory_recording_holds_every_entity_once_per_logged_step() {
     let mut plots = vec![
         "metrics/z_c_rate".to_string(),
         "metrics/active_chains".into(),
+        "metrics/escape/active".into(),
         "metrics/det".into(),
         "metrics/sigma_min".into(),
         "metrics/error/position".into(),

@@ -18,6 +18,7 @@
 //! | `metrics/clearance/<link>/<obstacle>` | signed distance of every (moving link, obstacle) pair; `<link>/<other link>_self` for self-collision pairs within reach |
 //! | `metrics/z_c_rate`, `metrics/active_chains` | ż_c of the nearest active chain (0 when none), chain count |
 //! | `metrics/binding_guards`, `metrics/task_residual` | guards that bind (DESIGN §4), the relaxed task's rate residual (0 when exact) |
+//! | `metrics/escape/active`, `metrics/escape/staying`, `metrics/escape/gain` | whether the step takes the look-ahead escape (1) and, while it does, the clearance predicted for staying put and the gain of its direction (m) |
 //! | `metrics/det`, `metrics/sigma_min` | det(K N_sa) and σ_min of the solved system |
 //! | `metrics/error/position`, `metrics/error/orientation` | tracking errors |
 //! | `joints/q/<joint>`, `joints/qdot/<joint>` | joint positions and rates |
@@ -473,6 +474,18 @@ impl RerunLogger {
         for (path, v) in metrics {
             self.series.push(path, step, t, v);
         }
+        // The look-ahead escape (DESIGN §4): on or off, and while on, the clearance predicted
+        // for staying put and the gain of the direction taken.
+        self.series.push(
+            "metrics/escape/active",
+            step,
+            t,
+            f64::from(u8::from(report.escape.is_some())),
+        );
+        if let Some(e) = report.escape {
+            self.series.push("metrics/escape/staying", step, t, e.stay);
+            self.series.push("metrics/escape/gain", step, t, e.gain);
+        }
         for (i, j) in self.joints.iter().enumerate() {
             self.series.push(&format!("joints/q/{j}"), step, t, r.q[i]);
             self.series.push(&format!("joints/qdot/{j}"), step, t, r.qdot[i]);
@@ -523,6 +536,9 @@ pub fn blueprint() -> rerun::blueprint::Blueprint {
                 "metrics/binding_guards",
                 "metrics/task_residual",
             ])
+            .into(),
+        TimeSeriesView::new("look-ahead escape: active, staying and gain (m)")
+            .with_origin("metrics/escape")
             .into(),
         TimeSeriesView::new("singularity monitor: det(K N_sa), σ_min")
             .with_contents(["metrics/det", "metrics/sigma_min"])
