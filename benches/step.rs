@@ -20,7 +20,8 @@
 //! * `escape/p6r_falling_ball_escaping`: the ticks of `scenes/p6r_falling_ball.toml` where
 //!   the look-ahead escape runs, in order (a search every 20 ms, the direction reused in
 //!   between), against `escape/p6r_falling_ball_without_escape` at the same postures (target:
-//!   ≤ 3 ×), and `escape/p6r_falling_ball_search_every_tick` (one search's cost);
+//!   ≤ 3 ×), and `escape/p6r_falling_ball_search_every_tick` (a search always under way:
+//!   the tick that takes one path of it, and the one that also predicts staying);
 //! * `kernel/p6r_rates_only` (the same without the σ estimates: what an RK4 stage pays) and
 //!   `kernel/p6r_rows_only` (FK + rows), to split the kernel's time;
 //! * the general graph path and the exact monitor, for reference.
@@ -261,8 +262,8 @@ fn controller(c: &mut Criterion) {
 
 /// The ticks of `p6r_falling_ball` (the P6R holds its pose while a ball falls past its
 /// elbow) where the escape runs, replayed in order: with the escape (searching every 20 ms,
-/// its direction reused in between), without it at the same postures, and searching at every
-/// tick (the cost of one search).
+/// one path a tick, its direction reused in between), without it at the same postures, and
+/// with a search always under way (what a searching tick costs).
 fn escape(c: &mut Criterion) {
     let s = scene::load(root().join("scenes/p6r_falling_ball.toml")).unwrap();
     let mut run = Escaping::default();

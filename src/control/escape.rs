@@ -26,7 +26,9 @@
 //! chains and the guards: in the prioritised solve it is part of the rates the regularisation
 //! stays near. A tick whose task yields while escaping stops the escape until the next search.
 //! Fixed work: at most `2 r · substeps` projections (4 Newton iterations each) and
-//! `(2 r + 1) · substeps` distance evaluations a refresh, none allocating.
+//! `(2 r + 1) · substeps` distance evaluations a refresh, none allocating, spread over the
+//! ticks: the staying prediction and the first path at the refresh, one path a tick after
+//! (the last direction kept until the search ends).
 
 use crate::control::ControlError;
 use crate::control::avoidance::{Avoidance, FULL_AUTHORITY};
@@ -65,6 +67,22 @@ pub(crate) struct Escape {
     next: f64,
     /// The scale of the step's escape speed (velocity headroom), for its stages.
     scale: f64,
+    /// The search under way, one path a tick, from the posture `origin`.
+    search: Option<Search>,
+    origin: Vec<f64>,
+}
+
+/// A search under way: the next path, how many, the tip pose the paths keep, the best score
+/// so far (staying plus the margin to begin with) and whether a path beat it, and whether the
+/// escape was on when the search began.
+#[derive(Clone, Copy, Debug)]
+struct Search {
+    next: usize,
+    paths: usize,
+    tip: crate::spatial::screw::Pose,
+    best: f64,
+    found: bool,
+    was: bool,
 }
 
 impl Escape {
@@ -82,6 +100,8 @@ impl Escape {
             gain: 0.0,
             next: f64::NEG_INFINITY,
             scale: 0.0,
+            search: None,
+            origin: vec![0.0; n],
         }
     }
 
@@ -94,6 +114,7 @@ impl Escape {
     pub fn reset(&mut self) {
         self.active = false;
         self.was_active = false;
+        self.search = None;
         self.next = f64::NEG_INFINITY;
     }
 
@@ -130,16 +151,23 @@ impl Escape {
         if !e.enabled || obstacles.is_empty() || e.speed == 0.0 {
             self.active = false;
             self.was_active = false;
+            self.search = None;
             return Ok(());
         }
-        // Between searches the direction is kept; a time before the last search (a loop
-        // restarted) searches again.
-        if t < self.next && t >= self.next - e.refresh {
+        // A time before the last search (a loop restarted) searches again.
+        let restarted = t < self.next - e.refresh;
+        if restarted {
+            self.search = None;
+        }
+        // A search under way takes its next path; between searches the direction is kept.
+        if self.search.is_some() {
+            return self.advance(robot, shapes, obstacles, a);
+        }
+        if t < self.next && !restarted {
             return Ok(());
         }
         self.next = t + e.refresh;
         let cutoff = a.reach();
-        let h = e.step / e.substeps as f64;
         // The time each substep's posture is judged at.
         let dt = e.horizon / e.substeps as f64;
         // Staying put, scored as the paths are: the smallest clearance over the substeps'
@@ -160,10 +188,10 @@ impl Escape {
             }
         }
         self.stay = stay;
-        self.active = false;
-        self.gain = 0.0;
         if stay >= a.influence_distance || (stay >= a.safety_distance && !self.was_active) {
+            self.active = false;
             self.was_active = false;
+            self.gain = 0.0;
             return Ok(());
         }
         let r = self.sm.basis(robot, q);
@@ -184,25 +212,52 @@ impl Escape {
                 authority = authority.min(self.authority(robot, r));
             }
             if authority >= FULL_AUTHORITY {
+                self.active = false;
+                self.gain = 0.0;
                 return Ok(());
             }
         }
-        let tip = robot.tip_pose(self.sm.kinematics());
-        let was = self.was_active;
+        // The search, one path a tick from this one on (the paths start at this posture; the
+        // last direction is kept until the search ends).
+        self.origin.copy_from_slice(q);
+        self.search = Some(Search {
+            next: 0,
+            paths: 2 * r,
+            tip: robot.tip_pose(self.sm.kinematics()),
+            best: stay + e.margin * (a.influence_distance - a.safety_distance),
+            found: false,
+            was: self.was_active,
+        });
+        self.advance(robot, shapes, obstacles, a)
+    }
+
+    /// One path of the search under way, and its end after the last.
+    fn advance(
+        &mut self,
+        robot: &Robot,
+        shapes: &RobotGeometry,
+        obstacles: &[Obstacle],
+        a: &Avoidance,
+    ) -> Result<(), ControlError> {
+        let Some(mut search) = self.search else {
+            return Ok(());
+        };
+        let e = &a.escape;
         let margin = e.margin * (a.influence_distance - a.safety_distance);
-        let mut best = stay + margin;
-        let mut found = false;
-        for c in 0..2 * r {
+        let (h, dt) = (e.step / e.substeps as f64, e.horizon / e.substeps as f64);
+        let c = search.next;
+        if c < search.paths {
             let sign = if c % 2 == 0 { h } else { -h };
-            self.trial.copy_from_slice(q);
+            self.trial.copy_from_slice(&self.origin);
             let mut score = f64::INFINITY;
             for i in 1..=e.substeps {
                 let b = self.sm.direction(c / 2);
                 self.trial.iter_mut().zip(b).for_each(|(x, b)| *x += sign * b);
-                // The basis stays that of q: the projection does not touch it.
+                // The basis stays that of the search's posture: the projection does not touch
+                // it.
                 if !self
                     .sm
-                    .project(robot, &tip, &mut self.trial, NEWTON, ON_MANIFOLD)
+                    .project(robot, &search.tip, &mut self.trial, NEWTON, ON_MANIFOLD)
                     .within(ON_MANIFOLD)
                 {
                     score = f64::NEG_INFINITY;
@@ -212,32 +267,39 @@ impl Escape {
                     obstacles,
                     seconds: dt * i as f64,
                 };
-                score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, cutoff)?);
+                score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?);
             }
             // Keeping on the way already taken is preferred (no reversal on a near tie).
             let along: f64 = self
                 .trial
                 .iter()
-                .zip(q)
+                .zip(&self.origin)
                 .zip(&self.direction)
                 .map(|((x, q), d)| (x - q) * d)
                 .sum();
-            if was && along > 0.0 {
+            if search.was && along > 0.0 {
                 score += KEEP * margin;
             }
-            if score > best {
-                best = score;
+            if score > search.best {
+                search.best = score;
                 self.best.copy_from_slice(&self.trial);
-                found = true;
+                search.found = true;
             }
+            search.next += 1;
         }
-        self.active = found;
-        self.was_active = found;
+        if search.next < search.paths {
+            self.search = Some(search);
+            return Ok(());
+        }
+        self.search = None;
+        self.active = search.found;
+        self.was_active = search.found;
+        self.gain = 0.0;
         if self.active {
-            self.gain = best - self.stay;
+            self.gain = search.best - self.stay;
             self.direction
                 .iter_mut()
-                .zip(self.best.iter().zip(q))
+                .zip(self.best.iter().zip(&self.origin))
                 .for_each(|(d, (b, q))| *d = b - q);
             let norm = dot(&self.direction, &self.direction).sqrt();
             if norm > 0.0 && norm.is_finite() {
