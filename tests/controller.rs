@@ -357,3 +357,80 @@ fn every_parameter_is_checked_in_one_place() {
         "mask"
     );
 }
+
+/// A serial arm of `n` revolute joints (axes z, y, y, x, y, z, … repeating), 0.18 m links,
+/// each a capsule collider.
+fn chain_urdf(n: usize) -> String {
+    let axes = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "0 0 1"];
+    let mut text = String::from(r#"<robot name="chain"><link name="l0"/>"#);
+    for i in 1..=n {
+        text += &format!(
+            r#"<link name="l{i}"><collision><origin xyz="0 0 0.09"/><geometry><cylinder radius="0.03" length="0.18"/></geometry></collision></link>
+<joint name="j{i}" type="revolute"><parent link="l{p}"/><child link="l{i}"/><origin xyz="0 0 {z}"/><axis xyz="{a}"/><limit lower="-3" upper="3" velocity="3" effort="10"/></joint>"#,
+            p = i - 1,
+            z = if i == 1 { 0.0 } else { 0.18 },
+            a = axes[(i - 1) % axes.len()],
+        );
+    }
+    text + "</robot>"
+}
+
+/// The tick at every size from 6 to 16 joints (the dense solver's fixed-size paths for 6, 7
+/// and 8, its generic path beyond): with a ball near the middle of the arm, the rates are
+/// finite, the tip moves with the task rates exactly (J q̇ = v, a pose hold with a small
+/// offset to correct; the task neither relaxed nor scaled at any size), and from 8 joints on
+/// a chain takes the ball coming at the arm (at 7, selection gives this pair no chain).
+#[test]
+fn the_tick_runs_at_every_size_from_6_to_16_joints() {
+    for n in 6..=16 {
+        let robot = urdf::load_str(&chain_urdf(n), None, &Default::default()).unwrap();
+        assert_eq!(robot.dof(), n);
+        let shapes = RobotGeometry::new(&robot, MeshMode::ConvexHull).unwrap();
+        let mut c = Controller::new(robot, shapes, Params::default()).unwrap();
+        let q: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * (i as f64).sin()).collect();
+        let k = c.robot().forward(&q).unwrap();
+        let tip = c.robot().tip_pose(&k);
+        // The target 1 cm off along x, so the task rates are not zero.
+        let target = Target {
+            pose: Pose::from_parts(
+                Translation3::from(tip.translation.vector + Vector3::new(0.01, 0.0, 0.0)),
+                tip.rotation,
+            ),
+            rates: [0.0; 6],
+        };
+        let middle = c.robot().link_id(&format!("l{}", n / 2)).unwrap();
+        let near = c.robot().link_pose(&k, middle).translation.vector + Vector3::new(0.0, 0.16, 0.09);
+        let mut ball = Obstacle::new(
+            "ball",
+            Geometry::Sphere { radius: 0.05 },
+            Pose::from_parts(Translation3::from(near), Default::default()),
+        )
+        .unwrap();
+        // Coming at the arm faster than the damper allows: a chain takes it.
+        ball.set_velocity(&Vector3::new(0.0, -0.3, 0.0), &Vector3::zeros());
+        c.start(&q).unwrap();
+        let cmd = c.step(0.0, &q, &target, std::slice::from_ref(&ball)).unwrap();
+        assert!(
+            cmd.qdot.iter().all(|v| v.is_finite()),
+            "{n} joints: {:?}",
+            cmd.qdot
+        );
+        let relaxed = matches!(cmd.regime, assur::Regime::TaskRelaxed { .. });
+        let scaled = cmd.report.velocity_scale.is_some();
+        assert!(!relaxed && !scaled, "{n} joints: {:?}", cmd.regime);
+        if n >= 8 {
+            assert!(!cmd.report.chains.is_empty(), "{n} joints: no chain");
+        }
+        let qdot = cmd.qdot.to_vec();
+        let twist = c.robot().tip_twist(&k, &qdot).unwrap();
+        // The task rates [v_tip; ω] of the feedback (gain 10 on the 1 cm error).
+        let p = tip.translation.vector;
+        let w = Vector3::new(twist[0], twist[1], twist[2]);
+        let v_tip = Vector3::new(twist[3], twist[4], twist[5]) + w.cross(&p);
+        assert!(
+            (v_tip - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-9,
+            "{n} joints: tip {v_tip:?}"
+        );
+        assert!(w.norm() < 1e-9, "{n} joints: ω {w:?}");
+    }
+}

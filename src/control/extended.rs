@@ -64,6 +64,7 @@ pub fn task_rows(
         && match n {
             7 => pose_rows::<7>(a, screws, tip_body, &p, layout),
             6 => pose_rows::<6>(a, screws, tip_body, &p, layout),
+            8 => pose_rows::<8>(a, screws, tip_body, &p, layout),
             _ => false,
         };
     if !fixed {

@@ -1,12 +1,13 @@
 //! Small dense helpers shared by the controller's solvers.
 
-/// `f(n)`, with `n` a constant in the arms of the common sizes (7 and 6 joints): an inlined
-/// loop over `n` then unrolls, with the same operations in the same order.
+/// `f(n)`, with `n` a constant in the arms of the common sizes (7, 6 and 8 joints): an
+/// inlined loop over `n` then unrolls, with the same operations in the same order.
 #[inline(always)]
 pub(crate) fn sized<R>(n: usize, mut f: impl FnMut(usize) -> R) -> R {
     match n {
         7 => f(7),
         6 => f(6),
+        8 => f(8),
         _ => f(n),
     }
 }
