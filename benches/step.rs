@@ -31,7 +31,6 @@
 use std::hint::black_box;
 use std::path::Path;
 
-use assur::Controller;
 use assur::control::dense::DenseSolver;
 use assur::control::extended::{self, TaskRows};
 use assur::control::task::Target;
@@ -44,6 +43,7 @@ use assur::io::{scene, urdf};
 use assur::sim::{self, Observer, StepView};
 use assur::spatial::screw::Pose;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
+use assur::{Controller, Report};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::{Translation3, Vector3};
 
@@ -154,13 +154,50 @@ impl Observer for Nearest {
     }
 }
 
-/// Every step's time, posture, target and obstacles, in order.
-#[derive(Default)]
-struct Recorded(Vec<(f64, Vec<f64>, Target, Vec<Obstacle>)>);
+/// The time, posture, target and obstacles of every step whose report `keep` accepts, in
+/// order.
+struct Recorded {
+    keep: fn(&Report) -> bool,
+    steps: Vec<(f64, Vec<f64>, Target, Vec<Obstacle>)>,
+}
+
+impl Recorded {
+    /// The steps of a run of `s` that `keep` accepts.
+    fn run(s: &Scene, keep: fn(&Report) -> bool) -> Self {
+        let mut r = Recorded {
+            keep,
+            steps: Vec::new(),
+        };
+        sim::run(s, Some(&mut r)).unwrap();
+        r
+    }
+
+    /// One tick of `ctl` per call, the recorded steps in their order (back to the first after
+    /// the last: one jump per pass), as benchmark `name` of `g`.
+    fn replay(
+        &self,
+        g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+        name: &str,
+        ctl: &mut Controller,
+    ) {
+        let mut next = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let (t, q, target, obstacles) = &self.steps[next];
+                next = (next + 1) % self.steps.len();
+                let cmd = ctl.step(*t, black_box(q), target, obstacles).unwrap();
+                black_box(cmd.qdot[0])
+            })
+        });
+    }
+}
 
 impl Observer for Recorded {
     fn step(&mut self, _: &Scene, v: &StepView<'_>) {
-        self.0.push((v.t, v.q.to_vec(), *v.target, v.obstacles.to_vec()));
+        if (self.keep)(v.report) {
+            self.steps
+                .push((v.t, v.q.to_vec(), *v.target, v.obstacles.to_vec()));
+        }
     }
 }
 
@@ -213,22 +250,13 @@ fn controller(c: &mut Criterion) {
     // A P6R tick where a guard binds, so that the prioritised solve runs.
     let locked = scene::load(root().join("scenes/p6r_task_locked_link.toml")).unwrap();
     tick(c, "controller", "p6r_guard_binding", &locked, Vec::new(), true);
-    // The run's ticks in order (back to the start after the last: one jump per run).
-    let mut run = Recorded::default();
-    sim::run(&s, Some(&mut run)).unwrap();
+    // The run's ticks in order.
+    let run = Recorded::run(&s, |_| true);
     let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
     ctl.reserve_obstacles(s.obstacles.len());
     ctl.start(&s.q0).unwrap();
-    let mut next = 0;
     let mut g = c.benchmark_group("controller");
-    g.bench_function("p6r_seed_plane_moving", |b| {
-        b.iter(|| {
-            let (t, q, target, obstacles) = &run.0[next];
-            next = (next + 1) % run.0.len();
-            let cmd = ctl.step(*t, black_box(q), target, obstacles).unwrap();
-            black_box(cmd.qdot[0])
-        })
-    });
+    run.replay(&mut g, "p6r_seed_plane_moving", &mut ctl);
     g.finish();
     // The Panda on its rail (8 joints) and the same Panda without it (7 joints), the same
     // balls and line (the rail at 0 puts the base where the Panda's is): the dense solver's
@@ -266,9 +294,8 @@ fn controller(c: &mut Criterion) {
 /// with a search always under way (what a searching tick costs).
 fn escape(c: &mut Criterion) {
     let s = scene::load(root().join("scenes/p6r_falling_ball.toml")).unwrap();
-    let mut run = Escaping::default();
-    sim::run(&s, Some(&mut run)).unwrap();
-    assert!(run.0.len() > 500, "{} escaping ticks", run.0.len());
+    let run = Recorded::run(&s, |r| r.escape.is_some());
+    assert!(run.steps.len() > 500, "{} escaping ticks", run.steps.len());
     let mut g = c.benchmark_group("escape");
     for (name, enabled, refresh) in [
         ("p6r_falling_ball_escaping", true, 0.02),
@@ -281,29 +308,9 @@ fn escape(c: &mut Criterion) {
         let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), params).unwrap();
         ctl.reserve_obstacles(s.obstacles.len());
         ctl.start(&s.q0).unwrap();
-        let mut next = 0;
-        g.bench_function(name, |b| {
-            b.iter(|| {
-                let (t, q, target, obstacles) = &run.0[next];
-                next = (next + 1) % run.0.len();
-                let cmd = ctl.step(*t, black_box(q), target, obstacles).unwrap();
-                black_box(cmd.qdot[0])
-            })
-        });
+        run.replay(&mut g, name, &mut ctl);
     }
     g.finish();
-}
-
-/// The steps of a run whose tick escapes: time, posture, target and obstacles, in order.
-#[derive(Default)]
-struct Escaping(Vec<(f64, Vec<f64>, Target, Vec<Obstacle>)>);
-
-impl Observer for Escaping {
-    fn step(&mut self, _: &Scene, v: &StepView<'_>) {
-        if v.report.escape.is_some() {
-            self.0.push((v.t, v.q.to_vec(), *v.target, v.obstacles.to_vec()));
-        }
-    }
 }
 
 /// `count` spheres 3–8 m from the base, scattered on a spiral: far from every link.
