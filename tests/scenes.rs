@@ -569,19 +569,6 @@ fn the_escape_keeps_task_and_clearance_where_first_order_authority_fails() {
 fn a_link_started_inside_the_safety_distance_is_pushed_back_out() {
     use assur::control::task::Trajectory;
     use assur::world::{Distances, Geometry, Obstacle};
-    struct Clearance(Vec<(f64, f64)>);
-    impl sim::Observer for Clearance {
-        fn step(&mut self, s: &sim::Scene, v: &sim::StepView<'_>) {
-            let d = v
-                .report
-                .pairs
-                .iter()
-                .filter(|p| s.robot.link(p.link).body > 0)
-                .map(|p| p.distance)
-                .fold(f64::INFINITY, f64::min);
-            self.0.push((v.t, d));
-        }
-    }
     let mut s = scene::load(crate_path("scenes/ur5_ball.toml")).unwrap();
     let (robot, d_s) = (&s.robot, s.params.avoidance.safety_distance);
     let k = robot.forward(&s.q0).unwrap();
@@ -615,7 +602,7 @@ fn a_link_started_inside_the_safety_distance_is_pushed_back_out() {
     }
     s.obstacles[0].obstacle = place(c);
     s.duration = 2.0;
-    let mut seen = Clearance(Vec::new());
+    let mut seen = common::Clearances::default();
     let summary = sim::run(&s, Some(&mut seen)).unwrap();
     let start = seen.0[0].1;
     assert!((start - (d_s - 0.003)).abs() < 1e-6, "starts at {start}");

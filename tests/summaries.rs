@@ -10,9 +10,8 @@ mod common;
 
 use assur::Method;
 use assur::io::scene;
-use assur::io::scene::Scene;
-use assur::sim::{self, Observer, StepView};
-use common::crate_path;
+use assur::sim;
+use common::{Clearances, crate_path};
 use serde_json::Value;
 
 fn close(path: &str, a: &Value, b: &Value, bad: &mut Vec<String>) {
@@ -52,29 +51,6 @@ fn close(path: &str, a: &Value, b: &Value, bad: &mut Vec<String>) {
         }
         _ if a == b => {}
         _ => bad.push(format!("{path}: {a} vs {b}")),
-    }
-}
-
-/// The smallest clearance of a moving link at each step, and the smallest self-clearance.
-struct Clearances(Vec<(f64, f64)>, Vec<(f64, f64)>);
-
-impl Observer for Clearances {
-    fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
-        let d = v
-            .report
-            .pairs
-            .iter()
-            .filter(|p| scene.robot.link(p.link).body > 0)
-            .map(|p| p.distance)
-            .fold(f64::INFINITY, f64::min);
-        self.0.push((v.t, d));
-        let s = v
-            .report
-            .self_pairs
-            .iter()
-            .map(|p| p.distance)
-            .fold(f64::INFINITY, f64::min);
-        self.1.push((v.t, s));
     }
 }
 

@@ -117,3 +117,28 @@ pub fn random_posture(robot: &assur::kinematics::Robot, rng: &mut Rng) -> Vec<f6
         })
         .collect()
 }
+
+/// The smallest clearance of a moving link to an obstacle at each step (`.0`), and the
+/// smallest self-clearance (`.1`), as `(t, distance)`.
+#[derive(Default)]
+pub struct Clearances(pub Vec<(f64, f64)>, pub Vec<(f64, f64)>);
+
+impl assur::sim::Observer for Clearances {
+    fn step(&mut self, scene: &assur::sim::Scene, v: &assur::sim::StepView<'_>) {
+        let d = v
+            .report
+            .pairs
+            .iter()
+            .filter(|p| scene.robot.link(p.link).body > 0)
+            .map(|p| p.distance)
+            .fold(f64::INFINITY, f64::min);
+        self.0.push((v.t, d));
+        let s = v
+            .report
+            .self_pairs
+            .iter()
+            .map(|p| p.distance)
+            .fold(f64::INFINITY, f64::min);
+        self.1.push((v.t, s));
+    }
+}
