@@ -37,6 +37,26 @@ struct Arm {
     position_only: bool,
 }
 
+impl Arm {
+    /// A start posture: the nominal one moved by up to `spread` on each joint, in the limits.
+    fn start(&self, rng: &mut ChaCha8Rng, spread: f64) -> Vec<f64> {
+        self.nominal
+            .iter()
+            .zip(&self.robot.joints)
+            .map(|(q, j)| (q + rng.random_range(-spread..spread)).clamp(j.limits.lower, j.limits.upper))
+            .collect()
+    }
+
+    /// The task mask: the tip's position, or its pose.
+    fn mask(&self) -> assur::davies::virtual_chain::TaskMask {
+        if self.position_only {
+            assur::davies::virtual_chain::TaskMask::POSITION
+        } else {
+            assur::davies::virtual_chain::TaskMask::POSE
+        }
+    }
+}
+
 fn arms() -> Vec<Arm> {
     let p6r = std::fs::read_to_string(crate_path("urdf/p6r.urdf")).unwrap();
     let six = p6r.replace(
@@ -100,12 +120,7 @@ fn start_clearance(robot: &Robot, geometry: &RobotGeometry, q0: &[f64], obstacle
 /// One random scene for `arm`, or `None` when no clear start was drawn.
 fn scene(arm: &Arm, geometry: &RobotGeometry, rng: &mut ChaCha8Rng, index: usize) -> Option<Scene> {
     let robot = &arm.robot;
-    let q0: Vec<f64> = arm
-        .nominal
-        .iter()
-        .zip(&robot.joints)
-        .map(|(q, j)| (q + rng.random_range(-0.3..0.3)).clamp(j.limits.lower, j.limits.upper))
-        .collect();
+    let q0 = arm.start(rng, 0.3);
     let k = robot.forward(&q0).unwrap();
     let start = robot.tip_pose(&k);
     let duration = rng.random_range(1.5..3.0);
@@ -210,11 +225,7 @@ fn scene(arm: &Arm, geometry: &RobotGeometry, rng: &mut ChaCha8Rng, index: usize
         trajectory,
     );
     s.obstacles = obstacles;
-    s.params.mask = if arm.position_only {
-        assur::davies::virtual_chain::TaskMask::POSITION
-    } else {
-        assur::davies::virtual_chain::TaskMask::POSE
-    };
+    s.params.mask = arm.mask();
     s.params.avoidance.safety_distance = SAFETY;
     s.params.avoidance.influence_distance = 0.12;
     s.dt = 0.004;
@@ -400,18 +411,9 @@ fn a_hundred_and_twenty_aimed_scenes_never_violate_safety_silently() {
         assert!(index < 400, "too few clear starts were drawn");
         let geometry = RobotGeometry::new(&arm.robot, MeshMode::ConvexHull).unwrap();
         let robot = &arm.robot;
-        let q0: Vec<f64> = arm
-            .nominal
-            .iter()
-            .zip(&robot.joints)
-            .map(|(q, j)| (q + rng.random_range(-0.2..0.2)).clamp(j.limits.lower, j.limits.upper))
-            .collect();
+        let q0 = arm.start(&mut rng, 0.2);
         let k = robot.forward(&q0).unwrap();
-        let mask = if arm.position_only {
-            assur::davies::virtual_chain::TaskMask::POSITION
-        } else {
-            assur::davies::virtual_chain::TaskMask::POSE
-        };
+        let mask = arm.mask();
         let mut sm = SelfMotion::new(robot, &geometry, mask, 1);
         let r = sm.basis(robot, &q0);
         let w: Vec<f64> = sm.direction(rng.random_range(0..r)).to_vec();
