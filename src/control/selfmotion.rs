@@ -98,15 +98,15 @@ impl SelfMotion {
     /// The pose error of `q` from `target` (the components of the mask).
     pub fn task_error(&mut self, robot: &Robot, q: &[f64], target: &Pose) -> TaskError {
         robot.update_unchecked(q, &mut self.k);
-        self.error_here(robot, target)
+        self.error_of(&screw::pose_error(&robot.tip_pose(&self.k), target))
     }
 
-    fn error_here(&self, robot: &Robot, target: &Pose) -> TaskError {
-        let e = screw::pose_error(&robot.tip_pose(&self.k), target);
+    /// The errors of the mask's components in the pose error `e` (`[ω; v]`).
+    fn error_of(&self, e: &screw::Screw) -> TaskError {
         TaskError {
-            position: screw::linear(&e).norm(),
+            position: screw::linear(e).norm(),
             orientation: if self.mask.count() == 6 {
-                screw::angular(&e).norm()
+                screw::angular(e).norm()
             } else {
                 0.0
             },
@@ -130,11 +130,11 @@ impl SelfMotion {
         };
         for _ in 0..iterations {
             robot.update_unchecked(q, &mut self.k);
-            let error = self.error_here(robot, target);
+            let e = screw::pose_error(&robot.tip_pose(&self.k), target);
+            let error = self.error_of(&e);
             if error.within(tolerance) {
                 return error;
             }
-            let e = screw::pose_error(&robot.tip_pose(&self.k), target);
             let rates = task_rates_from_error(&hold, &e, 1.0);
             self.write_rows(robot, &rates);
             if self.solver.solve_rates(&NEWTON_POLICY).is_err() {
@@ -219,17 +219,6 @@ impl SelfMotion {
         cutoff: f64,
     ) -> Result<f64, GeometryError> {
         robot.update_unchecked(q, &mut self.k);
-        self.clearance_here(robot, shapes, ahead, cutoff)
-    }
-
-    /// [`SelfMotion::clearance`] at the posture last evaluated.
-    fn clearance_here(
-        &mut self,
-        robot: &Robot,
-        shapes: &RobotGeometry,
-        ahead: Ahead<'_>,
-        cutoff: f64,
-    ) -> Result<f64, GeometryError> {
         self.distances
             .measure_ahead(robot, &self.k, shapes, ahead, cutoff, &mut self.pairs)?;
         Ok(self
