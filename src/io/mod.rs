@@ -6,6 +6,7 @@ pub mod log;
 #[cfg(feature = "rerun")]
 pub mod log_map;
 pub mod map_csv;
+pub mod params;
 pub mod plot;
 pub mod scene;
 pub mod srdf;

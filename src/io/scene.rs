@@ -12,11 +12,9 @@ pub use crate::sim::{Expect, Scene, ScriptedObstacle};
 
 use crate::control::avoidance::Avoidance;
 use crate::control::task::{Circle, Line, TimeScaling, Trajectory};
-use crate::control::{ControlError, Method, Params};
-use crate::davies::solver::{Policy, SigmaScale};
-use crate::davies::virtual_chain::{TaskMask, plane_frame};
+use crate::davies::virtual_chain::plane_frame;
+use crate::io::params::{self, MaskName, RawSolver, default_gain};
 use crate::io::urdf::{self, LoadOptions};
-use crate::sim::integrate::Integrator;
 use crate::spatial::screw::Pose;
 use crate::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 
@@ -51,14 +49,6 @@ pub enum SceneError {
         /// Why.
         reason: String,
     },
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Deserialize)]
-#[serde(rename_all = "snake_case")]
-enum PolicyName {
-    #[default]
-    Damp,
-    Stop,
 }
 
 #[derive(Debug, Deserialize)]
@@ -128,14 +118,6 @@ enum TaskKind {
     Waypoints,
 }
 
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum MaskName {
-    #[default]
-    Pose,
-    Position,
-}
-
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawTarget {
@@ -165,61 +147,6 @@ struct RawTask {
     mask: MaskName,
     #[serde(default = "default_gain")]
     gain: f64,
-}
-
-fn default_gain() -> f64 {
-    Params::default().gain
-}
-
-/// `[solver]`; absent keys take the values of its `Default`.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct RawSolver {
-    method: Method,
-    policy: PolicyName,
-    sigma_threshold: f64,
-    sigma_scale: SigmaScale,
-    max_damping: f64,
-    integrator: Integrator,
-    gradient_gain: f64,
-    rest_gain: f64,
-}
-
-/// Every default is [`Params::default`]'s.
-impl Default for RawSolver {
-    fn default() -> Self {
-        let p = Params::default();
-        let (policy, max_damping) = match p.policy {
-            Policy::Damp { max_damping, .. } => (PolicyName::Damp, max_damping),
-            Policy::Stop { .. } => (PolicyName::Stop, 0.0),
-        };
-        RawSolver {
-            method: p.method,
-            policy,
-            sigma_threshold: p.policy.threshold(),
-            sigma_scale: p.sigma_scale,
-            max_damping,
-            integrator: Integrator::default(),
-            gradient_gain: p.gradient_gain,
-            rest_gain: p.rest_gain,
-        }
-    }
-}
-
-/// The scene key of a parameter that [`Params::validate`] names by its path in `Params`
-/// (`srdf`: whether the disabled pairs came from the robot's SRDF).
-fn scene_key(params_key: &'static str, srdf: bool) -> &'static str {
-    match params_key {
-        "robot" => "robot.urdf",
-        "mask" => "task.mask",
-        "gain" => "task.gain",
-        "gradient_gain" => "solver.gradient_gain",
-        "rest_gain" => "solver.rest_gain",
-        "policy.threshold" => "solver.sigma_threshold",
-        "policy.max_damping" => "solver.max_damping",
-        "avoidance.disabled_pairs" if srdf => "robot.srdf",
-        key => key,
-    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -287,7 +214,7 @@ pub const MAX_NUMBER: f64 = 1e6;
 
 /// Every number finite and within the documented ranges, every fixed-length array of its
 /// length (the first offending key and the reason).
-fn check_finite(v: &toml::Value, key: &str) -> Result<(), (String, String)> {
+pub(crate) fn check_numbers(v: &toml::Value, key: &str) -> Result<(), (String, String)> {
     let leaf = key.rsplit('.').next().unwrap_or(key);
     let leaf = leaf.split('[').next().unwrap_or(leaf);
     match v {
@@ -318,7 +245,7 @@ fn check_finite(v: &toml::Value, key: &str) -> Result<(), (String, String)> {
             } else {
                 format!("{key}.{k}")
             };
-            check_finite(v, &path)
+            check_numbers(v, &path)
         }),
         toml::Value::Array(a) => {
             let nested = key.ends_with(']');
@@ -337,7 +264,7 @@ fn check_finite(v: &toml::Value, key: &str) -> Result<(), (String, String)> {
             }
             a.iter()
                 .enumerate()
-                .try_for_each(|(i, v)| check_finite(v, &format!("{key}[{i}]")))
+                .try_for_each(|(i, v)| check_numbers(v, &format!("{key}[{i}]")))
         }
         _ => Ok(()),
     }
@@ -400,7 +327,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
         }
     };
     let value: toml::Value = toml::from_str(text).map_err(parse_err)?;
-    check_finite(&value, "").map_err(|(k, r)| ctx.err(k, r))?;
+    check_numbers(&value, "").map_err(|(k, r)| ctx.err(k, r))?;
     let raw: RawScene = toml::from_str(text).map_err(parse_err)?;
     let dir = path.parent().unwrap_or(Path::new("."));
 
@@ -591,11 +518,6 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             Trajectory::Waypoints(lines)
         }
     };
-    let mask = match t.mask {
-        MaskName::Pose => TaskMask::POSE,
-        MaskName::Position => TaskMask::POSITION,
-    };
-
     // [avoidance]
     let mut avoidance = raw.avoidance.clone();
     if let Some(srdf) = &raw.robot.srdf {
@@ -612,35 +534,8 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
 
     // [solver]
     let s = &raw.solver;
-    let srdf = raw.robot.srdf.is_some();
-    let refused = |e: ControlError| match e {
-        ControlError::BadParameter { key, reason } => ctx.err(scene_key(key, srdf), reason),
-        other => ctx.err("robot", other.to_string()),
-    };
-    // Only `damp` reads `max_damping`; a bad value is refused under `stop` too.
-    crate::control::non_negative("policy.max_damping", s.max_damping).map_err(refused)?;
-    let policy = match s.policy {
-        PolicyName::Damp => Policy::Damp {
-            threshold: s.sigma_threshold,
-            max_damping: s.max_damping,
-        },
-        PolicyName::Stop => Policy::Stop {
-            threshold: s.sigma_threshold,
-        },
-    };
-    let params = Params {
-        mask,
-        gain: t.gain,
-        method: s.method,
-        policy,
-        sigma_scale: s.sigma_scale,
-        gradient_gain: s.gradient_gain,
-        avoidance,
-        rest_gain: s.rest_gain,
-        // Nothing a run logs or summarises reads the condition number.
-        condition: false,
-    };
-    params.validate(&robot).map_err(refused)?;
+    let params = params::build(t.mask, t.gain, avoidance, s, &robot, raw.robot.srdf.is_some())
+        .map_err(|e| ctx.err(e.key, e.reason))?;
 
     // [sim]
     let dt = ctx.positive("sim.dt", raw.sim.dt)?;
