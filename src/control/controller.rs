@@ -322,14 +322,20 @@ impl Controller {
             &mut self.report,
             &evaluated,
         );
-        Ok(Command {
+        Ok(self.last())
+    }
+
+    /// The command of the last [`Controller::step`] again (before the first: zero rates,
+    /// `Regular`, `Tracking`, an empty report).
+    pub fn last(&self) -> Command<'_> {
+        Command {
             qdot: &self.qdot,
             status: self.verdict.status,
             regime: self.verdict.regime,
             clearance: self.verdict.clearance,
             monitor: self.verdict.monitor,
             report: &self.report,
-        })
+        }
     }
 
     /// The rates at time `t` and posture `q` with the chains and guards of the last
