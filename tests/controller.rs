@@ -434,3 +434,42 @@ fn the_tick_runs_at_every_size_from_6_to_16_joints() {
         assert!(w.norm() < 1e-9, "{n} joints: ω {w:?}");
     }
 }
+
+/// A caller may hand the controller another obstacle at the same place of its slice between
+/// ticks (a perception pipeline that rebuilds its list): the new one is measured as itself,
+/// not through what was cached for the old one at the same pose (this panicked, a plane's
+/// cache read for a capsule, and would have measured a ball of the old radius).
+#[test]
+fn another_obstacle_at_the_same_place_of_the_slice_is_measured_as_itself() {
+    let mut c = build(Params::default()).unwrap();
+    let k = c.robot().forward(&Q).unwrap();
+    let target = Target {
+        pose: c.robot().tip_pose(&k),
+        rates: [0.0; 6],
+    };
+    let elbow = c
+        .robot()
+        .link_pose(&k, c.robot().link_id("link3").unwrap())
+        .translation
+        .vector;
+    let at = Pose::from_parts(Translation3::from(elbow + Vector3::new(0.0, 0.0, 0.3)), Default::default());
+    let below = Pose::from_parts(Translation3::new(0.0, 0.0, -0.2), Default::default());
+    let sequence = [
+        Obstacle::new("floor", Geometry::Plane, below).unwrap(),
+        Obstacle::new("pillar", Geometry::Capsule { radius: 0.05, length: 0.2 }, below).unwrap(),
+        Obstacle::new("small", Geometry::Sphere { radius: 0.05 }, at).unwrap(),
+        Obstacle::new("large", Geometry::Sphere { radius: 0.15 }, at).unwrap(),
+    ];
+    for o in &sequence {
+        let seen = c
+            .step(0.0, &Q, &target, std::slice::from_ref(o))
+            .unwrap()
+            .clearance;
+        let mut fresh = build(Params::default()).unwrap();
+        let alone = fresh
+            .step(0.0, &Q, &target, std::slice::from_ref(o))
+            .unwrap()
+            .clearance;
+        assert_eq!(seen, alone, "{}", o.name);
+    }
+}

@@ -66,9 +66,11 @@ pub struct SelfPair {
 }
 
 /// Per-obstacle data computed once per pose: parry's pose and the bounding box, or for a
-/// half-space its outward normal in the base frame.
+/// half-space its outward normal in the base frame. Keyed by the pose and by the shape
+/// ([`Obstacle::shape_id`]): a caller may put another obstacle at the same place of the slice.
 #[derive(Clone, Copy, Debug)]
 struct ObstacleCache {
+    shape: u64,
     pose: Pose,
     parry: PPose,
     aabb: Option<Aabb>,
@@ -197,13 +199,15 @@ impl Distances {
         }
         for (oi, obstacle) in obstacles.iter().enumerate() {
             let pose = obstacle.pose_after(seconds);
+            let shape = obstacle.shape_id;
             let cache = match self.obstacles[oi] {
-                Some(c) if c.pose == pose => c,
+                Some(c) if c.pose == pose && c.shape == shape => c,
                 _ => {
                     let parry = to_parry(&obstacle.shape_pose_at(&pose));
                     let aabb = (!obstacle.is_plane()).then(|| obstacle.shape.compute_aabb(&parry));
                     let plane_normal = obstacle.shape.as_halfspace().map(|h| parry.rotation * h.normal);
                     let c = ObstacleCache {
+                        shape,
                         pose,
                         parry,
                         aabb,

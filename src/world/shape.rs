@@ -261,7 +261,13 @@ pub struct Obstacle {
     pub(crate) shape: SharedShape,
     /// parry's frame of the shape in the obstacle frame (cylinders turned from z to y).
     fix: Pose,
+    /// A number of its own per shape built (clones share it), so that caches keyed by an
+    /// obstacle's place in a slice can tell another obstacle put there.
+    pub(crate) shape_id: u64,
 }
+
+/// The next [`Obstacle::shape_id`].
+static NEXT_SHAPE_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl std::fmt::Debug for Obstacle {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -286,6 +292,7 @@ impl Obstacle {
             twist: Screw::zeros(),
             shape,
             fix,
+            shape_id: NEXT_SHAPE_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         })
     }
 
