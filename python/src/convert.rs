@@ -104,8 +104,10 @@ pub fn pose(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Pose> {
                     .and_then(|a| {
                         let shape: Vec<usize> = a.getattr("shape")?.extract()?;
                         if shape != [4, 4] {
+                            let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
                             return Err(invalid(format!(
-                                "{what} has shape {shape:?}, expected a 4x4 homogeneous matrix"
+                                "{what} has shape ({}), expected a 4x4 homogeneous matrix",
+                                dims.join(", ")
                             )));
                         }
                         a.call_method0("ravel")
