@@ -49,10 +49,12 @@ def panda_files() -> tuple[str, str]:
     return urdf, share
 
 
-def mujoco_model(urdf: str, share: str) -> mujoco.MjModel:
+def mujoco_model(urdf: str, share: str, hand_site: assur.Robot | None = None) -> mujoco.MjModel:
     """The Panda as MuJoCo reads its URDF (collision meshes only), no gravity, velocity servos
     on the seven arm joints and the fingers, and a mocap ball that collides with nothing: the
-    scene's contacts are off, MuJoCo only measures distances."""
+    scene's contacts are off, MuJoCo only measures distances. With `hand_site`, a site `hand`
+    on panda_link7 at the frame of `panda_hand` (MuJoCo merges the fixed links into link 7),
+    placed from that robot's kinematics."""
     text = open(urdf).read()
     text = re.sub(r"<visual>.*?</visual>", "", text, flags=re.S)
     text = text.replace("package://", share + "/")
@@ -73,9 +75,16 @@ def mujoco_model(urdf: str, share: str) -> mujoco.MjModel:
         '<option timestep="0.001" gravity="0 0 0" integrator="implicitfast">'
         '<flag contact="disable"/></option><worldbody>'
         f'<body name="ball" mocap="true" pos="{" ".join(map(str, BALL_START))}">'
-        f'<geom name="ball" type="sphere" size="{BALL_RADIUS}" contype="0" conaffinity="0"/></body>',
+        f'<geom name="ball" type="sphere" size="{BALL_RADIUS}"/></body>',
     )
     xml = xml.replace("</worldbody>", f"</worldbody><actuator>{servos}</actuator>")
+    if hand_site is not None:
+        link7 = hand_site.link_pose(Q_READY, "panda_link7")
+        rel = np.linalg.inv(link7) @ hand_site.link_pose(Q_READY, "panda_hand")
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, rel[:3, :3].flatten())
+        site = f'<site name="hand" pos="{" ".join(f"{v:.17g}" for v in rel[:3, 3])}" quat="{" ".join(f"{v:.17g}" for v in quat)}"/>'
+        xml = re.sub(r'(<body name="panda_link7"[^>]*>)', lambda m: m.group(1) + site, xml, count=1)
     return mujoco.MjModel.from_xml_string(xml)
 
 

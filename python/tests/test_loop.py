@@ -105,3 +105,16 @@ def test_the_mujoco_loop_keeps_the_safety_distance_and_the_hand_on_target():
     assert r["max_position_error"] <= 1e-3, r
     # The ball came within the influence distance: the avoidance acted.
     assert r["min_clearance"] < example.PARAMS["avoidance"]["influence_distance"] / 2, r
+
+
+def test_side_by_side_assur_keeps_task_and_clearance_where_mink_lets_the_ball_in():
+    """What the README says `examples/python/side_by_side.py` shows: the same referee
+    (MuJoCo's distances), assur at the safety distance with the hand on target, mink's limit
+    (no obstacle velocity) letting the moving ball into the arm."""
+    example = load_example("side_by_side")
+    d_s = example.cell.SAFETY_DISTANCE
+    ours = example.run("assur")
+    theirs = example.run("mink")
+    assert ours["min_clearance"] >= d_s - 0.002, ours
+    assert ours["max_position_error"] <= 1e-3, ours
+    assert theirs["min_clearance"] < 0.0, theirs
