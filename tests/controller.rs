@@ -452,11 +452,22 @@ fn another_obstacle_at_the_same_place_of_the_slice_is_measured_as_itself() {
         .link_pose(&k, c.robot().link_id("link3").unwrap())
         .translation
         .vector;
-    let at = Pose::from_parts(Translation3::from(elbow + Vector3::new(0.0, 0.0, 0.3)), Default::default());
+    let at = Pose::from_parts(
+        Translation3::from(elbow + Vector3::new(0.0, 0.0, 0.3)),
+        Default::default(),
+    );
     let below = Pose::from_parts(Translation3::new(0.0, 0.0, -0.2), Default::default());
     let sequence = [
         Obstacle::new("floor", Geometry::Plane, below).unwrap(),
-        Obstacle::new("pillar", Geometry::Capsule { radius: 0.05, length: 0.2 }, below).unwrap(),
+        Obstacle::new(
+            "pillar",
+            Geometry::Capsule {
+                radius: 0.05,
+                length: 0.2,
+            },
+            below,
+        )
+        .unwrap(),
         Obstacle::new("small", Geometry::Sphere { radius: 0.05 }, at).unwrap(),
         Obstacle::new("large", Geometry::Sphere { radius: 0.15 }, at).unwrap(),
     ];

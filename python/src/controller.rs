@@ -251,7 +251,8 @@ impl Controller {
         };
         guarded(|| {
             let params = assur::io::params::from_table(&table, &robot.robot).map_err(|e| error(&e))?;
-            let inner = Inner::new(robot.robot.clone(), robot.geometry.clone(), params).map_err(|e| error(&e))?;
+            let inner =
+                Inner::new(robot.robot.clone(), robot.geometry.clone(), params).map_err(|e| error(&e))?;
             Ok(Controller::from_inner(inner))
         })
     }
@@ -326,6 +327,7 @@ impl Controller {
     /// returning a Command: no Python object is made. Returns the regime's name (an interned
     /// string); `last_status`, `last_det`... give the rest of the tick.
     #[pyo3(signature = (t, q, target_pose, target_twist, obstacles, out))]
+    #[allow(clippy::too_many_arguments)] // the positional arguments of the Python method
     fn step_into<'py>(
         &mut self,
         py: Python<'py>,
@@ -340,12 +342,8 @@ impl Controller {
             let out = out
                 .cast::<PyArray1<f64>>()
                 .map_err(|_| invalid("out: expected a float64 NumPy array"))?;
-            let mut w = out
-                .try_readwrite()
-                .map_err(|e| invalid(format!("out: {e}")))?;
-            let s = w
-                .as_slice_mut()
-                .map_err(|e| invalid(format!("out: {e}")))?;
+            let mut w = out.try_readwrite().map_err(|e| invalid(format!("out: {e}")))?;
+            let s = w.as_slice_mut().map_err(|e| invalid(format!("out: {e}")))?;
             let n = self.inner.robot().dof();
             if s.len() != n {
                 return Err(invalid(format!("out has {} values, expected {n}", s.len())));
@@ -371,11 +369,7 @@ impl Controller {
         let q = floats(q, "q")?;
         let q = q.as_slice().map_err(|e| invalid(format!("q: {e}")))?;
         let mut out = vec![0.0; self.inner.robot().dof()];
-        guarded(|| {
-            self.inner
-                .stage(t, q, &target, &mut out)
-                .map_err(|e| error(&e))
-        })?;
+        guarded(|| self.inner.stage(t, q, &target, &mut out).map_err(|e| error(&e)))?;
         Ok(PyArray1::from_vec(py, out))
     }
 

@@ -61,8 +61,7 @@ pub fn floats<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyAr
     let arr = arr
         .cast_into::<PyArray1<f64>>()
         .map_err(|_| invalid(format!("{what}: expected a 1-D array of numbers")))?;
-    arr.try_readonly()
-        .map_err(|e| invalid(format!("{what}: {e}")))
+    arr.try_readonly().map_err(|e| invalid(format!("{what}: {e}")))
 }
 
 /// `obj` as exactly `N` finite floats.
@@ -222,7 +221,11 @@ pub fn toml_table(d: &Bound<'_, PyDict>, key: &str) -> PyResult<toml::Table> {
         let k: String = k
             .extract()
             .map_err(|_| invalid(format!("{key}: keys must be strings, got {k}")))?;
-        let path = if key.is_empty() { k.clone() } else { format!("{key}.{k}") };
+        let path = if key.is_empty() {
+            k.clone()
+        } else {
+            format!("{key}.{k}")
+        };
         t.insert(k, toml_value(&v, &path)?);
     }
     Ok(t)

@@ -104,7 +104,10 @@ fn sweep<'py>(
     tip: Option<String>,
     base: Option<String>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let q = convert::floats(q, "q")?.as_slice().map_err(|e| invalid(e.to_string()))?.to_vec();
+    let q = convert::floats(q, "q")?
+        .as_slice()
+        .map_err(|e| invalid(e.to_string()))?
+        .to_vec();
     let options = assur::io::urdf::LoadOptions {
         tip,
         base,
@@ -113,7 +116,10 @@ fn sweep<'py>(
     let robot = guarded(|| assur::io::urdf::load(&urdf, &options).map_err(|e| error(&e)))?;
     robot.check_vector("q", &q).map_err(|e| error(&e))?;
     let attach = match attach {
-        Some((link, (x, y, z))) => (robot.link_id(&link).map_err(|e| error(&e))?, Vector3::new(x, y, z)),
+        Some((link, (x, y, z))) => (
+            robot.link_id(&link).map_err(|e| error(&e))?,
+            Vector3::new(x, y, z),
+        ),
         None if assur::davies::p6r::detect(&robot).is_some() => {
             assur::davies::p6r::elbow(&robot).map_err(|e| error(&e))?
         }
@@ -144,7 +150,10 @@ fn sweep<'py>(
     let (rows, cols) = map.shape();
     let d = PyDict::new(py);
     d.set_item("det", PyArray1::from_vec(py, map.det).reshape([rows, cols])?)?;
-    d.set_item("sigma_min", PyArray1::from_vec(py, map.sigma_min).reshape([rows, cols])?)?;
+    d.set_item(
+        "sigma_min",
+        PyArray1::from_vec(py, map.sigma_min).reshape([rows, cols])?,
+    )?;
     let values = |ax: &Axis| PyArray1::from_vec(py, (0..ax.points).map(|i| ax.value(i)).collect());
     d.set_item("a", values(&spec.axes[0]))?;
     d.set_item("b", values(&spec.axes[1]))?;
@@ -170,7 +179,11 @@ impl Observer for Inputs {
 /// call with, in the same process.
 #[pyfunction]
 #[pyo3(signature = (path, rounds=5))]
-fn time_rust_ticks<'py>(py: Python<'py>, path: PathBuf, rounds: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+fn time_rust_ticks<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    rounds: usize,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let scene = scene::load(&path, None)?;
     let times = py.detach(|| {
         guarded(|| {
@@ -178,8 +191,9 @@ fn time_rust_ticks<'py>(py: Python<'py>, path: PathBuf, rounds: usize) -> PyResu
             assur::sim::run(&scene, Some(&mut inputs)).map_err(|e| error(&e))?;
             let mut out = Vec::with_capacity(rounds);
             for _ in 0..rounds {
-                let mut c = assur::Controller::new(scene.robot.clone(), scene.geometry.clone(), scene.params.clone())
-                    .map_err(|e| error(&e))?;
+                let mut c =
+                    assur::Controller::new(scene.robot.clone(), scene.geometry.clone(), scene.params.clone())
+                        .map_err(|e| error(&e))?;
                 c.reserve_obstacles(scene.obstacles.len());
                 c.start(&scene.q0).map_err(|e| error(&e))?;
                 let started = Instant::now();

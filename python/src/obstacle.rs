@@ -147,7 +147,11 @@ impl Obstacle {
     /// the base frame. The controller uses it to see the obstacle coming (the z_c rates and
     /// the look-ahead); it does not move the obstacle: set `pose` for that.
     #[pyo3(signature = (linear, angular=None))]
-    fn set_velocity(&mut self, linear: &Bound<'_, PyAny>, angular: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
+    fn set_velocity(
+        &mut self,
+        linear: &Bound<'_, PyAny>,
+        angular: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
         let v = Vector3::from(fixed::<3>(linear, "linear")?);
         let w = match angular {
             Some(a) => Vector3::from(fixed::<3>(a, "angular")?),

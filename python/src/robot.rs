@@ -152,7 +152,11 @@ impl Robot {
 
     /// The tip pose at `q` (chain order, rad or m) as a 4x4 homogeneous matrix in the base
     /// frame.
-    fn forward<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn forward<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         self.update(q)?;
         Ok(pose_array(py, &self.robot.tip_pose(&self.k)))
     }
@@ -171,7 +175,11 @@ impl Robot {
 
     /// The 6 x dof geometric Jacobian of the tip at `q`: rows `[v; ω]` (the tip point's
     /// velocity, then the angular velocity, base frame), the layout of `target_twist`.
-    fn jacobian<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn jacobian<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         self.update(q)?;
         let n = self.robot.dof();
         let tip = self.robot.tip_pose(&self.k).translation.vector;
@@ -179,7 +187,13 @@ impl Robot {
         let rows: Vec<Vec<f64>> = (0..6)
             .map(|r| {
                 (0..n)
-                    .map(|c| if r < 3 { jp[(r, c)] } else { self.k.screws[(r - 3, c)] })
+                    .map(|c| {
+                        if r < 3 {
+                            jp[(r, c)]
+                        } else {
+                            self.k.screws[(r - 3, c)]
+                        }
+                    })
                     .collect()
             })
             .collect();

@@ -22,6 +22,9 @@ pub struct Scene {
     pub(crate) scene: Arc<SimScene>,
 }
 
+/// A target pose (4x4) and its twist, as NumPy arrays.
+type Sample<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// A scene's task: the tip's desired pose over time.
 #[pyclass(module = "assur", frozen)]
 pub struct Trajectory {
@@ -32,7 +35,7 @@ pub struct Trajectory {
 impl Trajectory {
     /// `(pose, twist)` at time `t` (s): the desired tip pose (4x4) and its feed-forward
     /// `[v; ω]` (length 6), as `Controller.step` takes them.
-    fn sample<'py>(&self, py: Python<'py>, t: f64) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn sample<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Sample<'py>> {
         if !t.is_finite() {
             return Err(invalid(format!("t is {t}, not a finite time")));
         }
@@ -70,11 +73,13 @@ pub fn load(path: &PathBuf, method: Option<&str>) -> PyResult<SimScene> {
 }
 
 /// Runs `scene` with the GIL released; the summary as Python objects (the `--json` form).
-pub fn run<'py>(py: Python<'py>, scene: &SimScene, observer: Option<&mut (dyn Observer + Send)>) -> PyResult<Bound<'py, PyAny>> {
+pub fn run<'py>(
+    py: Python<'py>,
+    scene: &SimScene,
+    observer: Option<&mut (dyn Observer + Send)>,
+) -> PyResult<Bound<'py, PyAny>> {
     let summary = py.detach(|| {
-        guarded(|| {
-            sim::run(scene, observer.map(|o| o as &mut dyn Observer)).map_err(|e| error(&e))
-        })
+        guarded(|| sim::run(scene, observer.map(|o| o as &mut dyn Observer)).map_err(|e| error(&e)))
     })?;
     let text = serde_json::to_string(&summary).map_err(|e| invalid(e.to_string()))?;
     from_json(py, &text)

@@ -137,3 +137,16 @@ def test_the_sweep_is_the_command_lines(tmp_path):
     column = rows[0].index("det")
     det = np.array([float(r[column]) for r in rows[1:]]).reshape(16, 12)
     np.testing.assert_allclose(m["det"], det, rtol=1e-12, atol=1e-15)
+
+
+def test_every_public_name_is_documented():
+    for name in assur.__all__:
+        obj = getattr(assur, name)
+        assert obj.__doc__ and len(obj.__doc__.strip()) > 20, name
+    doc = assur.Controller.step.__doc__
+    for word in ["target_pose", "target_twist", "obstacles", "m/s", "rad", "4x4", "Raises"]:
+        assert word in doc, word
+    for cls in [assur.Robot, assur.Obstacle, assur.Controller, assur.Command, assur.Scene]:
+        for attr in dir(cls):
+            if not attr.startswith("_"):
+                assert getattr(cls, attr).__doc__, f"{cls.__name__}.{attr}"
