@@ -132,3 +132,22 @@ def test_a_rust_panic_is_an_exception_and_the_interpreter_goes_on(ctl, robot):
         assur._assur._panic_for_tests("forced")
     # The process is alive and the package works.
     assert ctl.step(0.0, Q, robot.forward(Q)).qdot.shape == (7,)
+
+
+@pytest.mark.parametrize("case", ["missing", "bad_value"])
+def test_the_message_is_the_one_the_command_line_prints(case, tmp_path):
+    import subprocess
+
+    from conftest import assur_binary
+
+    if case == "missing":
+        path = tmp_path / "nowhere.toml"
+    else:
+        path = tmp_path / "bad.toml"
+        text = (ROOT / "scenes" / "p6r_plane.toml").read_text().replace('"../urdf/', f'"{ROOT}/urdf/')
+        path.write_text(text.replace("[sim]\n", "[sim]\nposition_tolerance = -1.0\n", 1))
+    cli = subprocess.run([assur_binary(), "run", str(path), "--quiet"], capture_output=True, text=True)
+    assert cli.returncode == 2
+    with pytest.raises(assur.Error) as e:
+        assur.run_scene(str(path))
+    assert cli.stderr.strip() == f"error: {e.value}"
