@@ -95,7 +95,7 @@ def ball_at(t: float) -> tuple[np.ndarray, np.ndarray]:
     return BALL_START + moving * BALL_VELOCITY, v
 
 
-def run(duration: float = 4.5, control_dt: float = 0.002, report_every: float | None = None) -> dict:
+def run(duration: float = 6.0, control_dt: float = 0.002, report_every: float | None = None) -> dict:
     """Runs the closed loop; returns the smallest MuJoCo clearance (m), the largest hand
     position and orientation errors (m, rad), assur's own smallest clearance and the mean
     step time of `Controller.step` (s)."""
@@ -164,7 +164,7 @@ def run(duration: float = 4.5, control_dt: float = 0.002, report_every: float | 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=4.5, help="seconds simulated")
+    parser.add_argument("--duration", type=float, default=6.0, help="seconds simulated")
     args = parser.parse_args()
     r = run(args.duration, report_every=0.25)
     print(f"smallest clearance (MuJoCo mj_geomDistance): {r['min_clearance']:.4f} m "
