@@ -10,7 +10,9 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 
-use crate::convert::{error, fixed, floats, guarded, invalid, pose, to_python, toml_table, vector_array};
+use crate::convert::{
+    error, fixed, guarded, invalid, pose, to_python, toml_table, vector_array, with_floats,
+};
 use crate::obstacle::Obstacle;
 use crate::robot::Robot;
 
@@ -221,11 +223,11 @@ impl Controller {
         }
         let target = target(target_pose, target_twist)?;
         self.sync_obstacles(obstacles)?;
-        let q = floats(q, "q")?;
-        let q = q.as_slice().map_err(|e| invalid(format!("q: {e}")))?;
-        self.inner
-            .step(t, q, &target, &self.obstacles)
-            .map_err(|e| error(&e))?;
+        with_floats(q, "q", |q| {
+            self.inner
+                .step(t, q, &target, &self.obstacles)
+                .map_err(|e| error(&e))
+        })?;
         Ok(())
     }
 }
@@ -261,16 +263,12 @@ impl Controller {
     /// self-collision pairs already touching at `q` dropped. Optional (the first step does
     /// it), but call it before a loop that must not allocate.
     fn start(&mut self, q: &Bound<'_, PyAny>) -> PyResult<()> {
-        let q = floats(q, "q")?;
-        let q = q.as_slice().map_err(|e| invalid(format!("q: {e}")))?;
-        guarded(|| self.inner.start(q).map_err(|e| error(&e)))
+        with_floats(q, "q", |q| guarded(|| self.inner.start(q).map_err(|e| error(&e))))
     }
 
     /// Sets the rest posture the self-motion is drawn toward (default: the first posture).
     fn set_rest(&mut self, q: &Bound<'_, PyAny>) -> PyResult<()> {
-        let q = floats(q, "q")?;
-        let q = q.as_slice().map_err(|e| invalid(format!("q: {e}")))?;
-        self.inner.set_rest(q).map_err(|e| error(&e))
+        with_floats(q, "q", |q| self.inner.set_rest(q).map_err(|e| error(&e)))
     }
 
     /// One control tick.
@@ -366,10 +364,10 @@ impl Controller {
         target_twist: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let target = target(target_pose, target_twist)?;
-        let q = floats(q, "q")?;
-        let q = q.as_slice().map_err(|e| invalid(format!("q: {e}")))?;
         let mut out = vec![0.0; self.inner.robot().dof()];
-        guarded(|| self.inner.stage(t, q, &target, &mut out).map_err(|e| error(&e)))?;
+        with_floats(q, "q", |q| {
+            guarded(|| self.inner.stage(t, q, &target, &mut out).map_err(|e| error(&e)))
+        })?;
         Ok(PyArray1::from_vec(py, out))
     }
 

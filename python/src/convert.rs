@@ -64,19 +64,29 @@ pub fn floats<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyAr
     arr.try_readonly().map_err(|e| invalid(format!("{what}: {e}")))
 }
 
+/// `f` of `obj` as a slice of floats ([`floats`]: no copy for a float64 NumPy array).
+pub fn with_floats<T>(
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    f: impl FnOnce(&[f64]) -> PyResult<T>,
+) -> PyResult<T> {
+    let a = floats(obj, what)?;
+    f(a.as_slice().map_err(|e| invalid(format!("{what}: {e}")))?)
+}
+
 /// `obj` as exactly `N` finite floats.
 pub fn fixed<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
-    let a = floats(obj, what)?;
-    let s = a.as_slice().map_err(|e| invalid(format!("{what}: {e}")))?;
-    if s.len() != N {
-        return Err(invalid(format!("{what} has {} values, expected {N}", s.len())));
-    }
-    if let Some(i) = s.iter().position(|v| !v.is_finite()) {
-        return Err(invalid(format!("{what}[{i}] is {}, not a finite number", s[i])));
-    }
-    let mut out = [0.0; N];
-    out.copy_from_slice(s);
-    Ok(out)
+    with_floats(obj, what, |s| {
+        if s.len() != N {
+            return Err(invalid(format!("{what} has {} values, expected {N}", s.len())));
+        }
+        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(format!("{what}[{i}] is {}, not a finite number", s[i])));
+        }
+        let mut out = [0.0; N];
+        out.copy_from_slice(s);
+        Ok(out)
+    })
 }
 
 /// How far a pose's rotation block may be from a rotation (‖RᵀR − I‖ max entry, and det).

@@ -104,10 +104,7 @@ fn sweep<'py>(
     tip: Option<String>,
     base: Option<String>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let q = convert::floats(q, "q")?
-        .as_slice()
-        .map_err(|e| invalid(e.to_string()))?
-        .to_vec();
+    let q = convert::with_floats(q, "q", |q| Ok(q.to_vec()))?;
     let options = assur::io::urdf::LoadOptions {
         tip,
         base,

@@ -9,7 +9,7 @@ use assur::world::{MeshMode, RobotGeometry};
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 
-use crate::convert::{error, floats, guarded, invalid, pose_array};
+use crate::convert::{error, guarded, invalid, pose_array, with_floats};
 
 /// A robot arm: the chain from `base` to `tip` of a URDF, with its collision shapes.
 ///
@@ -39,9 +39,9 @@ impl Robot {
 
     /// FK at `q`, checked (length, finite).
     fn update(&mut self, q: &Bound<'_, PyAny>) -> PyResult<()> {
-        let q = floats(q, "q")?;
-        let q = q.as_slice().map_err(|e| invalid(format!("q: {e}")))?;
-        self.robot.update(q, &mut self.k).map_err(|e| error(&e))
+        with_floats(q, "q", |q| {
+            self.robot.update(q, &mut self.k).map_err(|e| error(&e))
+        })
     }
 }
 
