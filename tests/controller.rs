@@ -21,6 +21,20 @@ fn build(params: Params) -> Result<Controller, ControlError> {
     Controller::new(robot, shapes, params)
 }
 
+/// The target that holds the tip where it is at `Q`, and the elbow (link 3's origin) there.
+fn held_at_q(robot: &assur::kinematics::Robot) -> (Target, Vector3<f64>) {
+    let k = robot.forward(&Q).unwrap();
+    let target = Target {
+        pose: robot.tip_pose(&k),
+        rates: [0.0; 6],
+    };
+    let elbow = robot
+        .link_pose(&k, robot.link_id("link3").unwrap())
+        .translation
+        .vector;
+    (target, elbow)
+}
+
 fn key_of(e: ControlError) -> &'static str {
     match e {
         ControlError::BadParameter { key, .. } => key,
@@ -50,11 +64,7 @@ fn bad_parameters_are_refused_by_name() {
 #[test]
 fn bad_postures_and_targets_are_typed_errors() {
     let mut c = build(Params::default()).unwrap();
-    let k = c.robot().forward(&Q).unwrap();
-    let target = Target {
-        pose: c.robot().tip_pose(&k),
-        rates: [0.0; 6],
-    };
+    let (target, _) = held_at_q(c.robot());
     let e = c.step(0.0, &Q[..6], &target, &[]).unwrap_err();
     assert!(matches!(e, ControlError::Kinematics(_)), "{e}");
     let mut q = Q;
@@ -74,17 +84,8 @@ fn bad_postures_and_targets_are_typed_errors() {
 #[test]
 fn the_obstacle_velocity_given_by_the_caller_is_fed_forward() {
     let mut c = build(Params::default()).unwrap();
-    let k = c.robot().forward(&Q).unwrap();
-    let target = Target {
-        pose: c.robot().tip_pose(&k),
-        rates: [0.0; 6],
-    };
     // A ball 0.1 m from the elbow, inside the influence distance.
-    let elbow = c
-        .robot()
-        .link_pose(&k, c.robot().link_id("link3").unwrap())
-        .translation
-        .vector;
+    let (target, elbow) = held_at_q(c.robot());
     let centre = elbow + Vector3::new(0.0, -0.25, 0.0);
     let mut ball = Obstacle::new(
         "ball",
@@ -242,15 +243,7 @@ fn the_condition_number_is_reported_when_asked() {
     })
     .unwrap();
     let robot = plain.robot().clone();
-    let k = robot.forward(&Q).unwrap();
-    let target = Target {
-        pose: robot.tip_pose(&k),
-        rates: [0.0; 6],
-    };
-    let elbow = robot
-        .link_pose(&k, robot.link_id("link3").unwrap())
-        .translation
-        .vector;
+    let (target, elbow) = held_at_q(&robot);
     let mut q = Q.to_vec();
     let (mut with_chain, mut estimated) = (0, 0);
     for step in 0..200 {
@@ -442,16 +435,7 @@ fn the_tick_runs_at_every_size_from_6_to_16_joints() {
 #[test]
 fn another_obstacle_at_the_same_place_of_the_slice_is_measured_as_itself() {
     let mut c = build(Params::default()).unwrap();
-    let k = c.robot().forward(&Q).unwrap();
-    let target = Target {
-        pose: c.robot().tip_pose(&k),
-        rates: [0.0; 6],
-    };
-    let elbow = c
-        .robot()
-        .link_pose(&k, c.robot().link_id("link3").unwrap())
-        .translation
-        .vector;
+    let (target, elbow) = held_at_q(c.robot());
     let at = Pose::from_parts(
         Translation3::from(elbow + Vector3::new(0.0, 0.0, 0.3)),
         Default::default(),
