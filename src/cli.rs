@@ -22,6 +22,7 @@ use assur::sim::{self, Summary};
 use assur::spatial::screw::Pose;
 use nalgebra::Vector3;
 
+mod check;
 mod sweep;
 
 #[derive(Parser)]
@@ -117,14 +118,11 @@ enum Command {
         #[command(flatten)]
         log: LogArgs,
     },
-    /// Run every scene (files, or folders of *.toml) and print a table of expectations; exit
+    /// Run every scene (files, or folders of *.toml; in parallel, optionally one shard of
+    /// them) and print a table of expectations, optionally JUnit XML and an HTML report; exit
     /// code 1 if any expectation fails or a run collided unexpectedly, 2 if a scene cannot be
     /// loaded.
-    Check {
-        /// Scene files or folders.
-        #[arg(required = true)]
-        paths: Vec<PathBuf>,
-    },
+    Check(Box<check::CheckArgs>),
     /// The seed's system at a posture: task chain at the tip, plane collision chain at a
     /// link; prints det(K N_sa), the singularity monitor, K's reciprocal screws, K N_sa, K N_p.
     Analyze {
@@ -658,7 +656,7 @@ fn open_logger(args: &LogArgs, scene: &Scene) -> Result<Option<assur::io::log::R
 const FOOTER_MAX_STEPS: usize = 100_000;
 
 /// Creates (empties) an output file before the work, so that a bad path fails first.
-fn check_writable(path: Option<&std::path::Path>) -> Result<()> {
+pub(crate) fn check_writable(path: Option<&std::path::Path>) -> Result<()> {
     if let Some(p) = path {
         std::fs::write(p, "").with_context(|| format!("cannot write {}", p.display()))?;
     }
@@ -748,109 +746,7 @@ fn run_scene(
             std::fs::write(j, text + "\n").with_context(|| format!("cannot write {}", j.display()))?;
         }
     }
-    Ok(i32::from(!run_passed(&scene, &summary)))
-}
-
-/// Whether a run counts as passed: every expectation held, and no collision unless the
-/// scene expects one.
-fn run_passed(scene: &Scene, s: &Summary) -> bool {
-    let collided =
-        s.status == sim::RunStatus::Collision && scene.expect.status != Some(sim::RunStatus::Collision);
-    s.passed() && !collided
-}
-
-fn collect_scenes(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for p in paths {
-        if p.is_dir() {
-            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
-                .with_context(|| format!("cannot read folder {}", p.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-                .collect();
-            v.sort();
-            if v.is_empty() {
-                bail!("{}: the folder holds no scene files (*.toml)", p.display());
-            }
-            out.extend(v);
-        } else if p.is_file() {
-            out.push(p.clone());
-        } else {
-            bail!("{}: no such file or folder", p.display());
-        }
-    }
-    Ok(out)
-}
-
-/// Exit code of `check`: 0 all pass, 1 an expectation failed or a run collided unexpectedly,
-/// 2 a scene could not run.
-fn check(paths: &[PathBuf]) -> Result<i32> {
-    let files = collect_scenes(paths)?;
-    let keys = [
-        "min_clearance",
-        "min_self_clearance",
-        "max_position_error",
-        "max_orientation_error",
-        "no_singularity",
-        "completes",
-        "status",
-        "avoidable",
-    ];
-    let mut table = comfy_table::Table::new();
-    table.load_preset(comfy_table::presets::ASCII_MARKDOWN);
-    table.set_header(
-        ["scene", "run status"]
-            .into_iter()
-            .chain(keys.map(|k| if k == "status" { "expected status" } else { k })),
-    );
-    let mut code = 0;
-    for f in &files {
-        let name = f
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let result = scene::load(f).map_err(anyhow::Error::from).and_then(|s| {
-            if let Some(why) = too_many_steps(&s, sim::DEFAULT_MAX_STEPS) {
-                bail!("{why} (run it with assur run --max-steps)");
-            }
-            Ok((sim::run(&s, None)?, s))
-        });
-        match result {
-            Err(e) => {
-                table.add_row([name, format!("error: {e}")]);
-                code = 2;
-            }
-            Ok((s, scene)) => {
-                let cell = |k: &str| {
-                    s.expect
-                        .iter()
-                        .find(|e| e.key == k)
-                        .map(|e| format!("{} {}", if e.pass { "ok" } else { "FAIL" }, e.actual))
-                        .unwrap_or_else(|| "-".into())
-                };
-                let status = match &s.avoidability {
-                    Some(a) if a.avoidable => format!("{} (avoidable)", s.status.as_str()),
-                    Some(_) => format!("{} (unavoidable)", s.status.as_str()),
-                    None => s.status.as_str().to_string(),
-                };
-                table.add_row([name, status].into_iter().chain(keys.map(cell)));
-                if !run_passed(&scene, &s) && code == 0 {
-                    code = 1;
-                }
-            }
-        }
-    }
-    println!("{table}");
-    println!(
-        "{} scenes, {}",
-        files.len(),
-        match code {
-            0 => "all expectations hold",
-            1 => "some expectations FAIL",
-            _ => "some scenes could not run",
-        }
-    );
-    Ok(code)
+    Ok(i32::from(!assur::suite::passed(&scene, &summary)))
 }
 
 fn run(cli: Cli) -> Result<i32> {
@@ -865,7 +761,7 @@ fn run(cli: Cli) -> Result<i32> {
             max_steps,
             log,
         } => run_scene(&scene, json.as_deref(), quiet, method, max_steps, &log),
-        Command::Check { paths } => check(&paths),
+        Command::Check(args) => check::check(&args),
         Command::Sweep(args) => sweep::sweep(&args).map(|_| 0),
     }
 }

@@ -19,7 +19,8 @@
 //! - [`control`] the controller, its dense solver, the written-out extended rows, avoidance, tasks;
 //! - [`sim`] the run loop, integrators, the run summary;
 //! - [`sweep`] singularity maps over two joints, with the P6R's closed-form curves;
-//! - [`io`] URDF, TOML scenes, the Rerun recording (feature `rerun`).
+//! - [`io`] URDF, TOML scenes, the Rerun recording (feature `rerun`);
+//! - [`suite`] scene suites for CI: shards, parallel runs, JUnit XML, the HTML report.
 #![warn(missing_docs)]
 
 pub mod control;
@@ -29,6 +30,7 @@ pub mod kinematics;
 pub mod reach;
 pub mod sim;
 pub mod spatial;
+pub mod suite;
 pub mod sweep;
 pub mod world;
 

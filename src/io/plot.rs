@@ -125,12 +125,20 @@ fn colour(v: f64, lo: f64, hi: f64) -> RGBColor {
     ViridisRGB.get_color(t as f32)
 }
 
+/// Registers the vendored font under `sans-serif` (once), which plotters measures every label
+/// with, for pictures and for the SVG plots of the suite report alike.
+pub(crate) fn register_font() -> Result<(), PlotError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    if *REGISTERED.get_or_init(|| plotters::style::register_font(SANS, FontStyle::Normal, FONT).is_ok()) {
+        Ok(())
+    } else {
+        Err(PlotError::Draw("the vendored font is not a TrueType font".into()))
+    }
+}
+
 /// Draws the picture into an RGB buffer of [`SIZE`].
 pub fn render(p: &Picture) -> Result<Vec<u8>, PlotError> {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    if !*REGISTERED.get_or_init(|| plotters::style::register_font(SANS, FontStyle::Normal, FONT).is_ok()) {
-        return Err(PlotError::Draw("the vendored font is not a TrueType font".into()));
-    }
+    register_font()?;
     let (w, h) = SIZE;
     let mut buf = vec![0u8; (w * h * 3) as usize];
     {
