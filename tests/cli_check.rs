@@ -95,7 +95,10 @@ fn jobs_two_equals_jobs_one_and_the_shards_cover_the_suite_once() {
         let mut args = vec!["check", "scenes", "--junit", junit.to_str().unwrap()];
         args.extend_from_slice(extra);
         let out = assur(&args);
-        (out.status.code(), text(&out).0, junit_cases(&junit))
+        let (stdout, stderr) = text(&out);
+        // No progress bar when stderr is not a terminal.
+        assert!(stderr.is_empty(), "{stderr}");
+        (out.status.code(), stdout, junit_cases(&junit))
     };
     let (code1, table1, cases1) = run(&["--jobs", "1"], "one.xml");
     let (code2, table2, cases2) = run(&["--jobs", "2"], "two.xml");
