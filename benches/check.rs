@@ -214,8 +214,10 @@ fn scene(arm: &Arm, rng: &mut ChaCha8Rng, index: usize) -> Option<String> {
                     )
                 }
             };
-            let rotation = rpy.map_or(Rotation3::identity(), |a| Rotation3::from_euler_angles(a.x, a.y, a.z));
-            let pose = Pose::from_parts(Translation3::from(position), rotation.into());
+            let rotation = rpy.map_or(Rotation3::identity(), |a| {
+                Rotation3::from_euler_angles(a.x, a.y, a.z)
+            });
+            let pose = Pose::from_parts(Translation3::from(position), rotation);
             let obstacle = Obstacle::new(format!("o{o}"), kind, pose).unwrap();
             let mut trial = obstacles.clone();
             trial.push(obstacle.clone());

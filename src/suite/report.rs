@@ -165,12 +165,12 @@ fn expectations(page: &mut String, ran: &Ran) {
 
 fn section(page: &mut String, i: usize, r: &SceneResult) -> Result<(), SuiteError> {
     let v = r.verdict();
-    let _ = write!(
+    let _ = writeln!(
         page,
-        "<section id=\"s{i}\" class=\"{}\"><h2>{} <small>{} · {}</small></h2>\n",
+        "<section id=\"s{i}\" class=\"{}\"><h2>{} <small>{} · {}</small></h2>",
         v.as_str().to_lowercase(),
         escape(&r.name),
-        escape(&r.path.display().to_string()),
+        escape(r.path.display().to_string()),
         v.as_str()
     );
     match &r.outcome {
