@@ -5,8 +5,9 @@ use nalgebra::{Point3, Vector3};
 use parry3d_f64::bounding_volume::{Aabb, BoundingVolume};
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::query;
-use parry3d_f64::shape::{PolygonalFeature, SupportMap};
+use parry3d_f64::shape::{PolygonalFeature, Shape, SupportMap};
 
+use super::hull::{Climb, HullIndex};
 use super::shape::{GeometryError, Obstacle, RobotGeometry, from_parry, to_parry, to_parry_vector};
 use crate::kinematics::{Kinematics, LinkId, Robot};
 use crate::spatial::screw::Pose;
@@ -102,6 +103,88 @@ fn plane_contact(
     })
 }
 
+/// A shape at a pose for [`contact`]: parry's shape, and a hull's climbing index if it has one.
+type Placed<'a> = (&'a PPose, &'a dyn Shape, Option<&'a HullIndex>);
+
+/// parry's `query::contact` (the same dispatch: a ball against a convex shape by projecting
+/// its centre, other convex pairs by GJK, EPA when they overlap), with a hull's support
+/// points found by climbing its edges (`hull`) instead of scanning its vertices.
+fn contact(
+    (pos1, g1, h1): Placed<'_>,
+    (pos2, g2, h2): Placed<'_>,
+    prediction: f64,
+) -> Result<Option<query::Contact>, query::Unsupported> {
+    let fallback = || query::contact(pos1, g1, pos2, g2, prediction);
+    if h1.is_none() && h2.is_none() {
+        return fallback();
+    }
+    let pos12 = pos1.inv_mul(pos2);
+    let (c1, c2) = (h1.map(HullIndex::climber), h2.map(HullIndex::climber));
+    let local = match (&c1, &c2, g1.as_ball(), g2.as_ball()) {
+        (None, Some(hull), Some(ball), _) => {
+            ball_hull(&pos12.inverse(), hull, ball, prediction).map(|c| c.map(query::Contact::flipped))
+        }
+        (Some(hull), None, _, Some(ball)) => ball_hull(&pos12, hull, ball, prediction),
+        _ => {
+            let s1: Option<&dyn SupportMap> = match &c1 {
+                Some(c) => Some(c),
+                None => g1.as_support_map(),
+            };
+            let s2: Option<&dyn SupportMap> = match &c2 {
+                Some(c) => Some(c),
+                None => g2.as_support_map(),
+            };
+            match (s1, s2) {
+                (Some(s1), Some(s2)) if g1.as_halfspace().is_none() && g2.as_halfspace().is_none() => Some(
+                    query::details::contact_support_map_support_map(&pos12, s1, s2, prediction),
+                ),
+                _ => None,
+            }
+        }
+    };
+    match local {
+        Some(mut c) => {
+            if let Some(c) = c.as_mut() {
+                c.transform_by_mut(pos1, pos2);
+            }
+            Ok(c)
+        }
+        None => fallback(),
+    }
+}
+
+/// parry's contact of a convex shape (here a climbing hull, at the origin) and a ball at
+/// `pos12`: the ball's centre projected on the hull by GJK (EPA inside). `None` when the
+/// centre lies on the surface, where parry needs the hull's feature normal (the caller asks
+/// parry).
+fn ball_hull(
+    pos12: &PPose,
+    hull: &Climb<'_>,
+    ball: &parry3d_f64::shape::Ball,
+    prediction: f64,
+) -> Option<Option<query::Contact>> {
+    let centre = pos12.translation;
+    let proj = query::point::local_point_projection_on_support_map(
+        hull,
+        &mut query::gjk::VoronoiSimplex::new(),
+        centre,
+        false,
+    );
+    let (dir, len) = (proj.point - centre).normalize_and_length();
+    if len < parry3d_f64::math::DEFAULT_EPSILON {
+        return None;
+    }
+    let (dist, normal1) = if proj.is_inside {
+        (-len - ball.radius, dir)
+    } else {
+        (len - ball.radius, -dir)
+    };
+    Some((dist <= prediction).then(|| {
+        let normal2 = pos12.rotation.inverse() * -normal1;
+        query::Contact::new(proj.point, normal2 * ball.radius, normal1, normal2, dist)
+    }))
+}
+
 /// The distance queries of a tick, in reusable buffers: collider poses and bounding boxes
 /// once per tick, obstacle poses and boxes once per obstacle pose, a broadphase against the
 /// robot's bounding box and then each collider's, and parry's narrow phase only for pairs
@@ -188,7 +271,9 @@ impl Distances {
         if obstacles.iter().any(|o| !o.is_plane()) {
             for (c, f) in geometry.colliders.iter().zip(&self.frames) {
                 let p = to_parry(f);
-                let b = c.shape.compute_aabb(&p);
+                // The box of the box (a hull's own would scan every vertex): looser, which
+                // only lets more pairs through to the exact query.
+                let b = c.local_aabb.transform_by(&p);
                 all = Some(all.map_or(b, |a| a.merged(&b)));
                 self.boxes.push(b);
                 self.poses.push(p);
@@ -228,7 +313,12 @@ impl Distances {
                 {
                     continue;
                 }
-                let contact = match (cache.plane_normal, c.shape.as_support_map()) {
+                let climber = c.hull.as_deref().map(HullIndex::climber);
+                let map: Option<&dyn SupportMap> = match &climber {
+                    Some(climb) => Some(climb),
+                    None => c.shape.as_support_map(),
+                };
+                let contact = match (cache.plane_normal, map) {
                     (Some(normal), Some(map)) => plane_contact(
                         &from_parry(cache.parry.translation),
                         &from_parry(normal),
@@ -236,11 +326,9 @@ impl Distances {
                         map,
                         cutoff,
                     ),
-                    _ => query::contact(
-                        &cache.parry,
-                        obstacle.shape.as_ref(),
-                        &self.poses[ci],
-                        c.shape.as_ref(),
+                    _ => contact(
+                        (&cache.parry, obstacle.shape.as_ref(), None),
+                        (&self.poses[ci], c.shape.as_ref(), c.hull.as_deref()),
                         cutoff,
                     )
                     .map_err(|_| GeometryError::Unsupported {
@@ -288,11 +376,9 @@ impl Distances {
         cutoff: f64,
     ) -> Result<Option<SelfPair>, GeometryError> {
         let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
-        let contact = query::contact(
-            &to_parry(&self.frames[cb]),
-            b.shape.as_ref(),
-            &to_parry(&self.frames[ca]),
-            a.shape.as_ref(),
+        let contact = contact(
+            (&to_parry(&self.frames[cb]), b.shape.as_ref(), b.hull.as_deref()),
+            (&to_parry(&self.frames[ca]), a.shape.as_ref(), a.hull.as_deref()),
             cutoff + SELF_LOOKAHEAD,
         )
         .map_err(|_| GeometryError::Unsupported {
@@ -477,11 +563,11 @@ mod tests {
             }
         }
         let geometry = RobotGeometry {
-            colliders: vec![super::super::shape::Collider {
+            colliders: vec![super::super::shape::Collider::new(
                 link,
-                local: Pose::identity(),
-                shape: SharedShape::convex_hull(&points).unwrap(),
-            }],
+                Pose::identity(),
+                SharedShape::convex_hull(&points).unwrap(),
+            )],
         };
         let frame = robot.link_pose(&k, link);
         let z = frame.rotation * Vector3::z();

@@ -3,6 +3,7 @@
 //! conversions live in [`to_parry`], [`to_parry_vector`] and [`from_parry`].
 
 mod distance;
+mod hull;
 mod shape;
 
 pub use distance::*;

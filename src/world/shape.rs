@@ -3,12 +3,15 @@
 //! parry ([`to_parry`], [`from_parry`]) and mesh loading (STL, OBJ, COLLADA).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use nalgebra::{UnitQuaternion, Vector3};
+use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::shape::SharedShape;
 use thiserror::Error;
 
+use super::hull::HullIndex;
 pub use crate::kinematics::{Geometry, MeshMode};
 use crate::kinematics::{LinkId, Robot};
 use crate::spatial::screw::{Pose, Screw};
@@ -192,12 +195,32 @@ pub struct Collider {
     /// Pose of the shape in the link frame.
     pub local: Pose,
     pub(crate) shape: SharedShape,
+    /// The shape's bounding box in its own frame, computed once (a hull's from every vertex).
+    pub(crate) local_aabb: Aabb,
+    /// A convex hull's edge graph, for support points by climbing (`hull`).
+    pub(crate) hull: Option<Arc<HullIndex>>,
 }
 
 impl Collider {
+    /// The collider of `link` with `shape` at `local` in the link frame.
+    pub(crate) fn new(link: LinkId, local: Pose, shape: SharedShape) -> Self {
+        let local_aabb = shape.compute_local_aabb();
+        let hull = shape
+            .as_convex_polyhedron()
+            .and_then(HullIndex::new)
+            .map(Arc::new);
+        Collider {
+            link,
+            local,
+            shape,
+            local_aabb,
+            hull,
+        }
+    }
+
     /// The radius of a ball about the link frame's origin that holds the shape.
     pub fn reach(&self) -> f64 {
-        let aabb = self.shape.compute_local_aabb();
+        let aabb = self.local_aabb;
         let corner = aabb.mins.abs().max(aabb.maxs.abs());
         from_parry(corner).norm() + self.local.translation.vector.norm()
     }
@@ -228,11 +251,7 @@ impl RobotGeometry {
         for (i, l) in robot.links.iter().enumerate() {
             for c in &l.collisions {
                 let (shape, fix) = parry_shape(&l.name, &c.geometry, mode)?;
-                colliders.push(Collider {
-                    link: LinkId(i),
-                    local: c.origin * fix,
-                    shape,
-                });
+                colliders.push(Collider::new(LinkId(i), c.origin * fix, shape));
             }
         }
         Ok(RobotGeometry { colliders })

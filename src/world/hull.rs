@@ -1,0 +1,176 @@
+//! Support points of a convex hull by climbing its edges instead of scanning its vertices.
+//!
+//! parry's `ConvexPolyhedron` finds a support point (the vertex farthest along a direction)
+//! by a scan of every vertex: a mesh link's hull has 100–1500, and GJK asks for a support
+//! point of each shape at every iteration, so the scans were most of a mesh robot's tick.
+//! On a convex polytope a vertex no edge neighbour of which is farther along the direction is
+//! the farthest of all (a linear function has no local maximum on a polytope's edge graph that
+//! is not global), so a walk along improving edges from a good start reaches the same vertex
+//! in a few steps. [`HullIndex`] holds the hull's edge graph and a table of support vertices
+//! of fixed directions (the start); [`Climb`] is the hull as a parry `SupportMap` that walks,
+//! remembering its last vertex across the support calls of one query. Same points as the
+//! scan (up to ties between vertices equally far), so the same distances.
+
+use std::cell::Cell;
+
+use parry3d_f64::math::Vector as PVec;
+use parry3d_f64::shape::{ConvexPolyhedron, SupportMap};
+
+/// A hull's edge graph and start table, built once at load.
+#[derive(Clone, Debug)]
+pub(crate) struct HullIndex {
+    /// The hull's vertices (its local frame), as parry's hull holds them.
+    points: Vec<PVec>,
+    /// `neighbours[start[v]..start[v + 1]]`: the vertices one edge from `v`.
+    start: Vec<u32>,
+    neighbours: Vec<u32>,
+    /// Support vertices of the 26 directions to a cube's faces, edges and corners.
+    table: Vec<(PVec, u32)>,
+}
+
+impl HullIndex {
+    /// The index of `hull`, or `None` for a hull too small to gain from one.
+    pub(crate) fn new(hull: &ConvexPolyhedron) -> Option<Self> {
+        let points = hull.points().to_vec();
+        if points.len() < 16 || points.len() >= u32::MAX as usize {
+            return None;
+        }
+        let mut adjacent: Vec<Vec<u32>> = vec![Vec::new(); points.len()];
+        for e in hull.edges() {
+            let [a, b] = e.vertices;
+            if a != b && (a as usize) < points.len() && (b as usize) < points.len() {
+                adjacent[a as usize].push(b);
+                adjacent[b as usize].push(a);
+            }
+        }
+        let mut start = Vec::with_capacity(points.len() + 1);
+        let mut neighbours = Vec::new();
+        for mut list in adjacent {
+            start.push(neighbours.len() as u32);
+            list.sort_unstable();
+            list.dedup();
+            neighbours.extend(list);
+        }
+        start.push(neighbours.len() as u32);
+        let mut table = Vec::with_capacity(26);
+        for x in -1i32..=1 {
+            for y in -1i32..=1 {
+                for z in -1i32..=1 {
+                    if (x, y, z) == (0, 0, 0) {
+                        continue;
+                    }
+                    let d = PVec::new(x as f64, y as f64, z as f64).normalize();
+                    table.push((d, scan(&points, d)));
+                }
+            }
+        }
+        Some(HullIndex {
+            points,
+            start,
+            neighbours,
+            table,
+        })
+    }
+
+    /// The vertex farthest along `dir`, walking from `from` (or from the table's vertex of the
+    /// nearest fixed direction when `from` is `None`).
+    fn climb(&self, dir: PVec, from: Option<u32>) -> u32 {
+        let mut at = from.unwrap_or_else(|| {
+            self.table
+                .iter()
+                .max_by(|a, b| a.0.dot(dir).total_cmp(&b.0.dot(dir)))
+                .map_or(0, |t| t.1)
+        });
+        let mut best = self.points[at as usize].dot(dir);
+        loop {
+            let (lo, hi) = (self.start[at as usize], self.start[at as usize + 1]);
+            let mut next = at;
+            for &n in &self.neighbours[lo as usize..hi as usize] {
+                let v = self.points[n as usize].dot(dir);
+                if v > best {
+                    best = v;
+                    next = n;
+                }
+            }
+            if next == at {
+                return at;
+            }
+            at = next;
+        }
+    }
+
+    /// The hull as a support map for one query (it walks from where its last call ended).
+    pub(crate) fn climber(&self) -> Climb<'_> {
+        Climb {
+            index: self,
+            at: Cell::new(None),
+        }
+    }
+}
+
+/// The vertex of `points` farthest along `dir`, by a scan (the first of equals).
+fn scan(points: &[PVec], dir: PVec) -> u32 {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (i, p) in points.iter().enumerate() {
+        let v = p.dot(dir);
+        if v > best.1 {
+            best = (i as u32, v);
+        }
+    }
+    best.0
+}
+
+/// A hull as parry's `SupportMap`, climbing its edges ([`HullIndex::climber`]).
+pub(crate) struct Climb<'a> {
+    index: &'a HullIndex,
+    at: Cell<Option<u32>>,
+}
+
+impl SupportMap for Climb<'_> {
+    fn local_support_point(&self, dir: PVec) -> PVec {
+        let v = self.index.climb(dir, self.at.get());
+        self.at.set(Some(v));
+        self.index.points[v as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_climb_reaches_the_scans_support_value_from_every_start() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        // Points on an ellipsoid, as many as a Kinova link's hull has: every one a vertex,
+        // neighbours nearly coplanar.
+        let cloud: Vec<PVec> = (0..1500)
+            .map(|_| {
+                let u = PVec::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                )
+                .normalize();
+                PVec::new(0.05 * u.x, 0.04 * u.y, 0.2 * u.z)
+            })
+            .collect();
+        let hull = ConvexPolyhedron::from_convex_hull(&cloud).unwrap();
+        let index = HullIndex::new(&hull).unwrap();
+        assert!(index.points.len() > 1000, "{} vertices", index.points.len());
+        for i in 0..2000 {
+            let dir = PVec::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let from = (i % 2 == 0).then(|| rng.random_range(0..index.points.len() as u32));
+            let climbed = index.points[index.climb(dir, from) as usize].dot(dir);
+            let scanned = index.points[scan(&index.points, dir) as usize].dot(dir);
+            assert!(
+                (climbed - scanned).abs() <= 1e-15,
+                "direction {dir:?}: climbed {climbed}, scanned {scanned}"
+            );
+        }
+    }
+}
