@@ -24,6 +24,9 @@
 //!   the tick that takes one path of it, and the one that also predicts staying);
 //! * `kernel/p6r_rates_only` (the same without the σ estimates: what an RK4 stage pays) and
 //!   `kernel/p6r_rows_only` (FK + rows), to split the kernel's time;
+//! * `meshes/panda_ball`, `meshes/ur5_ball`, `meshes/kinova_ball`: a tick of each mesh
+//!   robot's ball scene, its own loop replayed in order, against `meshes/p6r_seed_plane`
+//!   (target: ≤ 3 ×);
 //! * the general graph path and the exact monitor, for reference.
 //!
 //! `cargo bench --bench step`.
@@ -344,6 +347,27 @@ fn obstacles(c: &mut Criterion) {
     tick(c, "obstacles", "iiwa_256", &s, far_obstacles(256 - own), false);
 }
 
+/// The mesh-robot issue's target: one `Controller::step` of each mesh robot's ball scene,
+/// replaying its own closed loop in order, against the P6R seed scene's loop in the same
+/// group (target: each ≤ 3 × `meshes/p6r_seed_plane`).
+fn meshes(c: &mut Criterion) {
+    let mut g = c.benchmark_group("meshes");
+    for (name, file) in [
+        ("p6r_seed_plane", "scenes/p6r_plane.toml"),
+        ("panda_ball", "scenes/panda_ball.toml"),
+        ("ur5_ball", "scenes/ur5_ball.toml"),
+        ("kinova_ball", "scenes/kinova_ball.toml"),
+    ] {
+        let s = scene::load(root().join(file)).unwrap();
+        let run = Recorded::run(&s, |_| true);
+        let mut ctl = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+        ctl.reserve_obstacles(s.obstacles.len());
+        ctl.start(&s.q0).unwrap();
+        run.replay(&mut g, name, &mut ctl);
+    }
+    g.finish();
+}
+
 fn scene_runs(c: &mut Criterion) {
     let s = scene::load(root().join("scenes/p6r_plane.toml")).unwrap();
     let steps = sim::step_count(&s) as u64 + 1;
@@ -368,5 +392,5 @@ fn scene_runs(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, kernel, controller, escape, obstacles, scene_runs);
+criterion_group!(benches, kernel, controller, escape, obstacles, meshes, scene_runs);
 criterion_main!(benches);

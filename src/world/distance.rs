@@ -106,6 +106,15 @@ fn plane_contact(
 /// A shape at a pose for [`contact`]: parry's shape, and a hull's climbing index if it has one.
 type Placed<'a> = (&'a PPose, &'a dyn Shape, Option<&'a HullIndex>);
 
+/// Where a pair's last query ended, to start the next one there (temporal coherence): the
+/// separating direction (in the first shape's frame) and each hull's last support vertex.
+/// Only a start: the query's result does not depend on it beyond GJK's tolerance.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Warm {
+    dir: Option<PVec>,
+    vertex: [Option<u32>; 2],
+}
+
 /// parry's `query::contact` (the same dispatch: a ball against a convex shape by projecting
 /// its centre, other convex pairs by GJK, EPA when they overlap), with a hull's support
 /// points found by climbing its edges (`hull`) instead of scanning its vertices.
@@ -113,18 +122,23 @@ fn contact(
     (pos1, g1, h1): Placed<'_>,
     (pos2, g2, h2): Placed<'_>,
     prediction: f64,
+    warm: &mut Warm,
 ) -> Result<Option<query::Contact>, query::Unsupported> {
     let fallback = || query::contact(pos1, g1, pos2, g2, prediction);
     if h1.is_none() && h2.is_none() {
         return fallback();
     }
     let pos12 = pos1.inv_mul(pos2);
-    let (c1, c2) = (h1.map(HullIndex::climber), h2.map(HullIndex::climber));
+    let (c1, c2) = (
+        h1.map(|h| h.climber_from(warm.vertex[0])),
+        h2.map(|h| h.climber_from(warm.vertex[1])),
+    );
     let local = match (&c1, &c2, g1.as_ball(), g2.as_ball()) {
         (None, Some(hull), Some(ball), _) => {
-            ball_hull(&pos12.inverse(), hull, ball, prediction).map(|c| c.map(query::Contact::flipped))
+            ball_hull(&pos12.inverse(), hull, ball, prediction, &mut warm.dir)
+                .map(|c| c.map(query::Contact::flipped))
         }
-        (Some(hull), None, _, Some(ball)) => ball_hull(&pos12, hull, ball, prediction),
+        (Some(hull), None, _, Some(ball)) => ball_hull(&pos12, hull, ball, prediction, &mut warm.dir),
         _ => {
             let s1: Option<&dyn SupportMap> = match &c1 {
                 Some(c) => Some(c),
@@ -135,13 +149,14 @@ fn contact(
                 None => g2.as_support_map(),
             };
             match (s1, s2) {
-                (Some(s1), Some(s2)) if g1.as_halfspace().is_none() && g2.as_halfspace().is_none() => Some(
-                    query::details::contact_support_map_support_map(&pos12, s1, s2, prediction),
-                ),
+                (Some(s1), Some(s2)) if g1.as_halfspace().is_none() && g2.as_halfspace().is_none() => {
+                    Some(support_maps(&pos12, s1, s2, prediction, &mut warm.dir))
+                }
                 _ => None,
             }
         }
     };
+    warm.vertex = [c1.and_then(|c| c.at()), c2.and_then(|c| c.at())];
     match local {
         Some(mut c) => {
             if let Some(c) = c.as_mut() {
@@ -153,27 +168,86 @@ fn contact(
     }
 }
 
+/// parry's `contact_support_map_support_map` (GJK, EPA when the shapes overlap), started
+/// from `dir`, the last query's separating direction, which it then holds.
+fn support_maps(
+    pos12: &PPose,
+    g1: &dyn SupportMap,
+    g2: &dyn SupportMap,
+    prediction: f64,
+    dir: &mut Option<PVec>,
+) -> Option<query::Contact> {
+    let simplex = &mut query::gjk::VoronoiSimplex::new();
+    match query::details::contact_support_map_support_map_with_params(
+        pos12, g1, g2, prediction, simplex, *dir,
+    ) {
+        query::gjk::GJKResult::ClosestPoints(point1, point2_1, normal1) => {
+            *dir = Some(normal1);
+            let dist = (point2_1 - point1).dot(normal1);
+            let point2 = pos12.inverse_transform_point(point2_1);
+            let normal2 = pos12.rotation.inverse() * -normal1;
+            Some(query::Contact::new(point1, point2, normal1, normal2, dist))
+        }
+        query::gjk::GJKResult::NoIntersection(d) => {
+            *dir = Some(d);
+            None
+        }
+        _ => {
+            *dir = None;
+            None
+        }
+    }
+}
+
 /// parry's contact of a convex shape (here a climbing hull, at the origin) and a ball at
-/// `pos12`: the ball's centre projected on the hull by GJK (EPA inside). `None` when the
-/// centre lies on the surface, where parry needs the hull's feature normal (the caller asks
-/// parry).
+/// `pos12`: the ball's centre projected on the hull by GJK (EPA inside), GJK started along
+/// `dir` (the last projection's, from the centre toward the hull), which it then holds.
+/// `None` when the centre lies on the surface, where parry needs the hull's feature normal
+/// (the caller asks parry).
 fn ball_hull(
     pos12: &PPose,
     hull: &Climb<'_>,
     ball: &parry3d_f64::shape::Ball,
     prediction: f64,
+    warm: &mut Option<PVec>,
 ) -> Option<Option<query::Contact>> {
     let centre = pos12.translation;
-    let proj = query::point::local_point_projection_on_support_map(
-        hull,
-        &mut query::gjk::VoronoiSimplex::new(),
-        centre,
-        false,
-    );
+    let proj = match *warm {
+        // GJK on the hull seen from the centre (parry's point projection, started along the
+        // last direction); inside, parry's own projection (EPA).
+        Some(start) => {
+            let to_centre = PPose::from_translation(-centre);
+            let simplex = &mut query::gjk::VoronoiSimplex::new();
+            simplex.reset(query::gjk::CsoPoint::from_shapes(
+                &to_centre.inverse(),
+                hull,
+                &query::gjk::ConstantOrigin,
+                start,
+            ));
+            match query::gjk::project_origin(&to_centre, hull, simplex) {
+                Some(p) => query::PointProjection::new(false, p),
+                None => query::point::local_point_projection_on_support_map(
+                    hull,
+                    &mut query::gjk::VoronoiSimplex::new(),
+                    centre,
+                    false,
+                ),
+            }
+        }
+        None => query::point::local_point_projection_on_support_map(
+            hull,
+            &mut query::gjk::VoronoiSimplex::new(),
+            centre,
+            false,
+        ),
+    };
     let (dir, len) = (proj.point - centre).normalize_and_length();
     if len < parry3d_f64::math::DEFAULT_EPSILON {
+        *warm = None;
         return None;
     }
+    // The support direction of the closest point of (hull − centre): toward the centre.
+    *warm = Some(-dir);
     let (dist, normal1) = if proj.is_inside {
         (-len - ball.radius, dir)
     } else {
@@ -198,6 +272,9 @@ pub struct Distances {
     poses: Vec<PPose>,
     boxes: Vec<Aabb>,
     obstacles: Vec<Option<ObstacleCache>>,
+    /// Per (obstacle, collider) pair, where its last query ended (`obstacle × colliders +
+    /// collider`).
+    warm: Vec<Warm>,
 }
 
 /// The gap between two boxes (0 when they overlap).
@@ -213,6 +290,7 @@ impl Distances {
             poses: Vec::with_capacity(geometry.colliders.len()),
             boxes: Vec::with_capacity(geometry.colliders.len()),
             obstacles: Vec::new(),
+            warm: Vec::new(),
         };
         d.reserve(obstacles);
         d
@@ -222,6 +300,8 @@ impl Distances {
     pub fn reserve(&mut self, obstacles: usize) {
         self.obstacles
             .reserve(obstacles.saturating_sub(self.obstacles.len()));
+        let pairs = obstacles * self.frames.capacity();
+        self.warm.reserve(pairs.saturating_sub(self.warm.len()));
     }
 
     /// Every (link, obstacle) pair within `cutoff`, one per pair (the closest of the link's
@@ -282,6 +362,10 @@ impl Distances {
         if self.obstacles.len() < obstacles.len() {
             self.obstacles.resize(obstacles.len(), None);
         }
+        let colliders = geometry.colliders.len();
+        if self.warm.len() < obstacles.len() * colliders {
+            self.warm.resize(obstacles.len() * colliders, Warm::default());
+        }
         for (oi, obstacle) in obstacles.iter().enumerate() {
             let pose = obstacle.pose_after(seconds);
             let shape = obstacle.shape_id;
@@ -330,6 +414,7 @@ impl Distances {
                         (&cache.parry, obstacle.shape.as_ref(), None),
                         (&self.poses[ci], c.shape.as_ref(), c.hull.as_deref()),
                         cutoff,
+                        &mut self.warm[oi * colliders + ci],
                     )
                     .map_err(|_| GeometryError::Unsupported {
                         link: robot.link(c.link).name.clone(),
@@ -380,6 +465,7 @@ impl Distances {
             (&to_parry(&self.frames[cb]), b.shape.as_ref(), b.hull.as_deref()),
             (&to_parry(&self.frames[ca]), a.shape.as_ref(), a.hull.as_deref()),
             cutoff + SELF_LOOKAHEAD,
+            &mut Warm::default(),
         )
         .map_err(|_| GeometryError::Unsupported {
             link: robot.link(a.link).name.clone(),

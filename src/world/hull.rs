@@ -101,9 +101,15 @@ impl HullIndex {
 
     /// The hull as a support map for one query (it walks from where its last call ended).
     pub(crate) fn climber(&self) -> Climb<'_> {
+        self.climber_from(None)
+    }
+
+    /// [`HullIndex::climber`] starting at vertex `from` (the last query's end, for a pair
+    /// measured tick after tick).
+    pub(crate) fn climber_from(&self, from: Option<u32>) -> Climb<'_> {
         Climb {
             index: self,
-            at: Cell::new(None),
+            at: Cell::new(from.filter(|&v| (v as usize) < self.points.len())),
         }
     }
 }
@@ -124,6 +130,13 @@ fn scan(points: &[PVec], dir: PVec) -> u32 {
 pub(crate) struct Climb<'a> {
     index: &'a HullIndex,
     at: Cell<Option<u32>>,
+}
+
+impl Climb<'_> {
+    /// The vertex the last support call ended at.
+    pub(crate) fn at(&self) -> Option<u32> {
+        self.at.get()
+    }
 }
 
 impl SupportMap for Climb<'_> {
