@@ -24,7 +24,7 @@ use crate::control::selfmotion::SelfMotion;
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{JointKind, Robot};
 use crate::spatial::screw::Pose;
-use crate::world::{Ahead, GeometryError, Obstacle, RobotGeometry};
+use crate::world::{Ahead, GeometryError, Obstacle, RobotGeometry, Warm};
 
 /// Why the oracle could not answer.
 #[derive(Debug, Error)]
@@ -220,7 +220,7 @@ pub fn self_pairs(
     let mut kept = Vec::with_capacity(candidates.len());
     for (i, &pair) in candidates.iter().enumerate() {
         let touching = distances
-            .self_contact(robot, shapes, i, pair, floor)?
+            .self_contact(robot, shapes, i, pair, floor, &mut Warm::default())?
             .is_some_and(|p| p.distance < floor);
         if !touching {
             kept.push(pair);

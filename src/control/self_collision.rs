@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use crate::control::ControlError;
 use crate::control::avoidance::Avoidance;
 use crate::kinematics::{JointKind, Robot};
-use crate::world::{Distances, GeometryError, RobotGeometry, SELF_LOOKAHEAD, SelfPair};
+use crate::world::{Distances, GeometryError, RobotGeometry, SELF_LOOKAHEAD, SelfPair, Warm};
 
 /// Self pairs are measured (and guarded) within `self_safety_distance + SELF_BAND (d_i −
 /// d_s)` (1 cm above it by default); beyond, their budget decides when they are measured again.
@@ -36,6 +36,8 @@ pub struct SelfCollision {
     budget: Vec<f64>,
     since: Vec<f64>,
     deadline: Vec<f64>,
+    /// Per candidate, where its last query ended (the next one starts there).
+    warm: Vec<Warm>,
     /// The earliest deadline.
     next: f64,
     /// The posture of the last call, and whether there was one.
@@ -84,6 +86,7 @@ impl SelfCollision {
             budget: vec![0.0; candidates.len()],
             since: vec![0.0; candidates.len()],
             deadline: vec![0.0; candidates.len()],
+            warm: vec![Warm::default(); candidates.len()],
             next: 0.0,
             spans,
             candidates,
@@ -184,6 +187,7 @@ impl SelfCollision {
                     }
                     self.candidates.remove(p.candidate);
                     self.spans.remove(p.candidate);
+                    self.warm.remove(p.candidate);
                     out.remove(i);
                 }
             }
@@ -220,7 +224,7 @@ impl SelfCollision {
                 self.next = self.next.min(self.deadline[i]);
                 continue;
             }
-            let contact = distances.self_contact(robot, shapes, i, pair, cutoff)?;
+            let contact = distances.self_contact(robot, shapes, i, pair, cutoff, &mut self.warm[i])?;
             self.budget[i] = match contact {
                 Some(p) => {
                     if p.distance < cutoff {
@@ -453,7 +457,11 @@ mod tests {
                     .candidates()
                     .iter()
                     .enumerate()
-                    .filter_map(|(i, &pair)| distances.self_contact(robot, shapes, i, pair, cutoff).unwrap())
+                    .filter_map(|(i, &pair)| {
+                        distances
+                            .self_contact(robot, shapes, i, pair, cutoff, &mut Warm::default())
+                            .unwrap()
+                    })
                     .filter(|p| p.distance < cutoff)
                     .collect();
                 assert_eq!(out, every, "{name}");

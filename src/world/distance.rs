@@ -110,7 +110,7 @@ type Placed<'a> = (&'a PPose, &'a dyn Shape, Option<&'a HullIndex>);
 /// separating direction (in the first shape's frame) and each hull's last support vertex.
 /// Only a start: the query's result does not depend on it beyond GJK's tolerance.
 #[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct Warm {
+pub struct Warm {
     dir: Option<PVec>,
     vertex: [Option<u32>; 2],
 }
@@ -451,7 +451,7 @@ impl Distances {
     /// [`RobotGeometry::colliders`], candidate `candidate` of the caller's list) when they are
     /// within `cutoff + SELF_LOOKAHEAD` of each other, at the posture of the last
     /// [`Distances::measure`] (which places the colliders). The caller keeps the temporal
-    /// coherence (`SelfCollision`).
+    /// coherence (`SelfCollision`), and the pair's `warm` start (from its last query).
     pub fn self_contact(
         &self,
         robot: &Robot,
@@ -459,13 +459,14 @@ impl Distances {
         candidate: usize,
         (ca, cb): (usize, usize),
         cutoff: f64,
+        warm: &mut Warm,
     ) -> Result<Option<SelfPair>, GeometryError> {
         let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
         let contact = contact(
             (&to_parry(&self.frames[cb]), b.shape.as_ref(), b.hull.as_deref()),
             (&to_parry(&self.frames[ca]), a.shape.as_ref(), a.hull.as_deref()),
             cutoff + SELF_LOOKAHEAD,
-            &mut Warm::default(),
+            warm,
         )
         .map_err(|_| GeometryError::Unsupported {
             link: robot.link(a.link).name.clone(),
