@@ -521,7 +521,14 @@ impl Distances {
             let own = pose.inverse_transform_point(to_parry_vector(&pair.point_on_link));
             let slack = (prediction - pair.distance).clamp(0.0, SIDE_ON);
             (
-                facing_vertices(hull.points(), toward, own, slack, &mut vertices),
+                facing_vertices(
+                    hull.points(),
+                    collider.hull.as_deref(),
+                    toward,
+                    own,
+                    slack,
+                    &mut vertices,
+                ),
                 0.0,
             )
         } else if let Some((map, border)) = collider.shape.as_polygonal_feature_map() {
@@ -572,30 +579,55 @@ const SIDE_ON: f64 = 2e-3;
 /// Up to [`MAX_WITNESSES`] of a hull's `points` (local frame) within `slack` of its support
 /// plane in the direction `toward`, spread out: each the candidate farthest from `own` (the
 /// pair's witness, local) and the points already taken. Returns how many were written.
+/// The facing side comes from the hull's edges (`index`) when it has them and the side holds
+/// at most [`FACING_MAX`] vertices, else from a scan of every vertex; the same points in the
+/// same order either way.
 fn facing_vertices(
     points: &[PVec],
+    index: Option<&HullIndex>,
     toward: PVec,
     own: PVec,
     slack: f64,
     out: &mut [PVec; MAX_WITNESSES],
 ) -> usize {
-    let top = points
-        .iter()
-        .map(|p| p.dot(toward))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let facing = |p: &&PVec| p.dot(toward) >= top - slack;
+    let mut side = [0u32; FACING_MAX];
+    match index.and_then(|h| h.facing(toward, slack, &mut side)) {
+        Some(n) => spread(side[..n].iter().map(|&i| points[i as usize]), own, out),
+        None => {
+            let top = points
+                .iter()
+                .map(|p| p.dot(toward))
+                .fold(f64::NEG_INFINITY, f64::max);
+            spread(
+                points.iter().copied().filter(|p| p.dot(toward) >= top - slack),
+                own,
+                out,
+            )
+        }
+    }
+}
+
+/// The most vertices of a hull's facing side walked by its edges (beyond, a scan).
+const FACING_MAX: usize = 64;
+
+/// Up to [`HULL_WITNESSES`] of `candidates`, each the farthest from `own` and those already
+/// taken (ties: the last), into `out`.
+fn spread(
+    candidates: impl Iterator<Item = PVec> + Clone,
+    own: PVec,
+    out: &mut [PVec; MAX_WITNESSES],
+) -> usize {
     let mut count = 0;
     while count < HULL_WITNESSES {
-        let spread = |p: &PVec| {
+        let apart = |p: &PVec| {
             out[..count]
                 .iter()
                 .map(|q| (*p - *q).length())
                 .fold((*p - own).length(), f64::min)
         };
-        let Some((best, far)) = points
-            .iter()
-            .filter(facing)
-            .map(|p| (*p, spread(p)))
+        let Some((best, far)) = candidates
+            .clone()
+            .map(|p| (p, apart(&p)))
             .max_by(|a, b| a.1.total_cmp(&b.1))
         else {
             break;

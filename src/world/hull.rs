@@ -99,6 +99,30 @@ impl HullIndex {
         }
     }
 
+    /// The vertices within `slack` of the hull's support plane along `toward` (its side
+    /// facing that way), into `out` in ascending order: the support vertex by climbing, then
+    /// a walk over the edges among vertices that high (a polytope's vertices above a plane
+    /// are connected by its edges). `None` when there are more than `out` holds.
+    pub(crate) fn facing(&self, toward: PVec, slack: f64, out: &mut [u32]) -> Option<usize> {
+        let top = self.climb(toward, None);
+        let floor = self.points[top as usize].dot(toward) - slack;
+        *out.first_mut()? = top;
+        let mut len = 1;
+        let mut i = 0;
+        while i < len {
+            let v = out[i] as usize;
+            for &n in &self.neighbours[self.start[v] as usize..self.start[v + 1] as usize] {
+                if self.points[n as usize].dot(toward) >= floor && !out[..len].contains(&n) {
+                    *out.get_mut(len)? = n;
+                    len += 1;
+                }
+            }
+            i += 1;
+        }
+        out[..len].sort_unstable();
+        Some(len)
+    }
+
     /// The hull as a support map for one query (it walks from where its last call ended).
     pub(crate) fn climber(&self) -> Climb<'_> {
         self.climber_from(None)
@@ -151,6 +175,50 @@ impl SupportMap for Climb<'_> {
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_facing_side_by_edges_is_the_scans() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+        let cloud: Vec<PVec> = (0..800)
+            .map(|_| {
+                let u = PVec::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                )
+                .normalize();
+                PVec::new(0.04 * u.x, 0.04 * u.y, 0.15 * u.z)
+            })
+            .collect();
+        let hull = ConvexPolyhedron::from_convex_hull(&cloud).unwrap();
+        let index = HullIndex::new(&hull).unwrap();
+        let mut out = [0u32; 256];
+        let mut compared = 0;
+        for _ in 0..500 {
+            let toward = PVec::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .normalize();
+            let slack = rng.random_range(0.0..4e-3);
+            let top = index
+                .points
+                .iter()
+                .map(|p| p.dot(toward))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let scanned: Vec<u32> = (0..index.points.len() as u32)
+                .filter(|&i| index.points[i as usize].dot(toward) >= top - slack)
+                .collect();
+            if let Some(n) = index.facing(toward, slack, &mut out) {
+                assert_eq!(&out[..n], &scanned[..], "toward {toward:?}, slack {slack}");
+                compared += 1;
+            } else {
+                assert!(scanned.len() > out.len());
+            }
+        }
+        assert!(compared > 400, "{compared}");
+    }
 
     #[test]
     fn the_climb_reaches_the_scans_support_value_from_every_start() {
