@@ -523,7 +523,13 @@ impl Distances {
             (
                 facing_vertices(
                     hull.points(),
-                    collider.hull.as_deref(),
+                    collider.hull.as_deref().map(|h| {
+                        // From where the pair's query left the hull: near the facing side.
+                        let from = self
+                            .warm
+                            .get(pair.obstacle * geometry.colliders.len() + pair.collider);
+                        (h, from.and_then(|w| w.vertex[1]))
+                    }),
                     toward,
                     own,
                     slack,
@@ -579,19 +585,20 @@ const SIDE_ON: f64 = 2e-3;
 /// Up to [`MAX_WITNESSES`] of a hull's `points` (local frame) within `slack` of its support
 /// plane in the direction `toward`, spread out: each the candidate farthest from `own` (the
 /// pair's witness, local) and the points already taken. Returns how many were written.
-/// The facing side comes from the hull's edges (`index`) when it has them and the side holds
+/// The facing side comes from the hull's edges (`index`, with a vertex to start the climb
+/// from) when it has them and the side holds
 /// at most [`FACING_MAX`] vertices, else from a scan of every vertex; the same points in the
 /// same order either way.
 fn facing_vertices(
     points: &[PVec],
-    index: Option<&HullIndex>,
+    index: Option<(&HullIndex, Option<u32>)>,
     toward: PVec,
     own: PVec,
     slack: f64,
     out: &mut [PVec; MAX_WITNESSES],
 ) -> usize {
     let mut side = [0u32; FACING_MAX];
-    match index.and_then(|h| h.facing(toward, slack, &mut side)) {
+    match index.and_then(|(h, from)| h.facing(toward, slack, from, &mut side)) {
         Some(n) => spread(side[..n].iter().map(|&i| points[i as usize]), own, out),
         None => {
             let top = points

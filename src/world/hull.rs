@@ -102,9 +102,16 @@ impl HullIndex {
     /// The vertices within `slack` of the hull's support plane along `toward` (its side
     /// facing that way), into `out` in ascending order: the support vertex by climbing, then
     /// a walk over the edges among vertices that high (a polytope's vertices above a plane
-    /// are connected by its edges). `None` when there are more than `out` holds.
-    pub(crate) fn facing(&self, toward: PVec, slack: f64, out: &mut [u32]) -> Option<usize> {
-        let top = self.climb(toward, None);
+    /// are connected by its edges), the climb started at `from` if given. `None` when there
+    /// are more than `out` holds.
+    pub(crate) fn facing(
+        &self,
+        toward: PVec,
+        slack: f64,
+        from: Option<u32>,
+        out: &mut [u32],
+    ) -> Option<usize> {
+        let top = self.climb(toward, from.filter(|&v| (v as usize) < self.points.len()));
         let floor = self.points[top as usize].dot(toward) - slack;
         *out.first_mut()? = top;
         let mut len = 1;
@@ -210,7 +217,7 @@ mod tests {
             let scanned: Vec<u32> = (0..index.points.len() as u32)
                 .filter(|&i| index.points[i as usize].dot(toward) >= top - slack)
                 .collect();
-            if let Some(n) = index.facing(toward, slack, &mut out) {
+            if let Some(n) = index.facing(toward, slack, None, &mut out) {
                 assert_eq!(&out[..n], &scanned[..], "toward {toward:?}, slack {slack}");
                 compared += 1;
             } else {
