@@ -114,7 +114,13 @@ impl Controller {
             watch: Watch::new(&robot),
             stage_data: robot.workspace(),
             data: robot.workspace_with_link_poses(),
-            distances: Distances::new(&shapes, 64),
+            distances: {
+                // What a decision reads is within reach; farther pairs are reported with a
+                // bound.
+                let mut d = Distances::new(&shapes, 64);
+                d.set_exact_within(Some(params.avoidance.reach()));
+                d
+            },
             self_collision,
             ws,
             rest: vec![0.0; n],

@@ -30,6 +30,10 @@ pub struct Pair {
     pub point_on_obstacle: Vector3<f64>,
     /// Unit normal from the obstacle to the link.
     pub normal: Vector3<f64>,
+    /// Whether `distance` is the exact signed distance (true for every pair within
+    /// [`Distances::set_exact_within`]); otherwise a lower bound from a ball around the
+    /// link's collider, with its witness points on that ball and the obstacle.
+    pub exact: bool,
 }
 
 /// Obstacles seen `seconds` ahead, each moved along its current twist
@@ -101,6 +105,34 @@ fn plane_contact(
         let deepest = to_parry_vector(&deepest.coords);
         query::Contact::new(deepest - n * distance, deepest, n, -n, distance)
     })
+}
+
+/// The pair of collider `ci` (of `link`) and obstacle `oi` from parry's contact (obstacle
+/// first).
+fn pair(link: LinkId, ci: usize, oi: usize, h: &query::Contact, exact: bool) -> Pair {
+    Pair {
+        link,
+        collider: ci,
+        obstacle: oi,
+        distance: h.dist,
+        point_on_link: from_parry(h.point2),
+        point_on_obstacle: from_parry(h.point1),
+        normal: from_parry(h.normal1),
+        exact,
+    }
+}
+
+/// Adds `p` to `out`, one pair per (link, obstacle): colliders come in link order, so the
+/// link's pair, if any, is the last one; the nearer of the two stays.
+fn keep(out: &mut Vec<Pair>, p: Pair) {
+    match out.last_mut() {
+        Some(q) if q.link == p.link && q.obstacle == p.obstacle => {
+            if q.distance > p.distance {
+                *q = p;
+            }
+        }
+        _ => out.push(p),
+    }
 }
 
 /// A shape at a pose for [`contact`]: parry's shape, and a hull's climbing index if it has one.
@@ -275,6 +307,35 @@ pub struct Distances {
     /// Per (obstacle, collider) pair, where its last query ended (`obstacle × colliders +
     /// collider`).
     warm: Vec<Warm>,
+    /// Pairs whose lower bound is beyond this are reported with the bound (`None`: every
+    /// pair exact).
+    exact_within: Option<f64>,
+}
+
+/// A lower bound of the distance from the ball (`centre`, `radius`) to a bounded obstacle:
+/// to a ball obstacle's surface, else to its bounding box; with the witness points on the
+/// two and the normal. `None` when the centre is inside (no direction).
+fn ball_bound(
+    centre: PVec,
+    radius: f64,
+    obstacle: &Obstacle,
+    cache: &ObstacleCache,
+) -> Option<query::Contact> {
+    let (near, inflate) = match (obstacle.shape.as_ball(), &cache.aabb) {
+        (Some(b), _) => (cache.parry.translation, b.radius),
+        (None, Some(aabb)) => (centre.clamp(aabb.mins, aabb.maxs), 0.0),
+        (None, None) => return None,
+    };
+    let (n, length) = (centre - near).normalize_and_length();
+    (length > 1e-9).then(|| {
+        query::Contact::new(
+            near + n * inflate,
+            centre - n * radius,
+            n,
+            -n,
+            length - inflate - radius,
+        )
+    })
 }
 
 /// The gap between two boxes (0 when they overlap).
@@ -291,9 +352,18 @@ impl Distances {
             boxes: Vec::with_capacity(geometry.colliders.len()),
             obstacles: Vec::new(),
             warm: Vec::new(),
+            exact_within: None,
         };
         d.reserve(obstacles);
         d
+    }
+
+    /// Measures exactly only the link–obstacle pairs that may be nearer than `within` (m):
+    /// a pair whose cheap lower bound (a ball around the collider against the obstacle's
+    /// ball or box) is beyond it is reported with that bound and `exact = false`. Planes are
+    /// always exact (their query is as cheap). `None` (the default): every pair exact.
+    pub fn set_exact_within(&mut self, within: Option<f64>) {
+        self.exact_within = within;
     }
 
     /// Room for `obstacles` obstacles without allocating.
@@ -397,6 +467,22 @@ impl Distances {
                 {
                     continue;
                 }
+                // Far for sure: the bound stands for the distance.
+                if let Some(within) = self.exact_within
+                    && cache.aabb.is_some()
+                    && let Some(b) = ball_bound(
+                        self.poses[ci].transform_point(c.sphere.0),
+                        c.sphere.1,
+                        obstacle,
+                        &cache,
+                    )
+                    && b.dist > within
+                {
+                    if b.dist <= cutoff {
+                        keep(out, pair(c.link, ci, oi, &b, false));
+                    }
+                    continue;
+                }
                 let climber = c.hull.as_deref().map(HullIndex::climber);
                 let map: Option<&dyn SupportMap> = match &climber {
                     Some(climb) => Some(climb),
@@ -421,26 +507,8 @@ impl Distances {
                         obstacle: obstacle.name.clone(),
                     })?,
                 };
-                let Some(h) = contact else {
-                    continue;
-                };
-                let p = Pair {
-                    link: c.link,
-                    collider: ci,
-                    obstacle: oi,
-                    distance: h.dist,
-                    point_on_link: from_parry(h.point2),
-                    point_on_obstacle: from_parry(h.point1),
-                    normal: from_parry(h.normal1),
-                };
-                // Colliders come in link order: the link's pair, if any, is the last one.
-                match out.last_mut() {
-                    Some(q) if q.link == c.link && q.obstacle == oi => {
-                        if q.distance > p.distance {
-                            *q = p;
-                        }
-                    }
-                    _ => out.push(p),
+                if let Some(h) = contact {
+                    keep(out, pair(c.link, ci, oi, &h, true));
                 }
             }
         }

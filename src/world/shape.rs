@@ -199,6 +199,9 @@ pub struct Collider {
     pub(crate) local_aabb: Aabb,
     /// A convex hull's edge graph, for support points by climbing (`hull`).
     pub(crate) hull: Option<Arc<HullIndex>>,
+    /// A ball holding the shape (centre in the shape's frame, radius), for the cheap lower
+    /// bound of a far pair's distance.
+    pub(crate) sphere: (PVec, f64),
 }
 
 impl Collider {
@@ -209,12 +212,23 @@ impl Collider {
             .as_convex_polyhedron()
             .and_then(HullIndex::new)
             .map(Arc::new);
+        let centre = local_aabb.center();
+        let radius = match shape.as_convex_polyhedron() {
+            // The farthest vertex: tighter than the box's corner.
+            Some(h) => h
+                .points()
+                .iter()
+                .map(|p| (*p - centre).length())
+                .fold(0.0, f64::max),
+            None => local_aabb.half_extents().length(),
+        };
         Collider {
             link,
             local,
             shape,
             local_aabb,
             hull,
+            sphere: (centre, radius),
         }
     }
 
