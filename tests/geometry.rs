@@ -247,3 +247,92 @@ fn a_missing_collision_mesh_is_an_error_where_geometry_is_needed() {
         e => panic!("unexpected {e}"),
     }
 }
+
+/// The bound of a far pair (`Distances::set_exact_within`) is a lower bound of the exact
+/// distance, and every pair the bound could bring within `within` is measured exactly: the
+/// Panda's mesh hulls and the P6R's primitives, among balls, boxes and capsules at random.
+#[test]
+fn far_pairs_get_a_lower_bound_and_near_ones_the_exact_distance() {
+    let panda = urdf::load(
+        crate_path("urdf/example-robot-data/robots/panda_description/urdf/panda.urdf"),
+        &LoadOptions {
+            tip: Some("panda_hand".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let p6r = urdf::load(crate_path("urdf/p6r.urdf"), &LoadOptions::default()).unwrap();
+    let mut rng = Rng::new(31);
+    let (mut bounds, mut exact_near) = (0, 0);
+    for robot in [&panda, &p6r] {
+        let geom = RobotGeometry::new(robot, MeshMode::ConvexHull).unwrap();
+        for _ in 0..40 {
+            let q: Vec<f64> = robot
+                .joints
+                .iter()
+                .map(|j| rng.uniform(j.limits.lower.max(-2.5), j.limits.upper.min(2.5)))
+                .collect();
+            let k = robot.forward(&q).unwrap();
+            let shape = match rng.uniform(0.0, 3.0) as u32 {
+                0 => Geometry::Sphere {
+                    radius: rng.uniform(0.02, 0.15),
+                },
+                1 => Geometry::Box {
+                    size: Vector3::new(
+                        rng.uniform(0.05, 0.4),
+                        rng.uniform(0.05, 0.4),
+                        rng.uniform(0.05, 0.4),
+                    ),
+                },
+                _ => Geometry::Capsule {
+                    radius: rng.uniform(0.02, 0.1),
+                    length: rng.uniform(0.05, 0.4),
+                },
+            };
+            let obstacle = Obstacle::new("o", shape, random_pose(&mut rng, 0.9)).unwrap();
+            let obstacles = std::slice::from_ref(&obstacle);
+            let (mut exact, mut bounded) = (Vec::new(), Vec::new());
+            world::Distances::new(&geom, 1)
+                .measure(robot, &k, &geom, obstacles, 3.0, &mut exact)
+                .unwrap();
+            let within = 0.24;
+            let mut d = world::Distances::new(&geom, 1);
+            d.set_exact_within(Some(within));
+            d.measure(robot, &k, &geom, obstacles, 3.0, &mut bounded).unwrap();
+            assert!(exact.iter().all(|p| p.exact));
+            for b in &bounded {
+                let e = exact
+                    .iter()
+                    .find(|e| e.link == b.link)
+                    .unwrap_or_else(|| panic!("{:?} has no exact pair", b.link));
+                if b.exact {
+                    assert!((b.distance - e.distance).abs() < 1e-12, "{b:?} vs {e:?}");
+                    exact_near += usize::from(e.distance < within);
+                } else {
+                    bounds += 1;
+                    assert!(b.distance > within, "{b:?}");
+                    assert!(
+                        b.distance <= e.distance + 1e-12,
+                        "bound {} above {}",
+                        b.distance,
+                        e.distance
+                    );
+                    // The witnesses and normal agree with the bound.
+                    let gap = b.point_on_link - b.point_on_obstacle;
+                    assert!(
+                        (gap.norm() - b.distance).abs() < 1e-9 && (gap.normalize() - b.normal).norm() < 1e-9
+                    );
+                }
+            }
+            // Every link within `within` is there, exact.
+            for e in exact.iter().filter(|e| e.distance < within) {
+                let b = bounded.iter().find(|b| b.link == e.link).unwrap();
+                assert!(b.exact, "{:?} at {} got a bound", e.link, e.distance);
+            }
+        }
+    }
+    assert!(
+        bounds > 100 && exact_near > 20,
+        "{bounds} bounds, {exact_near} exact pairs near"
+    );
+}

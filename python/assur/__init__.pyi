@@ -127,7 +127,8 @@ class Command:
     @property
     def pairs(self) -> list[dict[str, Any]]:
         """(link, obstacle) pairs within the report distance: link, obstacle, distance,
-        link_point, obstacle_point, normal."""
+        link_point, obstacle_point, normal, exact (False beyond reach, twice the
+        influence distance: distance is then a lower bound)."""
 
 class Controller:
     """One call per control tick: posture, target and obstacles to joint rates."""

@@ -89,8 +89,8 @@ pub struct Command {
 impl Command {
     /// Every (link, obstacle) pair within the report distance: a list of dicts with
     /// `link`, `obstacle` (names), `distance` (m, negative inside), `link_point`,
-    /// `obstacle_point` (the witness points, base frame) and `normal` (unit, from the obstacle
-    /// to the link).
+    /// `obstacle_point` (the witness points, base frame), `normal` (unit, from the obstacle
+    /// to the link) and `exact` (false beyond reach: `distance` is then a lower bound).
     #[getter]
     fn pairs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
@@ -102,6 +102,7 @@ impl Command {
             d.set_item("link_point", vector_array(py, &p.point_on_link))?;
             d.set_item("obstacle_point", vector_array(py, &p.point_on_obstacle))?;
             d.set_item("normal", vector_array(py, &p.normal))?;
+            d.set_item("exact", p.exact)?;
             list.append(d)?;
         }
         Ok(list)

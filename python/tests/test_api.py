@@ -70,6 +70,10 @@ def test_a_step_reports_rates_status_and_pairs():
     gap = nearest["link_point"] - nearest["obstacle_point"]
     assert np.linalg.norm(gap) == pytest.approx(abs(nearest["distance"]), abs=1e-9)
     assert np.linalg.norm(nearest["normal"]) == pytest.approx(1.0, abs=1e-12)
+    # Within reach (twice the influence distance) exact; beyond, a lower bound.
+    assert all(p["exact"] for p in pairs if p["distance"] < 0.3), pairs
+    assert all(p["distance"] > 0.3 for p in pairs if not p["exact"]), pairs
+    assert nearest["exact"]
     # The hand holds still: the rates leave the tip where it is.
     assert np.linalg.norm(robot.jacobian(Q) @ cmd.qdot) < 1e-9
 
