@@ -8,7 +8,9 @@ use parry3d_f64::query;
 use parry3d_f64::shape::{PolygonalFeature, Shape, SupportMap};
 
 use super::hull::{Climb, HullIndex};
-use super::shape::{GeometryError, Obstacle, RobotGeometry, from_parry, to_parry, to_parry_vector};
+use super::shape::{
+    Collider, GeometryError, Obstacle, RobotGeometry, from_parry, segment_point, to_parry, to_parry_vector,
+};
 use crate::kinematics::{Kinematics, LinkId, Robot};
 use crate::spatial::screw::Pose;
 
@@ -244,35 +246,27 @@ fn ball_hull(
     warm: &mut Option<PVec>,
 ) -> Option<Option<query::Contact>> {
     let centre = pos12.translation;
-    let proj = match *warm {
-        // GJK on the hull seen from the centre (parry's point projection, started along the
-        // last direction); inside, parry's own projection (EPA).
-        Some(start) => {
-            let to_centre = PPose::from_translation(-centre);
-            let simplex = &mut query::gjk::VoronoiSimplex::new();
-            simplex.reset(query::gjk::CsoPoint::from_shapes(
-                &to_centre.inverse(),
-                hull,
-                &query::gjk::ConstantOrigin,
-                start,
-            ));
-            match query::gjk::project_origin(&to_centre, hull, simplex) {
-                Some(p) => query::PointProjection::new(false, p),
-                None => query::point::local_point_projection_on_support_map(
-                    hull,
-                    &mut query::gjk::VoronoiSimplex::new(),
-                    centre,
-                    false,
-                ),
-            }
-        }
-        None => query::point::local_point_projection_on_support_map(
+    // GJK on the hull seen from the centre (parry's point projection), started along the
+    // last direction; cold, or with the centre inside, parry's own projection (EPA inside).
+    let warm_projection = warm.and_then(|start| {
+        let to_centre = PPose::from_translation(-centre);
+        let simplex = &mut query::gjk::VoronoiSimplex::new();
+        simplex.reset(query::gjk::CsoPoint::from_shapes(
+            &to_centre.inverse(),
+            hull,
+            &query::gjk::ConstantOrigin,
+            start,
+        ));
+        query::gjk::project_origin(&to_centre, hull, simplex).map(|p| query::PointProjection::new(false, p))
+    });
+    let proj = warm_projection.unwrap_or_else(|| {
+        query::point::local_point_projection_on_support_map(
             hull,
             &mut query::gjk::VoronoiSimplex::new(),
             centre,
             false,
-        ),
-    };
+        )
+    });
     let (dir, len) = (proj.point - centre).normalize_and_length();
     if len < parry3d_f64::math::DEFAULT_EPSILON {
         *warm = None;
@@ -312,19 +306,31 @@ pub struct Distances {
     exact_within: Option<f64>,
 }
 
-/// A lower bound of the distance from the ball (`centre`, `radius`) to a bounded obstacle:
-/// to a ball obstacle's surface, else to its bounding box; with the witness points on the
-/// two and the normal. `None` when the centre is inside (no direction).
-fn ball_bound(
-    centre: PVec,
-    radius: f64,
+/// A lower bound of the distance from collider `c` at `pose` to a bounded obstacle: from
+/// the capsule holding a hull (else the ball holding the collider) to a ball obstacle's
+/// surface, else from the ball to the obstacle's bounding box; with the witness points on
+/// the two and the normal. `None` when the centre is inside (no direction).
+fn lower_bound(
+    c: &Collider,
+    pose: &PPose,
     obstacle: &Obstacle,
     cache: &ObstacleCache,
 ) -> Option<query::Contact> {
-    let (near, inflate) = match (obstacle.shape.as_ball(), &cache.aabb) {
-        (Some(b), _) => (cache.parry.translation, b.radius),
-        (None, Some(aabb)) => (centre.clamp(aabb.mins, aabb.maxs), 0.0),
-        (None, None) => return None,
+    let ((centre, radius), (near, inflate)) = match (obstacle.shape.as_ball(), &cache.aabb, c.capsule) {
+        (Some(b), _, Some((a, e, r))) => {
+            let ball = cache.parry.translation;
+            let on_axis = segment_point(ball, pose.transform_point(a), pose.transform_point(e));
+            ((on_axis, r), (ball, b.radius))
+        }
+        (Some(b), _, None) => (
+            (pose.transform_point(c.sphere.0), c.sphere.1),
+            (cache.parry.translation, b.radius),
+        ),
+        (None, Some(aabb), _) => {
+            let centre = pose.transform_point(c.sphere.0);
+            ((centre, c.sphere.1), (centre.clamp(aabb.mins, aabb.maxs), 0.0))
+        }
+        (None, None, _) => return None,
     };
     let (n, length) = (centre - near).normalize_and_length();
     (length > 1e-9).then(|| {
@@ -470,12 +476,7 @@ impl Distances {
                 // Far for sure: the bound stands for the distance.
                 if let Some(within) = self.exact_within
                     && cache.aabb.is_some()
-                    && let Some(b) = ball_bound(
-                        self.poses[ci].transform_point(c.sphere.0),
-                        c.sphere.1,
-                        obstacle,
-                        &cache,
-                    )
+                    && let Some(b) = lower_bound(c, &self.poses[ci], obstacle, &cache)
                     && b.dist > within
                 {
                     if b.dist <= cutoff {

@@ -202,6 +202,9 @@ pub struct Collider {
     /// A ball holding the shape (centre in the shape's frame, radius), for the cheap lower
     /// bound of a far pair's distance.
     pub(crate) sphere: (PVec, f64),
+    /// For a hull, a capsule holding it (segment ends in the shape's frame, radius): along
+    /// its vertices' principal axis, much tighter than the ball for a long link.
+    pub(crate) capsule: Option<(PVec, PVec, f64)>,
 }
 
 impl Collider {
@@ -222,6 +225,9 @@ impl Collider {
                 .fold(0.0, f64::max),
             None => local_aabb.half_extents().length(),
         };
+        let capsule = shape
+            .as_convex_polyhedron()
+            .and_then(|h| holding_capsule(h.points()));
         Collider {
             link,
             local,
@@ -229,6 +235,7 @@ impl Collider {
             local_aabb,
             hull,
             sphere: (centre, radius),
+            capsule,
         }
     }
 
@@ -238,6 +245,51 @@ impl Collider {
         let corner = aabb.mins.abs().max(aabb.maxs.abs());
         from_parry(corner).norm() + self.local.translation.vector.norm()
     }
+}
+
+/// A capsule holding `points`: its segment along their principal axis (the covariance's
+/// largest eigenvector) through their mean, from the smallest to the largest projection, its
+/// radius the largest distance of a point from that segment.
+fn holding_capsule(points: &[PVec]) -> Option<(PVec, PVec, f64)> {
+    let n = points.len() as f64;
+    let mean = points.iter().fold(PVec::ZERO, |a, p| a + *p) / n.max(1.0);
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    for p in points {
+        let d = from_parry(*p - mean);
+        cov += d * d.transpose();
+    }
+    let eigen = cov.symmetric_eigen();
+    let axis = eigen.eigenvectors.column(eigen.eigenvalues.imax()).into_owned();
+    let axis = to_parry_vector(&axis.try_normalize(1e-12)?);
+    let (lo, hi) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            let t = (*p - mean).dot(axis);
+            (lo.min(t), hi.max(t))
+        });
+    let (a, b) = (mean + axis * lo, mean + axis * hi);
+    let radius = points
+        .iter()
+        .map(|p| segment_distance(*p, a, b))
+        .fold(0.0, f64::max);
+    radius.is_finite().then_some((a, b, radius))
+}
+
+/// The distance from `p` to the segment `[a, b]`.
+pub(crate) fn segment_distance(p: PVec, a: PVec, b: PVec) -> f64 {
+    (p - segment_point(p, a, b)).length()
+}
+
+/// The point of the segment `[a, b]` nearest `p`.
+pub(crate) fn segment_point(p: PVec, a: PVec, b: PVec) -> PVec {
+    let ab = b - a;
+    let len2 = ab.length_squared();
+    let t = if len2 > 0.0 {
+        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    a + ab * t
 }
 
 impl std::fmt::Debug for Collider {
