@@ -24,6 +24,8 @@ pub(crate) struct HullIndex {
     /// `neighbours[start[v]..start[v + 1]]`: the vertices one edge from `v`.
     start: Vec<u32>,
     neighbours: Vec<u32>,
+    /// The coordinates of `neighbours`, side by side (the walk reads them in a row).
+    around: Vec<PVec>,
     /// Support vertices of the 26 directions to a cube's faces, edges and corners.
     table: Vec<(PVec, u32)>,
 }
@@ -52,6 +54,7 @@ impl HullIndex {
             neighbours.extend(list);
         }
         start.push(neighbours.len() as u32);
+        let around = neighbours.iter().map(|&n| points[n as usize]).collect();
         let mut table = Vec::with_capacity(26);
         for x in -1i32..=1 {
             for y in -1i32..=1 {
@@ -68,6 +71,7 @@ impl HullIndex {
             points,
             start,
             neighbours,
+            around,
             table,
         })
     }
@@ -83,13 +87,16 @@ impl HullIndex {
         });
         let mut best = self.points[at as usize].dot(dir);
         loop {
-            let (lo, hi) = (self.start[at as usize], self.start[at as usize + 1]);
+            let (lo, hi) = (
+                self.start[at as usize] as usize,
+                self.start[at as usize + 1] as usize,
+            );
             let mut next = at;
-            for &n in &self.neighbours[lo as usize..hi as usize] {
-                let v = self.points[n as usize].dot(dir);
+            for (k, p) in self.around[lo..hi].iter().enumerate() {
+                let v = p.dot(dir);
                 if v > best {
                     best = v;
-                    next = n;
+                    next = self.neighbours[lo + k];
                 }
             }
             if next == at {
