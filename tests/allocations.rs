@@ -131,6 +131,11 @@ fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
         // The look-ahead escape searching and steering (opt-in).
         ("scenes/p6r_falling_ball.toml", 1500, false, false, true),
         ("scenes/iiwa_position_two_chains.toml", 1500, false, false, true),
+        // Mesh robots (convex hulls of example-robot-data's meshes): the climbing hulls,
+        // warm starts and far-pair bounds.
+        ("scenes/panda_ball.toml", 1200, false, false, false),
+        ("scenes/ur5_ball.toml", 1200, false, false, false),
+        ("scenes/kinova_ball.toml", 1200, false, false, false),
     ];
     let mut total = Seen::default();
     for (file, ticks, damp, authority, escape) in runs {
