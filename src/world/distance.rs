@@ -137,6 +137,22 @@ fn keep(out: &mut Vec<Pair>, p: Pair) {
     }
 }
 
+/// A lower bound of the distance between colliders `a` and `b` at their poses: between the
+/// capsules (or balls) holding them.
+fn capsules_apart(a: &Collider, pa: &PPose, b: &Collider, pb: &PPose) -> f64 {
+    let segment = |c: &Collider, p: &PPose| {
+        let (s, e, r) = c.holding();
+        (p.transform_point(s), p.transform_point(e), r)
+    };
+    let ((a0, a1, ra), (b0, b1, rb)) = (segment(a, pa), segment(b, pb));
+    let (la, lb) = query::details::closest_points_segment_segment_with_locations_nD((&a0, &a1), (&b0, &b1));
+    let (sa, sb) = (
+        parry3d_f64::shape::Segment::new(a0, a1).point_at(&la),
+        parry3d_f64::shape::Segment::new(b0, b1).point_at(&lb),
+    );
+    (sa - sb).length() - ra - rb
+}
+
 /// A shape at a pose for [`contact`]: parry's shape, and a hull's climbing index if it has one.
 type Placed<'a> = (&'a PPose, &'a dyn Shape, Option<&'a HullIndex>);
 
@@ -531,9 +547,15 @@ impl Distances {
         warm: &mut Warm,
     ) -> Result<Option<SelfPair>, GeometryError> {
         let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
+        let (pa, pb) = (to_parry(&self.frames[ca]), to_parry(&self.frames[cb]));
+        // Farther apart than the query looks for the capsules holding them: the query would
+        // find nothing.
+        if capsules_apart(a, &pa, b, &pb) > cutoff + SELF_LOOKAHEAD {
+            return Ok(None);
+        }
         let contact = contact(
-            (&to_parry(&self.frames[cb]), b.shape.as_ref(), b.hull.as_deref()),
-            (&to_parry(&self.frames[ca]), a.shape.as_ref(), a.hull.as_deref()),
+            (&pb, b.shape.as_ref(), b.hull.as_deref()),
+            (&pa, a.shape.as_ref(), a.hull.as_deref()),
             cutoff + SELF_LOOKAHEAD,
             warm,
         )

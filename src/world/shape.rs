@@ -208,6 +208,13 @@ pub struct Collider {
 }
 
 impl Collider {
+    /// The capsule holding the shape (segment ends in the shape's frame, radius): a hull's
+    /// fitted capsule, else the holding ball as a capsule of no length.
+    pub(crate) fn holding(&self) -> (PVec, PVec, f64) {
+        self.capsule
+            .unwrap_or((self.sphere.0, self.sphere.0, self.sphere.1))
+    }
+
     /// The collider of `link` with `shape` at `local` in the link frame.
     pub(crate) fn new(link: LinkId, local: Pose, shape: SharedShape) -> Self {
         let local_aabb = shape.compute_local_aabb();
