@@ -303,9 +303,11 @@ fn ball_hull(
 
 /// The distance queries of a tick, in reusable buffers: collider poses and bounding boxes
 /// once per tick, obstacle poses and boxes once per obstacle pose, a broadphase against the
-/// robot's bounding box and then each collider's, and parry's narrow phase only for pairs
-/// whose boxes come within the cutoff. Allocation-free after [`Distances::reserve`] (parry's
-/// own penetration query may allocate when a convex pair overlaps).
+/// robot's bounding box and then each collider's, a lower bound standing for the distance of
+/// a pair surely beyond [`Distances::set_exact_within`], and parry's narrow phase (hulls
+/// climbing their edges, each pair started where its last query ended) for the rest whose
+/// boxes come within the cutoff. Allocation-free after [`Distances::reserve`] (parry's own
+/// penetration query may allocate when a convex pair overlaps).
 #[derive(Clone, Debug, Default)]
 pub struct Distances {
     /// The colliders' poses in the base frame; parry's (`poses`) only when a bounded
