@@ -334,21 +334,18 @@ fn lower_bound(
     obstacle: &Obstacle,
     cache: &ObstacleCache,
 ) -> Option<query::Contact> {
-    let ((centre, radius), (near, inflate)) = match (obstacle.shape.as_ball(), &cache.aabb, c.capsule) {
-        (Some(b), _, Some((a, e, r))) => {
+    let ((centre, radius), (near, inflate)) = match (obstacle.shape.as_ball(), &cache.aabb) {
+        (Some(b), _) => {
+            let (a, e, r) = c.holding();
             let ball = cache.parry.translation;
             let on_axis = segment_point(ball, pose.transform_point(a), pose.transform_point(e));
             ((on_axis, r), (ball, b.radius))
         }
-        (Some(b), _, None) => (
-            (pose.transform_point(c.sphere.0), c.sphere.1),
-            (cache.parry.translation, b.radius),
-        ),
-        (None, Some(aabb), _) => {
+        (None, Some(aabb)) => {
             let centre = pose.transform_point(c.sphere.0);
             ((centre, c.sphere.1), (centre.clamp(aabb.mins, aabb.maxs), 0.0))
         }
-        (None, None, _) => return None,
+        (None, None) => return None,
     };
     let (n, length) = (centre - near).normalize_and_length();
     (length > 1e-9).then(|| {

@@ -218,12 +218,10 @@ impl Collider {
     /// The collider of `link` with `shape` at `local` in the link frame.
     pub(crate) fn new(link: LinkId, local: Pose, shape: SharedShape) -> Self {
         let local_aabb = shape.compute_local_aabb();
-        let hull = shape
-            .as_convex_polyhedron()
-            .and_then(HullIndex::new)
-            .map(Arc::new);
         let centre = local_aabb.center();
-        let radius = match shape.as_convex_polyhedron() {
+        let polyhedron = shape.as_convex_polyhedron();
+        let hull = polyhedron.and_then(HullIndex::new).map(Arc::new);
+        let radius = match polyhedron {
             // The farthest vertex: tighter than the box's corner.
             Some(h) => h
                 .points()
@@ -232,9 +230,7 @@ impl Collider {
                 .fold(0.0, f64::max),
             None => local_aabb.half_extents().length(),
         };
-        let capsule = shape
-            .as_convex_polyhedron()
-            .and_then(|h| holding_capsule(h.points()));
+        let capsule = polyhedron.and_then(|h| holding_capsule(h.points()));
         Collider {
             link,
             local,
