@@ -188,33 +188,34 @@ impl SupportMap for Climb<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
+
+    /// A random unit direction.
+    fn direction(rng: &mut StdRng) -> PVec {
+        PVec::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize()
+    }
+
+    /// The index of the hull of `count` random points on the ellipsoid of half-axes `axes`:
+    /// every one a vertex, neighbours nearly coplanar.
+    fn ellipsoid(rng: &mut StdRng, count: usize, axes: PVec) -> HullIndex {
+        let cloud: Vec<PVec> = (0..count).map(|_| direction(rng) * axes).collect();
+        HullIndex::new(&ConvexPolyhedron::from_convex_hull(&cloud).unwrap()).unwrap()
+    }
 
     #[test]
     fn the_facing_side_by_edges_is_the_scans() {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(8);
-        let cloud: Vec<PVec> = (0..800)
-            .map(|_| {
-                let u = PVec::new(
-                    rng.random_range(-1.0..1.0),
-                    rng.random_range(-1.0..1.0),
-                    rng.random_range(-1.0..1.0),
-                )
-                .normalize();
-                PVec::new(0.04 * u.x, 0.04 * u.y, 0.15 * u.z)
-            })
-            .collect();
-        let hull = ConvexPolyhedron::from_convex_hull(&cloud).unwrap();
-        let index = HullIndex::new(&hull).unwrap();
+        let mut rng = StdRng::seed_from_u64(8);
+        let index = ellipsoid(&mut rng, 800, PVec::new(0.04, 0.04, 0.15));
         let mut out = [0u32; 256];
         let mut compared = 0;
         for _ in 0..500 {
-            let toward = PVec::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            )
-            .normalize();
+            let toward = direction(&mut rng);
             let slack = rng.random_range(0.0..4e-3);
             let top = index
                 .points
@@ -236,29 +237,12 @@ mod tests {
 
     #[test]
     fn the_climb_reaches_the_scans_support_value_from_every_start() {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
-        // Points on an ellipsoid, as many as a Kinova link's hull has: every one a vertex,
-        // neighbours nearly coplanar.
-        let cloud: Vec<PVec> = (0..1500)
-            .map(|_| {
-                let u = PVec::new(
-                    rng.random_range(-1.0..1.0),
-                    rng.random_range(-1.0..1.0),
-                    rng.random_range(-1.0..1.0),
-                )
-                .normalize();
-                PVec::new(0.05 * u.x, 0.04 * u.y, 0.2 * u.z)
-            })
-            .collect();
-        let hull = ConvexPolyhedron::from_convex_hull(&cloud).unwrap();
-        let index = HullIndex::new(&hull).unwrap();
+        let mut rng = StdRng::seed_from_u64(5);
+        // As many vertices as a Kinova link's hull has.
+        let index = ellipsoid(&mut rng, 1500, PVec::new(0.05, 0.04, 0.2));
         assert!(index.points.len() > 1000, "{} vertices", index.points.len());
         for i in 0..2000 {
-            let dir = PVec::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
+            let dir = direction(&mut rng);
             let from = (i % 2 == 0).then(|| rng.random_range(0..index.points.len() as u32));
             let climbed = index.points[index.climb(dir, from) as usize].dot(dir);
             let scanned = index.points[scan(&index.points, dir) as usize].dot(dir);
