@@ -152,19 +152,34 @@ fn mixed_suite(name: &str) -> (PathBuf, PathBuf) {
     (a, b)
 }
 
-#[test]
-fn junit_has_a_failure_where_check_reports_one_and_an_error_for_a_scene_that_does_not_load() {
-    let (a, b) = mixed_suite("junit");
-    let junit = a.parent().unwrap().join("report.xml");
-    let out = assur(&[
+/// `assur check a b` of [`mixed_suite`] `name`, writing `file` (beside the two folders) with
+/// `flag`, plus `extra` flags: the two folders, the file and the run, which exits 2 (one
+/// scene does not load).
+fn check_mixed(
+    name: &str,
+    flag: &str,
+    file: &str,
+    extra: &[&str],
+) -> (PathBuf, PathBuf, PathBuf, std::process::Output) {
+    let (a, b) = mixed_suite(name);
+    let written = a.parent().unwrap().join(file);
+    let mut args = vec![
         "check",
         a.to_str().unwrap(),
         b.to_str().unwrap(),
-        "--junit",
-        junit.to_str().unwrap(),
-    ]);
-    let (table, err) = text(&out);
-    assert_eq!(out.status.code(), Some(2), "{table}{err}");
+        flag,
+        written.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let out = assur(&args);
+    assert_eq!(out.status.code(), Some(2), "{:?}", text(&out));
+    (a, b, written, out)
+}
+
+#[test]
+fn junit_has_a_failure_where_check_reports_one_and_an_error_for_a_scene_that_does_not_load() {
+    let (a, b, junit, out) = check_mixed("junit", "--junit", "report.xml", &[]);
+    let (table, _) = text(&out);
     let cases = junit_cases(&junit);
     assert_eq!(cases.len(), 4, "{cases:?}");
     // Failures exactly on the rows the table marks FAIL.
@@ -196,18 +211,7 @@ fn junit_has_a_failure_where_check_reports_one_and_an_error_for_a_scene_that_doe
 
 #[test]
 fn the_report_has_a_row_per_scene_and_a_plot_per_run_failing_first() {
-    let (a, b) = mixed_suite("report");
-    let page = a.parent().unwrap().join("report.html");
-    let out = assur(&[
-        "check",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--report",
-        page.to_str().unwrap(),
-        "--jobs",
-        "2",
-    ]);
-    assert_eq!(out.status.code(), Some(2), "{:?}", text(&out));
+    let (_, _, page, _) = check_mixed("report", "--report", "report.html", &["--jobs", "2"]);
     let html = std::fs::read_to_string(&page).unwrap();
     let doc = scraper::Html::parse_document(&html);
     assert!(doc.errors.is_empty(), "{:?}", doc.errors);
@@ -274,17 +278,8 @@ fn the_report_renders_in_a_headless_browser() {
             ),
         }
     };
-    let (a, b) = mixed_suite("browser");
-    let root = a.parent().unwrap().to_path_buf();
-    let page = root.join("report.html");
-    let out = assur(&[
-        "check",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--report",
-        page.to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
+    let (_, _, page, _) = check_mixed("browser", "--report", "report.html", &[]);
+    let root = page.parent().unwrap().to_path_buf();
     let shot = root.join("shot.png");
     let status = std::process::Command::new(&browser)
         .args([
