@@ -20,11 +20,14 @@ use assur::kinematics::{LinkId, Robot};
 use assur::spatial::screw::Pose;
 use assur::suite;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
-use assur::{Controller, Params};
 use criterion::{Criterion, criterion_group, criterion_main};
+use draw::{start_clearance, unit};
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+#[path = "../tests/common/draw.rs"]
+mod draw;
 
 const SAFETY: f64 = 0.04;
 
@@ -78,35 +81,6 @@ fn arms(dir: &Path) -> Vec<Arm> {
         ),
         arm("six_r", six_path, vec![0.3, 1.2, -1.6, 0.1, 0.9, 0.0], true),
     ]
-}
-
-fn unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        if let Some(u) = v.try_normalize(1e-3).filter(|_| v.norm() <= 1.0) {
-            return u;
-        }
-    }
-}
-
-fn start_clearance(arm: &Arm, q0: &[f64], obstacles: &[Obstacle]) -> f64 {
-    let mut c = Controller::new(arm.robot.clone(), arm.geometry.clone(), Params::default()).unwrap();
-    let k = arm.robot.forward(q0).unwrap();
-    let target = assur::control::task::Target {
-        pose: arm.robot.tip_pose(&k),
-        rates: [0.0; 6],
-    };
-    let cmd = c.step(0.0, q0, &target, obstacles).unwrap();
-    cmd.report
-        .pairs
-        .iter()
-        .filter(|p| arm.robot.link(p.link).body > 0)
-        .map(|p| p.distance)
-        .fold(f64::INFINITY, f64::min)
 }
 
 fn v3(v: &Vector3<f64>) -> String {
@@ -221,7 +195,7 @@ fn scene(arm: &Arm, rng: &mut ChaCha8Rng, index: usize) -> Option<String> {
             let obstacle = Obstacle::new(format!("o{o}"), kind, pose).unwrap();
             let mut trial = obstacles.clone();
             trial.push(obstacle.clone());
-            if start_clearance(arm, &q0, &trial) > SAFETY + 0.01 {
+            if start_clearance(&arm.robot, &arm.geometry, &q0, &trial) > SAFETY + 0.01 {
                 let mut block = format!(
                     "\n[[obstacles]]\nname = \"o{o}\"\nshape = {shape}\nposition = {}\n",
                     v3(&position)

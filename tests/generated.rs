@@ -21,8 +21,8 @@ use assur::kinematics::{LinkId, Robot};
 use assur::sim::{self, Observer, RunStatus, Scene, ScriptedObstacle, StepView};
 use assur::spatial::screw::Pose;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
-use assur::{Controller, Params};
 use common::crate_path;
+use common::draw::{start_clearance, unit};
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -85,36 +85,6 @@ fn arms() -> Vec<Arm> {
             position_only: true,
         },
     ]
-}
-
-fn unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        if let Some(u) = v.try_normalize(1e-3).filter(|_| v.norm() <= 1.0) {
-            return u;
-        }
-    }
-}
-
-/// The smallest clearance of a moving link at t = 0 among `obstacles`.
-fn start_clearance(robot: &Robot, geometry: &RobotGeometry, q0: &[f64], obstacles: &[Obstacle]) -> f64 {
-    let mut c = Controller::new(robot.clone(), geometry.clone(), Params::default()).unwrap();
-    let k = robot.forward(q0).unwrap();
-    let target = assur::control::task::Target {
-        pose: robot.tip_pose(&k),
-        rates: [0.0; 6],
-    };
-    let cmd = c.step(0.0, q0, &target, obstacles).unwrap();
-    cmd.report
-        .pairs
-        .iter()
-        .filter(|p| robot.link(p.link).body > 0)
-        .map(|p| p.distance)
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// One random scene for `arm`, or `None` when no clear start was drawn.
