@@ -200,7 +200,7 @@ fn contact(
             };
             match (s1, s2) {
                 (Some(s1), Some(s2)) if g1.as_halfspace().is_none() && g2.as_halfspace().is_none() => {
-                    Some(support_maps(&pos12, s1, s2, prediction, &mut warm.dir))
+                    support_maps(&pos12, s1, s2, prediction, &mut warm.dir)
                 }
                 _ => None,
             }
@@ -218,29 +218,33 @@ fn contact(
     }
 }
 
-/// parry's `contact_support_map_support_map` (GJK, EPA when the shapes overlap), started
-/// from `dir`, the last query's separating direction, which it then holds.
+/// The GJK of parry's `contact_support_map_support_map`, started from `dir`, the last
+/// query's separating direction, which it then holds. `None` when the shapes overlap: the
+/// caller asks parry, whose EPA then starts from its own cold simplex, so that a penetration
+/// depth does not depend on the pair's earlier queries (EPA's answer depends on its start).
 fn support_maps(
     pos12: &PPose,
     g1: &dyn SupportMap,
     g2: &dyn SupportMap,
     prediction: f64,
     dir: &mut Option<PVec>,
-) -> Option<query::Contact> {
+) -> Option<Option<query::Contact>> {
+    let start = dir
+        .or_else(|| pos12.translation.try_normalize())
+        .unwrap_or(PVec::X);
     let simplex = &mut query::gjk::VoronoiSimplex::new();
-    match query::details::contact_support_map_support_map_with_params(
-        pos12, g1, g2, prediction, simplex, *dir,
-    ) {
+    simplex.reset(query::gjk::CsoPoint::from_shapes(pos12, g1, g2, start));
+    match query::gjk::closest_points(pos12, g1, g2, prediction, true, simplex) {
         query::gjk::GJKResult::ClosestPoints(point1, point2_1, normal1) => {
             *dir = Some(normal1);
             let dist = (point2_1 - point1).dot(normal1);
             let point2 = pos12.inverse_transform_point(point2_1);
             let normal2 = pos12.rotation.inverse() * -normal1;
-            Some(query::Contact::new(point1, point2, normal1, normal2, dist))
+            Some(Some(query::Contact::new(point1, point2, normal1, normal2, dist)))
         }
         query::gjk::GJKResult::NoIntersection(d) => {
             *dir = Some(d);
-            None
+            Some(None)
         }
         _ => {
             *dir = None;
