@@ -11,7 +11,7 @@
 //! | `world/robot/<link>/collision/<i>` | static collision shape (and its origin in the link) |
 //! | `world/robot/<link>/visual/<i>` | static visual mesh, where the URDF has one |
 //! | `world/robot/<tip>` | also the tip's frame axes |
-//! | `world/obstacles/<name>` | pose (per step when scripted), static `shape`, plane `normal` arrow |
+//! | `world/obstacles/<name>` | pose (per step when scripted), static `shape` (a point cloud's points, each its radius), plane `normal` arrow |
 //! | `world/avoidance/witness` | witness segment of every pair within the influence distance, green (safe) → red (violated) |
 //! | `world/avoidance/attachment`, `world/avoidance/z_c` | attachment points and z_c directions of the active chains (these three every tenth logged step, at events and at the last step) |
 //! | `world/task/path`, `world/task/target` | the target path (static) and the target pose axes |
@@ -295,6 +295,8 @@ impl RerunLogger {
                     self.log_mesh(path, &v, &t, color)?;
                 }
             }
+            // Drawn from the obstacle's own points (`log_static_scene`): the kind has none.
+            Geometry::Points { .. } => {}
         }
         Ok(())
     }
@@ -350,6 +352,19 @@ impl RerunLogger {
                 self.rec.log_static(base.clone(), &transform(&o.obstacle.pose))?;
             }
             self.log_geometry(&format!("{base}/shape"), &o.obstacle.kind, [150, 150, 160, 140])?;
+            if let Some(cloud) = o.obstacle.cloud() {
+                self.rec.log_static(
+                    format!("{base}/shape"),
+                    &rerun::Points3D::new(
+                        cloud
+                            .points()
+                            .iter()
+                            .map(|p| [p.x as f32, p.y as f32, p.z as f32]),
+                    )
+                    .with_radii([cloud.radius() as f32])
+                    .with_colors([rerun::Color::from_unmultiplied_rgba(150, 150, 160, 200)]),
+                )?;
+            }
         }
         // The target path, sampled.
         let duration = scene.trajectory.duration().max(scene.dt);

@@ -412,6 +412,15 @@ pub fn parse(text: &str, path: &Path) -> Result<Scene, SceneError> {
             *uri = p.display().to_string();
             *p = dir.join(&*p);
         }
+        if let Geometry::Points { path, .. } = &mut shape {
+            let Some(p) = path else {
+                return Err(ctx.err(
+                    key("shape.path"),
+                    "a point cloud needs its `path` (PLY or x y z text)",
+                ));
+            };
+            *p = dir.join(&*p);
+        }
         let pose = pose_of(o.position, o.rpy, o.plane_angles);
         let obstacle =
             Obstacle::new(o.name.clone(), shape, pose).map_err(|e| ctx.err(key("shape"), e.to_string()))?;

@@ -145,6 +145,16 @@ pub enum Geometry {
         #[serde(default)]
         mode: Option<MeshMode>,
     },
+    /// A point cloud, each point inflated by `radius` (obstacles; URDF has none): read from
+    /// a PLY or `x y z` text file (in scenes: relative to the scene file), or given as points
+    /// ([`crate::world::Obstacle::points`]), in the obstacle's frame.
+    Points {
+        /// The file it was read from; `None` for points given in code.
+        #[serde(default)]
+        path: Option<PathBuf>,
+        /// The radius each point is inflated by (the sensor's noise and voxel size).
+        radius: f64,
+    },
 }
 
 impl Geometry {

@@ -7,6 +7,7 @@ use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::query;
 use parry3d_f64::shape::{PolygonalFeature, Shape, SupportMap};
 
+use super::cloud_contact::{cloud_contact, cloud_projection};
 use super::hull::{Climb, HullIndex};
 use super::shape::{
     Collider, GeometryError, Obstacle, RobotGeometry, from_parry, segment_point, to_parry, to_parry_vector,
@@ -338,7 +339,13 @@ fn lower_bound(
     obstacle: &Obstacle,
     cache: &ObstacleCache,
 ) -> Option<query::Contact> {
-    let ((centre, radius), (near, inflate)) = match (obstacle.shape.as_ball(), &cache.aabb) {
+    // A cloud's shape is one of its balls: its bound is its box's.
+    let ball = obstacle
+        .cloud()
+        .is_none()
+        .then(|| obstacle.shape.as_ball())
+        .flatten();
+    let ((centre, radius), (near, inflate)) = match (ball, &cache.aabb) {
         (Some(b), _) => {
             let (a, e, r) = c.holding();
             let ball = cache.parry.translation;
@@ -363,8 +370,23 @@ fn lower_bound(
     })
 }
 
+/// A pair's stand-in contact when only a lower bound `distance` of it is known (a cloud's,
+/// from its tree): along the line from the obstacle's box to the centre of the ball holding
+/// collider `c` at `pose`, the link's point on that ball and the obstacle's `distance` from it.
+fn bound_contact(c: &Collider, pose: &PPose, aabb: Option<&Aabb>, distance: f64) -> query::Contact {
+    let centre = pose.transform_point(c.sphere.0);
+    let toward = aabb.map_or(PVec::Z, |b| {
+        (centre - centre.clamp(b.mins, b.maxs))
+            .try_normalize()
+            .or_else(|| (centre - b.center()).try_normalize())
+            .unwrap_or(PVec::Z)
+    });
+    let on_link = centre - toward * c.sphere.1;
+    query::Contact::new(on_link - toward * distance, on_link, toward, -toward, distance)
+}
+
 /// The gap between two boxes (0 when they overlap).
-fn gap(a: &Aabb, b: &Aabb) -> f64 {
+pub(super) fn gap(a: &Aabb, b: &Aabb) -> f64 {
     (b.mins - a.maxs).max(a.mins - b.maxs).max(PVec::ZERO).length()
 }
 
@@ -468,7 +490,10 @@ impl Distances {
                 Some(c) if c.pose == pose && c.shape == shape => c,
                 _ => {
                     let parry = to_parry(&obstacle.shape_pose_at(&pose));
-                    let aabb = (!obstacle.is_plane()).then(|| obstacle.shape.compute_aabb(&parry));
+                    let aabb = match obstacle.cloud() {
+                        Some(cloud) => Some(cloud.aabb().transform_by(&parry)),
+                        None => (!obstacle.is_plane()).then(|| obstacle.shape.compute_aabb(&parry)),
+                    };
                     let plane_normal = obstacle.shape.as_halfspace().map(|h| parry.rotation * h.normal);
                     let c = ObstacleCache {
                         shape,
@@ -500,6 +525,18 @@ impl Distances {
                 {
                     if b.dist <= cutoff {
                         keep(out, pair(c.link, ci, oi, &b, false));
+                    }
+                    continue;
+                }
+                if let Some(cloud) = obstacle.cloud() {
+                    let limit = self.exact_within.map_or(cutoff, |w| w.min(cutoff));
+                    match cloud_contact(c, &self.poses[ci], cloud, &cache.parry, limit) {
+                        Ok(h) => keep(out, pair(c.link, ci, oi, &h, true)),
+                        Err(bound) if bound <= cutoff => {
+                            let h = bound_contact(c, &self.poses[ci], cache.aabb.as_ref(), bound);
+                            keep(out, pair(c.link, ci, oi, &h, false));
+                        }
+                        Err(_) => {}
                     }
                     continue;
                 }
@@ -642,7 +679,13 @@ impl Distances {
         };
         for v in &vertices[..count] {
             let core = pose.transform_point(*v);
-            let proj = obstacle.shape.project_point(&cache.parry, core, true);
+            let proj = match obstacle.cloud() {
+                Some(cloud) => match cloud_projection(cloud, &cache.parry, core, prediction + border) {
+                    Some(p) => p,
+                    None => continue,
+                },
+                None => obstacle.shape.project_point(&cache.parry, core, true),
+            };
             let gap = core - proj.point;
             let length = gap.length();
             if length < 1e-12 {
@@ -743,8 +786,12 @@ fn spread(
     count
 }
 
-/// Signed distance between two obstacle-style shapes at poses (for tests and tools).
+/// Signed distance between two obstacle-style shapes at poses (for tests and tools); `None`
+/// for a point cloud (its distances are to link colliders, [`Distances::measure`]).
 pub fn shape_distance(a: &Obstacle, b: &Obstacle) -> Option<f64> {
+    if a.cloud().is_some() || b.cloud().is_some() {
+        return None;
+    }
     query::contact(
         &to_parry(&a.shape_pose()),
         a.shape.as_ref(),

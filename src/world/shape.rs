@@ -11,6 +11,8 @@ use parry3d_f64::math::{Pose as PPose, Vector as PVec};
 use parry3d_f64::shape::SharedShape;
 use thiserror::Error;
 
+use super::cloud::{Cloud, Xyz};
+use super::cloud_file::read_points;
 use super::hull::HullIndex;
 pub use crate::kinematics::{Geometry, MeshMode};
 use crate::kinematics::{LinkId, Robot};
@@ -44,6 +46,54 @@ pub enum GeometryError {
         what: &'static str,
         /// The value.
         value: f64,
+    },
+    /// A point cloud with no points.
+    #[error("obstacle `{obstacle}`: the point cloud is empty")]
+    EmptyCloud {
+        /// Obstacle name.
+        obstacle: String,
+    },
+    /// A cloud point with a coordinate that is not finite.
+    #[error("obstacle `{obstacle}`: point {index} is not finite: {point:?}")]
+    BadPoint {
+        /// Obstacle name.
+        obstacle: String,
+        /// The point's index in what was given.
+        index: usize,
+        /// Its coordinates.
+        point: [f64; 3],
+    },
+    /// More points than the cloud was built to hold.
+    #[error("obstacle `{obstacle}`: {count} points exceed the cloud's capacity of {capacity}")]
+    OverCapacity {
+        /// Obstacle name.
+        obstacle: String,
+        /// Points given.
+        count: usize,
+        /// The capacity fixed at construction.
+        capacity: usize,
+    },
+    /// A cloud capacity of 0 or beyond `cloud::MAX_POINTS`.
+    #[error("obstacle `{obstacle}`: a cloud capacity must be 1 to 2^31 points, got {capacity}")]
+    BadCapacity {
+        /// Obstacle name.
+        obstacle: String,
+        /// The capacity asked for.
+        capacity: usize,
+    },
+    /// Points given to an obstacle that is not a point cloud.
+    #[error("obstacle `{obstacle}` is not a point cloud: it takes no points")]
+    NotACloud {
+        /// Obstacle name.
+        obstacle: String,
+    },
+    /// A point-cloud file could not be read or parsed.
+    #[error("point cloud `{path}`: {reason}")]
+    BadCloudFile {
+        /// File.
+        path: PathBuf,
+        /// What went wrong, with the line or element.
+        reason: String,
     },
     /// parry has no distance query for this pair of shapes.
     #[error("no distance query between link `{link}` and obstacle `{obstacle}` (unsupported shape pair)")]
@@ -184,6 +234,11 @@ pub fn parry_shape(owner: &str, g: &Geometry, mode: MeshMode) -> Result<(SharedS
             }
             (mesh_shape(path, scale, own.unwrap_or(mode))?, Pose::identity())
         }
+        // One inflated point at the origin: a cloud's queries go through its `Cloud`.
+        Geometry::Points { radius, .. } => (
+            SharedShape::ball(positive("point radius", *radius)?),
+            Pose::identity(),
+        ),
     })
 }
 
@@ -349,13 +404,19 @@ pub struct Obstacle {
     pub(crate) shape: SharedShape,
     /// parry's frame of the shape in the obstacle frame (cylinders turned from z to y).
     fix: Pose,
-    /// A number of its own per shape built (clones share it), so that caches keyed by an
-    /// obstacle's place in a slice can tell another obstacle put there.
+    /// A number of its own per shape built and per cloud update (clones share it), so that
+    /// caches keyed by an obstacle's place in a slice can tell another obstacle put there.
     pub(crate) shape_id: u64,
+    /// A point cloud's points and index (`Geometry::Points`).
+    cloud: Option<Box<Cloud>>,
 }
 
 /// The next [`Obstacle::shape_id`].
 static NEXT_SHAPE_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+fn next_shape_id() -> u64 {
+    NEXT_SHAPE_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
 
 impl std::fmt::Debug for Obstacle {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -369,9 +430,58 @@ impl std::fmt::Debug for Obstacle {
 }
 
 impl Obstacle {
-    /// Builds the obstacle; mesh paths are taken as given (resolve them before).
+    /// Builds the obstacle; mesh and point-cloud paths are taken as given (resolve them
+    /// before). A `Geometry::Points` reads its file (PLY or `x y z` text), its capacity the
+    /// file's points; without a path it is refused as empty (see [`Obstacle::points`]).
     pub fn new(name: impl Into<String>, kind: Geometry, pose: Pose) -> Result<Self, GeometryError> {
         let name = name.into();
+        let (shape, fix) = parry_shape(&name, &kind, MeshMode::default())?;
+        let cloud = match &kind {
+            Geometry::Points { path, radius } => {
+                let Some(path) = path else {
+                    return Err(GeometryError::EmptyCloud { obstacle: name });
+                };
+                let points = read_points(path)?;
+                Some(Box::new(Cloud::new(&name, &points, *radius, points.len())?))
+            }
+            _ => None,
+        };
+        Ok(Obstacle {
+            name,
+            kind,
+            pose,
+            twist: Screw::zeros(),
+            shape,
+            fix,
+            shape_id: next_shape_id(),
+            cloud,
+        })
+    }
+
+    /// A point-cloud obstacle: `points` in its frame (at `pose`), each inflated by `radius`,
+    /// with room for as many points as given (see [`Obstacle::points_with_capacity`]).
+    pub fn points(
+        name: impl Into<String>,
+        points: &[impl Xyz],
+        radius: f64,
+        pose: Pose,
+    ) -> Result<Self, GeometryError> {
+        Self::points_with_capacity(name, points, radius, points.len(), pose)
+    }
+
+    /// A point-cloud obstacle whose points [`Obstacle::set_points`] can replace, up to
+    /// `capacity` of them, without allocating. Refuses by name an empty cloud, a coordinate
+    /// that is not finite, more points than `capacity`, and a radius that is not positive.
+    pub fn points_with_capacity(
+        name: impl Into<String>,
+        points: &[impl Xyz],
+        radius: f64,
+        capacity: usize,
+        pose: Pose,
+    ) -> Result<Self, GeometryError> {
+        let name = name.into();
+        let cloud = Cloud::new(&name, points, radius, capacity)?;
+        let kind = Geometry::Points { path: None, radius };
         let (shape, fix) = parry_shape(&name, &kind, MeshMode::default())?;
         Ok(Obstacle {
             name,
@@ -380,8 +490,29 @@ impl Obstacle {
             twist: Screw::zeros(),
             shape,
             fix,
-            shape_id: NEXT_SHAPE_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+            shape_id: next_shape_id(),
+            cloud: Some(Box::new(cloud)),
         })
+    }
+
+    /// Replaces a point cloud's points (its frame; `Point3<f64>` or `[x, y, z]` rows, as a
+    /// sensor or numpy gives them) and rebuilds its index, allocating nothing within the
+    /// capacity. Refuses by name, leaving the cloud as it was: an obstacle that is not a
+    /// cloud, an empty slice, more points than the capacity, a coordinate that is not finite.
+    pub fn set_points(&mut self, points: &[impl Xyz]) -> Result<(), GeometryError> {
+        let Some(cloud) = self.cloud.as_mut() else {
+            return Err(GeometryError::NotACloud {
+                obstacle: self.name.clone(),
+            });
+        };
+        cloud.set(&self.name, points)?;
+        self.shape_id = next_shape_id();
+        Ok(())
+    }
+
+    /// A point cloud's points and index; `None` for other shapes.
+    pub fn cloud(&self) -> Option<&Cloud> {
+        self.cloud.as_deref()
     }
 
     /// Sets the twist from the velocity of the obstacle frame's origin and the angular

@@ -1,6 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod cloud;
 pub mod draw;
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,421 @@
+//! Point-cloud obstacles: a sensor's points, each inflated by a radius (its noise and voxel
+//! size), indexed so that the nearest inflated point to a link collider comes from a bounded
+//! branch-and-bound query, not a scan of every point.
+//!
+//! The index: the points sorted along a Morton (Z-order) curve of their bounding box — a
+//! radix sort in preallocated buffers — and cut into leaves of [`LEAF`] consecutive points,
+//! with a complete binary tree of bounding boxes over the leaves in heap order (node 1 the
+//! root, node `i`'s children `2i` and `2i + 1`, the leaves from `P`, the number of leaves
+//! rounded up to a power of two). Building it is linear in the points and allocates nothing
+//! within the capacity fixed at construction, so a sensor's cloud can be replaced every tick.
+//!
+//! The query walks the tree nearer child first and prunes every box whose lower bound is no
+//! nearer than the best point found (a box's bound: the larger of the gap between it and the
+//! collider's box, and the distance from the capsule holding the collider to the box's
+//! bounding ball). A leaf's points are bounded by the holding capsule before the collider's
+//! own point projection (parry's), which gives the exact distance. The nearest point is the
+//! one a scan would find (up to ties), at the same distance.
+
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::Vector as PVec;
+
+use super::shape::GeometryError;
+
+/// Points per leaf of the tree.
+pub const LEAF: usize = 8;
+
+/// The most points a cloud may hold (its indices are 32-bit).
+pub const MAX_POINTS: usize = 1 << 31;
+
+/// A point cloud in its obstacle's frame, each point inflated by `radius`, with its index.
+#[derive(Clone, Debug)]
+pub struct Cloud {
+    radius: f64,
+    capacity: usize,
+    /// The points in Morton order.
+    points: Vec<PVec>,
+    /// Sort keys `morton << 32 | input index`, and the radix sort's second buffer.
+    keys: Vec<u64>,
+    spare: Vec<u64>,
+    /// The tree's boxes, heap order (`nodes[0]` unused).
+    nodes: Vec<Aabb>,
+    /// Leaves of the tree: the number of leaves rounded up to a power of two.
+    leaves: usize,
+}
+
+/// A point given as `[x, y, z]` or `Point3<f64>`.
+pub trait Xyz {
+    /// Its coordinates.
+    fn xyz(&self) -> [f64; 3];
+}
+
+impl Xyz for [f64; 3] {
+    fn xyz(&self) -> [f64; 3] {
+        *self
+    }
+}
+
+impl Xyz for nalgebra::Point3<f64> {
+    fn xyz(&self) -> [f64; 3] {
+        [self.x, self.y, self.z]
+    }
+}
+
+/// Something whose distance to the cloud's points is asked ([`Cloud::nearest`]): lower bounds
+/// for a box and for a point, and the exact distance to a point (signed: negative inside).
+pub(crate) trait Probe {
+    /// A lower bound of [`Probe::exact`] over every point of `b` (never called on an empty box).
+    fn node(&self, b: &Aabb) -> f64;
+    /// A lower bound of [`Probe::exact`] at `p`, cheaper than it.
+    fn point(&self, p: PVec) -> f64;
+    /// The exact signed distance to `p`.
+    fn exact(&self, p: PVec) -> f64;
+}
+
+/// A bare point as a probe: the distance from `0` to the cloud's points.
+pub(crate) struct PointProbe(pub PVec);
+
+impl Probe for PointProbe {
+    fn node(&self, b: &Aabb) -> f64 {
+        (self.0 - self.0.clamp(b.mins, b.maxs)).length()
+    }
+    fn point(&self, p: PVec) -> f64 {
+        (p - self.0).length()
+    }
+    fn exact(&self, p: PVec) -> f64 {
+        (p - self.0).length()
+    }
+}
+
+/// An empty box (a padding leaf of the tree).
+const EMPTY: Aabb = Aabb {
+    mins: PVec::splat(f64::INFINITY),
+    maxs: PVec::splat(f64::NEG_INFINITY),
+};
+
+impl Cloud {
+    /// A cloud of `points` (obstacle frame, `[x, y, z]`) with room for `capacity`. `owner`
+    /// names the obstacle in errors: a radius that is not positive and finite, a capacity of
+    /// 0 or beyond [`MAX_POINTS`], and what [`Cloud::set`] refuses.
+    pub fn new(
+        owner: &str,
+        points: &[impl Xyz],
+        radius: f64,
+        capacity: usize,
+    ) -> Result<Self, GeometryError> {
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(GeometryError::BadSize {
+                obstacle: owner.to_string(),
+                what: "point radius",
+                value: radius,
+            });
+        }
+        if capacity == 0 || capacity > MAX_POINTS {
+            return Err(GeometryError::BadCapacity {
+                obstacle: owner.to_string(),
+                capacity,
+            });
+        }
+        let leaves = capacity.div_ceil(LEAF).next_power_of_two();
+        let mut cloud = Cloud {
+            radius,
+            capacity,
+            points: Vec::with_capacity(capacity),
+            keys: Vec::with_capacity(capacity),
+            spare: Vec::with_capacity(capacity),
+            nodes: Vec::with_capacity(2 * leaves),
+            leaves: 1,
+        };
+        cloud.set(owner, points)?;
+        Ok(cloud)
+    }
+
+    /// Replaces the points and rebuilds the index in the preallocated storage (no allocation).
+    /// Refuses, by `owner`'s name and leaving the cloud as it was, an empty slice, more points
+    /// than the capacity, and a coordinate that is not finite (naming the point).
+    pub fn set(&mut self, owner: &str, points: &[impl Xyz]) -> Result<(), GeometryError> {
+        if points.is_empty() {
+            return Err(GeometryError::EmptyCloud {
+                obstacle: owner.to_string(),
+            });
+        }
+        if points.len() > self.capacity {
+            return Err(GeometryError::OverCapacity {
+                obstacle: owner.to_string(),
+                count: points.len(),
+                capacity: self.capacity,
+            });
+        }
+        if let Some(index) = points.iter().position(|p| p.xyz().iter().any(|c| !c.is_finite())) {
+            return Err(GeometryError::BadPoint {
+                obstacle: owner.to_string(),
+                index,
+                point: points[index].xyz(),
+            });
+        }
+        let v = |p: &dyn Xyz| {
+            let [x, y, z] = p.xyz();
+            PVec::new(x, y, z)
+        };
+        let (lo, hi) = points.iter().fold((v(&points[0]), v(&points[0])), |(lo, hi), p| {
+            (lo.min(v(p)), hi.max(v(p)))
+        });
+        // 10 bits of each coordinate within the box, interleaved.
+        let scale = (hi - lo).max(PVec::splat(1e-300)).recip() * 1023.0;
+        self.keys.clear();
+        self.keys.extend(points.iter().enumerate().map(|(i, p)| {
+            let cell = ((v(p) - lo) * scale).clamp(PVec::ZERO, PVec::splat(1023.0));
+            let code = spread(cell.x as u64) | spread(cell.y as u64) << 1 | spread(cell.z as u64) << 2;
+            code << 32 | i as u64
+        }));
+        radix_sort(&mut self.keys, &mut self.spare);
+        self.points.clear();
+        self.points
+            .extend(self.keys.iter().map(|k| v(&points[(k & 0xffff_ffff) as usize])));
+        // The tree over the leaves.
+        let used = self.points.len().div_ceil(LEAF);
+        self.leaves = used.next_power_of_two();
+        self.nodes.clear();
+        self.nodes.resize(2 * self.leaves, EMPTY);
+        for (j, chunk) in self.points.chunks(LEAF).enumerate() {
+            let b = chunk
+                .iter()
+                .fold(EMPTY, |b, p| Aabb::new(b.mins.min(*p), b.maxs.max(*p)));
+            self.nodes[self.leaves + j] = b;
+        }
+        for i in (1..self.leaves).rev() {
+            let (a, b) = (self.nodes[2 * i], self.nodes[2 * i + 1]);
+            self.nodes[i] = Aabb::new(a.mins.min(b.mins), a.maxs.max(b.maxs));
+        }
+        Ok(())
+    }
+
+    /// The points (obstacle frame), in the index's order (not the order given).
+    pub fn points(&self) -> &[PVec] {
+        &self.points
+    }
+
+    /// How many points it holds.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether it holds no points (never, once built).
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The most points it takes without allocating.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The radius each point is inflated by.
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// The box of the inflated points (obstacle frame).
+    pub fn aabb(&self) -> Aabb {
+        let b = self.nodes[1];
+        Aabb::new(
+            b.mins - PVec::splat(self.radius),
+            b.maxs + PVec::splat(self.radius),
+        )
+    }
+
+    /// The point nearest `probe` (its index in [`Cloud::points`] and the exact distance) if
+    /// one is nearer than `limit`; else `Err` with a lower bound (≥ `limit`) of every point's
+    /// distance. Branch and bound over the tree, nearer child first; no allocation.
+    pub(crate) fn nearest(&self, probe: &impl Probe, limit: f64) -> Result<(usize, f64), f64> {
+        let mut best: Option<(usize, f64)> = None;
+        let mut cut = limit;
+        // The smallest bound of what was pruned or measured without beating `limit`.
+        let mut floor = f64::INFINITY;
+        let mut stack = [(0usize, 0.0f64); 64];
+        let root = probe.node(&self.nodes[1]);
+        stack[0] = (1, root);
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let (node, bound) = stack[top];
+            if bound >= cut {
+                floor = floor.min(bound);
+                continue;
+            }
+            if node >= self.leaves {
+                let first = (node - self.leaves) * LEAF;
+                let last = (first + LEAF).min(self.points.len());
+                for (i, p) in self.points[first..last].iter().enumerate() {
+                    let lower = probe.point(*p);
+                    if lower >= cut {
+                        floor = floor.min(lower);
+                        continue;
+                    }
+                    let d = probe.exact(*p);
+                    if d < cut {
+                        best = Some((first + i, d));
+                        cut = d;
+                    } else {
+                        floor = floor.min(d);
+                    }
+                }
+                continue;
+            }
+            let (a, b) = (2 * node, 2 * node + 1);
+            let bound_of = |n: usize| {
+                let b = &self.nodes[n];
+                if b.mins.x > b.maxs.x {
+                    f64::INFINITY
+                } else {
+                    probe.node(b)
+                }
+            };
+            let (ba, bb) = (bound_of(a), bound_of(b));
+            // Farther pushed first, nearer popped next.
+            let ((near, bn), (far, bf)) = if ba <= bb {
+                ((a, ba), (b, bb))
+            } else {
+                ((b, bb), (a, ba))
+            };
+            for (n, bound) in [(far, bf), (near, bn)] {
+                if bound < cut {
+                    stack[top] = (n, bound);
+                    top += 1;
+                } else {
+                    floor = floor.min(bound);
+                }
+            }
+        }
+        best.ok_or(floor)
+    }
+}
+
+/// The low 10 bits of `v` spread to every third bit (a Morton code's one axis).
+fn spread(v: u64) -> u64 {
+    let mut x = v & 0x3ff;
+    x = (x | x << 16) & 0x0300_00ff;
+    x = (x | x << 8) & 0x0300_f00f;
+    x = (x | x << 4) & 0x030c_30c3;
+    x = (x | x << 2) & 0x0924_9249;
+    x
+}
+
+/// Sorts `keys` by their bits 32–61 (the Morton code), stable, in three passes of 10 bits
+/// through `spare` (resized within its capacity).
+fn radix_sort(keys: &mut Vec<u64>, spare: &mut Vec<u64>) {
+    spare.clear();
+    spare.resize(keys.len(), 0);
+    for shift in [32, 42, 52] {
+        let mut count = [0usize; 1024];
+        for k in keys.iter() {
+            count[((k >> shift) & 1023) as usize] += 1;
+        }
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = sum;
+            sum += n;
+        }
+        for &k in keys.iter() {
+            let bucket = ((k >> shift) & 1023) as usize;
+            spare[count[bucket]] = k;
+            count[bucket] += 1;
+        }
+        std::mem::swap(keys, spare);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_points(n: usize, seed: u64) -> Vec<[f64; 3]> {
+        let mut s = seed;
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| [next() - 0.5, 2.0 * next() - 1.0, next()])
+            .collect()
+    }
+
+    /// The sort is a permutation ordered by Morton code, and every leaf box holds its points
+    /// and every node box its children's.
+    #[test]
+    fn the_index_holds_every_point_once_in_its_boxes() {
+        let input = random_points(1000, 3);
+        let c = Cloud::new("c", &input, 0.01, 1500).unwrap();
+        let mut ours: Vec<[u64; 3]> = c
+            .points()
+            .iter()
+            .map(|p| [p.x, p.y, p.z].map(f64::to_bits))
+            .collect();
+        let mut theirs: Vec<[u64; 3]> = input.iter().map(|p| p.map(f64::to_bits)).collect();
+        ours.sort();
+        theirs.sort();
+        assert_eq!(ours, theirs);
+        assert!(c.keys.windows(2).all(|w| w[0] >> 32 <= w[1] >> 32));
+        for (j, chunk) in c.points().chunks(LEAF).enumerate() {
+            let b = c.nodes[c.leaves + j];
+            assert!(chunk.iter().all(|p| b.contains_local_point(*p)));
+        }
+        for i in 1..c.leaves {
+            for child in [2 * i, 2 * i + 1] {
+                let b = c.nodes[child];
+                if b.mins.x <= b.maxs.x {
+                    let n = c.nodes[i];
+                    let inside = n.mins.cmple(b.mins).all() && b.maxs.cmple(n.maxs).all();
+                    assert!(inside, "node {i} does not hold {child}");
+                }
+            }
+        }
+    }
+
+    /// The nearest point to random probes is the scan's, and with a limit below it the bound
+    /// returned is a true lower bound at least the limit.
+    #[test]
+    fn the_nearest_point_is_the_scans() {
+        let input = random_points(5000, 11);
+        let c = Cloud::new("c", &input, 0.01, 5000).unwrap();
+        for (k, q) in random_points(200, 5).iter().enumerate() {
+            let x = PVec::new(q[0] * 3.0, q[1] * 2.0, q[2] * 3.0 - 1.0);
+            let scan = c
+                .points()
+                .iter()
+                .map(|p| (*p - x).length())
+                .fold(f64::INFINITY, f64::min);
+            let (i, d) = c.nearest(&PointProbe(x), f64::INFINITY).unwrap();
+            assert_eq!(d, scan, "probe {k}");
+            assert_eq!((c.points()[i] - x).length(), d);
+            let bound = c.nearest(&PointProbe(x), scan * 0.5).unwrap_err();
+            assert!(
+                bound >= scan * 0.5 && bound <= scan,
+                "probe {k}: {bound} vs {scan}"
+            );
+        }
+    }
+
+    #[test]
+    fn bad_clouds_are_refused_by_name_and_leave_the_cloud_as_it_was() {
+        let err = |r: Result<Cloud, GeometryError>| r.unwrap_err().to_string();
+        assert!(
+            err(Cloud::new("cam", &[] as &[[f64; 3]], 0.01, 10)).contains("`cam`: the point cloud is empty")
+        );
+        assert!(err(Cloud::new("cam", &[[0.0; 3]], 0.0, 10)).contains("point radius"));
+        assert!(err(Cloud::new("cam", &[[0.0; 3]], 0.01, 0)).contains("capacity"));
+        let e = err(Cloud::new("cam", &[[0.0; 3], [1.0, f64::NAN, 0.0]], 0.01, 10));
+        assert!(e.contains("point 1") && e.contains("NaN"), "{e}");
+        let mut c = Cloud::new("cam", &[[0.0; 3], [1.0, 0.0, 0.0]], 0.01, 2).unwrap();
+        let e = c.set("cam", &[[0.0; 3]; 3]).unwrap_err().to_string();
+        assert!(e.contains("3 points") && e.contains("capacity of 2"), "{e}");
+        assert!(c.set("cam", &[[0.0, f64::INFINITY, 0.0]]).is_err());
+        assert!(c.set("cam", &[] as &[[f64; 3]]).is_err());
+        assert_eq!(c.len(), 2);
+        let (i, d) = c.nearest(&PointProbe(PVec::new(2.0, 0.0, 0.0)), 9.0).unwrap();
+        assert_eq!((d, c.points()[i].x), (1.0, 1.0));
+    }
+}

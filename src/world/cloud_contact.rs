@@ -1,0 +1,275 @@
+//! The contact of a link collider and a point-cloud obstacle: the nearest inflated point by
+//! the cloud's branch and bound ([`Cloud::nearest`]), the collider's own point projection
+//! (parry's, a hull's by climbing its edges) giving the exact distance, witnesses and normal.
+
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::{Pose as PPose, Vector as PVec};
+use parry3d_f64::query::{self, PointProjection};
+use parry3d_f64::shape::Shape;
+
+use super::cloud::{Cloud, PointProbe, Probe};
+use super::distance::gap;
+use super::hull::Climb;
+use super::shape::{Collider, segment_distance};
+
+/// A collider seen from a cloud's frame, as a probe of the cloud's points.
+struct ColliderProbe<'a> {
+    shape: &'a dyn Shape,
+    climb: Option<Climb<'a>>,
+    /// The collider's pose in the cloud's frame.
+    pose: PPose,
+    /// Its bounding box in the cloud's frame.
+    aabb: Aabb,
+    /// The capsule holding it (segment ends in the cloud's frame, radius).
+    capsule: (PVec, PVec, f64),
+}
+
+impl ColliderProbe<'_> {
+    /// The projection of the cloud-frame point `p` on the collider's surface (collider frame).
+    fn project(&self, p: PVec) -> PointProjection {
+        let local = self.pose.inverse_transform_point(p);
+        match &self.climb {
+            Some(c) => query::point::local_point_projection_on_support_map(
+                c,
+                &mut query::gjk::VoronoiSimplex::new(),
+                local,
+                false,
+            ),
+            None => self.shape.project_local_point(local, false),
+        }
+    }
+}
+
+impl Probe for ColliderProbe<'_> {
+    fn node(&self, b: &Aabb) -> f64 {
+        let (a, e, r) = self.capsule;
+        let capsule = segment_distance(b.center(), a, e) - b.half_extents().length() - r;
+        // Apart boxes bound the distance from below; overlapping ones say nothing of a
+        // point inside the collider (negative distance).
+        let apart = gap(&self.aabb, b);
+        if apart > 0.0 { apart.max(capsule) } else { capsule }
+    }
+
+    fn point(&self, p: PVec) -> f64 {
+        let (a, e, r) = self.capsule;
+        segment_distance(p, a, e) - r
+    }
+
+    fn exact(&self, p: PVec) -> f64 {
+        let proj = self.project(p);
+        let length = (self.pose.transform_point(proj.point) - p).length();
+        if proj.is_inside { -length } else { length }
+    }
+}
+
+/// The contact of collider `c` at `pose` (base frame) and the inflated points of `cloud` at
+/// `cloud_pose`, if nearer than `limit` (signed, m): obstacle first, as parry's contacts
+/// (points, normal from the cloud toward the link, distance). Else `Err` with a lower bound
+/// (≥ `limit`) of the distance.
+pub(crate) fn cloud_contact(
+    c: &Collider,
+    pose: &PPose,
+    cloud: &Cloud,
+    cloud_pose: &PPose,
+    limit: f64,
+) -> Result<query::Contact, f64> {
+    let r = cloud.radius();
+    let relative = cloud_pose.inv_mul(pose);
+    let (a, e, radius) = c.holding();
+    let probe = ColliderProbe {
+        shape: c.shape.as_ref(),
+        climb: c.hull.as_deref().map(|h| h.climber()),
+        pose: relative,
+        aabb: c.local_aabb.transform_by(&relative),
+        capsule: (relative.transform_point(a), relative.transform_point(e), radius),
+    };
+    let (index, _) = cloud.nearest(&probe, limit + r).map_err(|bound| bound - r)?;
+    let p = cloud.points()[index];
+    let proj = probe.project(p);
+    let q = relative.transform_point(proj.point);
+    let centre = relative.transform_point(c.sphere.0);
+    let (normal, depth) = direction(q - p, proj.is_inside, centre - p);
+    let on_cloud = p + normal * r;
+    Ok(query::Contact::new(
+        cloud_pose.transform_point(on_cloud),
+        pose.transform_point(proj.point),
+        cloud_pose.rotation * normal,
+        cloud_pose.rotation * -normal,
+        depth - r,
+    ))
+}
+
+/// The unit normal from a cloud point toward the link and the signed distance between them,
+/// from `gap` (the link's surface point minus the cloud point), whether the cloud point is
+/// inside the link, and `fallback` (toward the link's centre) where the point is on the
+/// surface.
+fn direction(gap: PVec, inside: bool, fallback: PVec) -> (PVec, f64) {
+    let (n, length) = gap.normalize_and_length();
+    if length > 1e-12 {
+        if inside { (-n, -length) } else { (n, length) }
+    } else {
+        (fallback.try_normalize().unwrap_or(PVec::Z), 0.0)
+    }
+}
+
+/// The projection of the base-frame point `x` on the inflated points of `cloud` at
+/// `cloud_pose` (base frame), parry's `project_point` with `solid`: a point inside a ball is
+/// its own projection. `None` when no point is within `limit` of `x` (m).
+pub(crate) fn cloud_projection(
+    cloud: &Cloud,
+    cloud_pose: &PPose,
+    x: PVec,
+    limit: f64,
+) -> Option<PointProjection> {
+    let local = cloud_pose.inverse_transform_point(x);
+    let (index, d) = cloud.nearest(&PointProbe(local), limit + cloud.radius()).ok()?;
+    if d <= cloud.radius() {
+        return Some(PointProjection::new(true, x));
+    }
+    let p = cloud.points()[index];
+    let on = p + (local - p) * (cloud.radius() / d);
+    Some(PointProjection::new(false, cloud_pose.transform_point(on)))
+}
+
+#[cfg(test)]
+mod tests {
+    use parry3d_f64::math::Rotation;
+    use parry3d_f64::shape::SharedShape;
+
+    use super::*;
+    use crate::kinematics::LinkId;
+
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn vec(&mut self, scale: f64) -> PVec {
+            PVec::new(self.next() - 0.5, self.next() - 0.5, self.next() - 0.5) * 2.0 * scale
+        }
+    }
+
+    /// Every primitive and a convex hull of random points.
+    fn colliders(rng: &mut Rng) -> Vec<Collider> {
+        let hull_points: Vec<PVec> = (0..60)
+            .map(|_| {
+                let v = rng.vec(1.0);
+                PVec::new(v.x * 0.05, v.y * 0.05, v.z * 0.15)
+            })
+            .collect();
+        [
+            SharedShape::cuboid(0.05, 0.08, 0.12),
+            SharedShape::cylinder(0.1, 0.04),
+            SharedShape::capsule_z(0.12, 0.05),
+            SharedShape::ball(0.07),
+            SharedShape::convex_hull(&hull_points).unwrap(),
+        ]
+        .into_iter()
+        .map(|s| Collider::new(LinkId(0), crate::spatial::screw::Pose::identity(), s))
+        .collect()
+    }
+
+    /// Random clouds of 10³–10⁵ points in a box around each collider (some inside it, so
+    /// penetrations too), the collider and the cloud at random poses: the cloud's contact
+    /// equals the brute-force nearest inflated point — parry's own contact of the collider
+    /// and a ball at every point, cold — in distance, both witness points and the normal, to
+    /// 1e-12.
+    #[test]
+    fn the_cloud_contact_is_the_brute_force_nearest_ball() {
+        let mut rng = Rng(7);
+        let colliders = colliders(&mut rng);
+        let mut compared = [0usize; 2];
+        for (trial, n) in [1000, 3000, 10_000, 30_000, 100_000].into_iter().enumerate() {
+            let radius = 0.002 + 0.01 * rng.next();
+            let spread = 0.15 + 0.2 * rng.next();
+            let points: Vec<[f64; 3]> = (0..n)
+                .map(|_| {
+                    let v = rng.vec(spread);
+                    [v.x, v.y, v.z]
+                })
+                .collect();
+            let cloud = Cloud::new("cloud", &points, radius, n).unwrap();
+            let ball = SharedShape::ball(radius);
+            for (ci, c) in colliders.iter().enumerate() {
+                for k in 0..4 {
+                    let cloud_pose =
+                        PPose::from_parts(rng.vec(0.5), Rotation::from_scaled_axis(rng.vec(2.0)));
+                    // The collider near the cloud's middle, or 0.1–0.3 m off it.
+                    let off = if k % 2 == 0 {
+                        0.0
+                    } else {
+                        spread + 0.1 + 0.2 * rng.next()
+                    };
+                    let local = PPose::from_parts(
+                        rng.vec(0.05) + PVec::X * off,
+                        Rotation::from_scaled_axis(rng.vec(2.0)),
+                    );
+                    let pose = cloud_pose * local;
+                    let ours = cloud_contact(c, &pose, &cloud, &cloud_pose, f64::MAX / 4.0).unwrap();
+                    let brute = points
+                        .iter()
+                        .map(|p| {
+                            let at = PPose::from_translation(cloud_pose.transform_point(PVec::from(*p)));
+                            query::contact(&at, ball.as_ref(), &pose, c.shape.as_ref(), f64::MAX / 4.0)
+                                .unwrap()
+                                .unwrap()
+                        })
+                        .min_by(|a, b| a.dist.total_cmp(&b.dist))
+                        .unwrap();
+                    let what = format!("trial {trial} ({n} points), collider {ci}, pose {k}");
+                    assert!(
+                        (ours.dist - brute.dist).abs() < 1e-12,
+                        "{what}: {} vs {}",
+                        ours.dist,
+                        brute.dist
+                    );
+                    for (a, b) in [
+                        (ours.point1, brute.point1),
+                        (ours.point2, brute.point2),
+                        (ours.normal1, brute.normal1),
+                    ] {
+                        assert!((a - b).length() < 1e-12, "{what}: {a:?} vs {b:?}");
+                    }
+                    compared[usize::from(ours.dist < 0.0)] += 1;
+                }
+            }
+        }
+        assert!(
+            compared[0] > 20 && compared[1] > 5,
+            "apart, penetrating: {compared:?}"
+        );
+    }
+
+    /// With a limit below the nearest point, the bound returned is at least the limit and
+    /// at most the true distance.
+    #[test]
+    fn beyond_the_limit_the_bound_is_a_lower_bound() {
+        let mut rng = Rng(19);
+        let colliders = colliders(&mut rng);
+        let points: Vec<[f64; 3]> = (0..20_000)
+            .map(|_| {
+                let v = rng.vec(0.3);
+                [v.x + 1.0, v.y, v.z]
+            })
+            .collect();
+        let cloud = Cloud::new("cloud", &points, 0.01, points.len()).unwrap();
+        for c in &colliders {
+            for _ in 0..20 {
+                let pose = PPose::from_parts(rng.vec(0.3), Rotation::from_scaled_axis(rng.vec(2.0)));
+                let exact = cloud_contact(c, &pose, &cloud, &PPose::IDENTITY, f64::MAX / 4.0)
+                    .unwrap()
+                    .dist;
+                let limit = exact * 0.6;
+                let bound = cloud_contact(c, &pose, &cloud, &PPose::IDENTITY, limit).unwrap_err();
+                assert!(
+                    bound >= limit && bound <= exact + 1e-12,
+                    "{limit} ≤ {bound} ≤ {exact}"
+                );
+            }
+        }
+    }
+}
