@@ -22,7 +22,7 @@ use parry3d_f64::math::Vector as PVec;
 use super::shape::GeometryError;
 
 /// Points per leaf of the tree.
-pub const LEAF: usize = 8;
+pub const LEAF: usize = 16;
 
 /// The most points a cloud may hold (its indices are 32-bit).
 pub const MAX_POINTS: usize = 1 << 31;
@@ -64,10 +64,11 @@ impl Xyz for nalgebra::Point3<f64> {
 /// Something whose distance to the cloud's points is asked ([`Cloud::nearest`]): lower bounds
 /// for a box and for a point, and the exact distance to a point (signed: negative inside).
 pub(crate) trait Probe {
-    /// A lower bound of [`Probe::exact`] over every point of `b` (never called on an empty box).
-    fn node(&self, b: &Aabb) -> f64;
-    /// A lower bound of [`Probe::exact`] at `p`, cheaper than it.
-    fn point(&self, p: PVec) -> f64;
+    /// A lower bound of [`Probe::exact`] over every point of `b` (never called on an empty
+    /// box); it may stop refining once the bound reaches `cut`.
+    fn node(&self, b: &Aabb, cut: f64) -> f64;
+    /// Whether [`Probe::exact`] at `p` is surely at least `cut` (a cheaper test than it).
+    fn beyond(&self, p: PVec, cut: f64) -> bool;
     /// The exact signed distance to `p`.
     fn exact(&self, p: PVec) -> f64;
 }
@@ -76,11 +77,11 @@ pub(crate) trait Probe {
 pub(crate) struct PointProbe(pub PVec);
 
 impl Probe for PointProbe {
-    fn node(&self, b: &Aabb) -> f64 {
+    fn node(&self, b: &Aabb, _: f64) -> f64 {
         (self.0 - self.0.clamp(b.mins, b.maxs)).length()
     }
-    fn point(&self, p: PVec) -> f64 {
-        (p - self.0).length()
+    fn beyond(&self, p: PVec, cut: f64) -> bool {
+        (p - self.0).length_squared() >= cut * cut
     }
     fn exact(&self, p: PVec) -> f64 {
         (p - self.0).length()
@@ -226,14 +227,29 @@ impl Cloud {
 
     /// The point nearest `probe` (its index in [`Cloud::points`] and the exact distance) if
     /// one is nearer than `limit`; else `Err` with a lower bound (≥ `limit`) of every point's
-    /// distance. Branch and bound over the tree, nearer child first; no allocation.
-    pub(crate) fn nearest(&self, probe: &impl Probe, limit: f64) -> Result<(usize, f64), f64> {
+    /// distance. Branch and bound over the tree, nearer child first, from `start`'s distance
+    /// when a point index is given (the one found last time: only nearer points are looked
+    /// for, and a tie stays with it); no allocation.
+    pub(crate) fn nearest(
+        &self,
+        probe: &impl Probe,
+        limit: f64,
+        start: Option<usize>,
+    ) -> Result<(usize, f64), f64> {
         let mut best: Option<(usize, f64)> = None;
         let mut cut = limit;
+        // A likely near point first: what it beats is all that is searched for.
+        if let Some(i) = start.filter(|&i| i < self.points.len()) {
+            let d = probe.exact(self.points[i]);
+            if d < cut {
+                best = Some((i, d));
+                cut = d;
+            }
+        }
         // The smallest bound of what was pruned or measured without beating `limit`.
         let mut floor = f64::INFINITY;
         let mut stack = [(0usize, 0.0f64); 64];
-        let root = probe.node(&self.nodes[1]);
+        let root = probe.node(&self.nodes[1], cut);
         stack[0] = (1, root);
         let mut top = 1;
         while top > 0 {
@@ -247,9 +263,8 @@ impl Cloud {
                 let first = (node - self.leaves) * LEAF;
                 let last = (first + LEAF).min(self.points.len());
                 for (i, p) in self.points[first..last].iter().enumerate() {
-                    let lower = probe.point(*p);
-                    if lower >= cut {
-                        floor = floor.min(lower);
+                    if probe.beyond(*p, cut) {
+                        floor = floor.min(cut);
                         continue;
                     }
                     let d = probe.exact(*p);
@@ -268,7 +283,7 @@ impl Cloud {
                 if b.mins.x > b.maxs.x {
                     f64::INFINITY
                 } else {
-                    probe.node(b)
+                    probe.node(b, cut)
                 }
             };
             let (ba, bb) = (bound_of(a), bound_of(b));
@@ -388,10 +403,10 @@ mod tests {
                 .iter()
                 .map(|p| (*p - x).length())
                 .fold(f64::INFINITY, f64::min);
-            let (i, d) = c.nearest(&PointProbe(x), f64::INFINITY).unwrap();
+            let (i, d) = c.nearest(&PointProbe(x), f64::INFINITY, None).unwrap();
             assert_eq!(d, scan, "probe {k}");
             assert_eq!((c.points()[i] - x).length(), d);
-            let bound = c.nearest(&PointProbe(x), scan * 0.5).unwrap_err();
+            let bound = c.nearest(&PointProbe(x), scan * 0.5, None).unwrap_err();
             assert!(
                 bound >= scan * 0.5 && bound <= scan,
                 "probe {k}: {bound} vs {scan}"
@@ -415,7 +430,9 @@ mod tests {
         assert!(c.set("cam", &[[0.0, f64::INFINITY, 0.0]]).is_err());
         assert!(c.set("cam", &[] as &[[f64; 3]]).is_err());
         assert_eq!(c.len(), 2);
-        let (i, d) = c.nearest(&PointProbe(PVec::new(2.0, 0.0, 0.0)), 9.0).unwrap();
+        let (i, d) = c
+            .nearest(&PointProbe(PVec::new(2.0, 0.0, 0.0)), 9.0, None)
+            .unwrap();
         assert_eq!((d, c.points()[i].x), (1.0, 1.0));
     }
 }

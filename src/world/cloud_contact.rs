@@ -3,14 +3,14 @@
 //! (parry's, a hull's by climbing its edges) giving the exact distance, witnesses and normal.
 
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::math::{Pose as PPose, Vector as PVec};
+use parry3d_f64::math::{Mat3 as DMat3, Pose as PPose, Vector as PVec};
 use parry3d_f64::query::{self, PointProjection};
 use parry3d_f64::shape::Shape;
 
 use super::cloud::{Cloud, PointProbe, Probe};
 use super::distance::gap;
 use super::hull::Climb;
-use super::shape::{Collider, segment_distance};
+use super::shape::{Collider, segment_point};
 
 /// A collider seen from a cloud's frame, as a probe of the cloud's points.
 struct ColliderProbe<'a> {
@@ -22,6 +22,10 @@ struct ColliderProbe<'a> {
     aabb: Aabb,
     /// The capsule holding it (segment ends in the cloud's frame, radius).
     capsule: (PVec, PVec, f64),
+    /// Its own frame's box (the shape's bounding box in the shape's frame) and the map from
+    /// the cloud's frame to that frame, as a matrix.
+    local_box: Aabb,
+    to_local: (DMat3, PVec),
 }
 
 impl ColliderProbe<'_> {
@@ -41,18 +45,55 @@ impl ColliderProbe<'_> {
 }
 
 impl Probe for ColliderProbe<'_> {
-    fn node(&self, b: &Aabb) -> f64 {
+    /// The larger of two separating-axis bounds: along the line from the capsule's axis to
+    /// the box's centre, and from the collider's own box to it (each the gap between the
+    /// box's and the shape's extents along that line; a convex set lies behind the plane
+    /// through its point nearest an outside point, normal to the line between them), and the
+    /// gap between the boxes when they are apart. The own box's only when the others are
+    /// below `cut`.
+    fn node(&self, b: &Aabb, cut: f64) -> f64 {
         let (a, e, r) = self.capsule;
-        let capsule = segment_distance(b.center(), a, e) - b.half_extents().length() - r;
+        let (centre, half) = (b.center(), b.half_extents());
+        let across = |n: PVec| n.abs().dot(half);
+        let (n, length) = (centre - segment_point(centre, a, e)).normalize_and_length();
+        let capsule = if length > 0.0 {
+            length - across(n) - r
+        } else {
+            -half.length() - r
+        };
         // Apart boxes bound the distance from below; overlapping ones say nothing of a
         // point inside the collider (negative distance).
         let apart = gap(&self.aabb, b);
-        if apart > 0.0 { apart.max(capsule) } else { capsule }
+        let bound = capsule.max(if apart > 0.0 { apart } else { f64::NEG_INFINITY });
+        if bound >= cut {
+            return bound;
+        }
+        let (m, o) = &self.to_local;
+        let local = *m * (centre - *o);
+        let (n, length) =
+            (local - local.clamp(self.local_box.mins, self.local_box.maxs)).normalize_and_length();
+        let own = length - across(m.transpose() * n);
+        if length > 0.0 && own > 0.0 {
+            bound.max(own)
+        } else {
+            bound
+        }
     }
 
-    fn point(&self, p: PVec) -> f64 {
+    /// Beyond the holding capsule's `cut`, or outside the own box by `cut` (squared
+    /// distances: no root).
+    fn beyond(&self, p: PVec, cut: f64) -> bool {
         let (a, e, r) = self.capsule;
-        segment_distance(p, a, e) - r
+        let reach = cut + r;
+        if reach > 0.0 && (p - segment_point(p, a, e)).length_squared() >= reach * reach {
+            return true;
+        }
+        if cut <= 0.0 {
+            return false;
+        }
+        let (m, o) = &self.to_local;
+        let local = *m * (p - *o);
+        (local - local.clamp(self.local_box.mins, self.local_box.maxs)).length_squared() >= cut * cut
     }
 
     fn exact(&self, p: PVec) -> f64 {
@@ -64,15 +105,17 @@ impl Probe for ColliderProbe<'_> {
 
 /// The contact of collider `c` at `pose` (base frame) and the inflated points of `cloud` at
 /// `cloud_pose`, if nearer than `limit` (signed, m): obstacle first, as parry's contacts
-/// (points, normal from the cloud toward the link, distance). Else `Err` with a lower bound
-/// (≥ `limit`) of the distance.
+/// (points, normal from the cloud toward the link, distance), with the point's index in the
+/// cloud. Else `Err` with a lower bound (≥ `limit`) of the distance. `start`: a point of the
+/// cloud likely near (the pair's last), to prune from.
 pub(crate) fn cloud_contact(
     c: &Collider,
     pose: &PPose,
     cloud: &Cloud,
     cloud_pose: &PPose,
     limit: f64,
-) -> Result<query::Contact, f64> {
+    start: Option<usize>,
+) -> Result<(query::Contact, usize), f64> {
     let r = cloud.radius();
     let relative = cloud_pose.inv_mul(pose);
     let (a, e, radius) = c.holding();
@@ -82,21 +125,29 @@ pub(crate) fn cloud_contact(
         pose: relative,
         aabb: c.local_aabb.transform_by(&relative),
         capsule: (relative.transform_point(a), relative.transform_point(e), radius),
+        local_box: c.local_aabb,
+        to_local: (
+            DMat3::from_quat(relative.rotation.inverse()),
+            relative.translation,
+        ),
     };
-    let (index, _) = cloud.nearest(&probe, limit + r).map_err(|bound| bound - r)?;
+    let (index, _) = cloud
+        .nearest(&probe, limit + r, start)
+        .map_err(|bound| bound - r)?;
     let p = cloud.points()[index];
     let proj = probe.project(p);
     let q = relative.transform_point(proj.point);
     let centre = relative.transform_point(c.sphere.0);
     let (normal, depth) = direction(q - p, proj.is_inside, centre - p);
     let on_cloud = p + normal * r;
-    Ok(query::Contact::new(
+    let contact = query::Contact::new(
         cloud_pose.transform_point(on_cloud),
         pose.transform_point(proj.point),
         cloud_pose.rotation * normal,
         cloud_pose.rotation * -normal,
         depth - r,
-    ))
+    );
+    Ok((contact, index))
 }
 
 /// The unit normal from a cloud point toward the link and the signed distance between them,
@@ -122,7 +173,9 @@ pub(crate) fn cloud_projection(
     limit: f64,
 ) -> Option<PointProjection> {
     let local = cloud_pose.inverse_transform_point(x);
-    let (index, d) = cloud.nearest(&PointProbe(local), limit + cloud.radius()).ok()?;
+    let (index, d) = cloud
+        .nearest(&PointProbe(local), limit + cloud.radius(), None)
+        .ok()?;
     if d <= cloud.radius() {
         return Some(PointProjection::new(true, x));
     }
@@ -177,7 +230,7 @@ mod tests {
     /// penetrations too), the collider and the cloud at random poses: the cloud's contact
     /// equals the brute-force nearest inflated point — parry's own contact of the collider
     /// and a ball at every point, cold — in distance, both witness points and the normal, to
-    /// 1e-12.
+    /// 1e-12; started from another point (a warm start), the same contact.
     #[test]
     fn the_cloud_contact_is_the_brute_force_nearest_ball() {
         let mut rng = Rng(7);
@@ -209,7 +262,15 @@ mod tests {
                         Rotation::from_scaled_axis(rng.vec(2.0)),
                     );
                     let pose = cloud_pose * local;
-                    let ours = cloud_contact(c, &pose, &cloud, &cloud_pose, f64::MAX / 4.0).unwrap();
+                    let ours = cloud_contact(c, &pose, &cloud, &cloud_pose, f64::MAX / 4.0, None)
+                        .unwrap()
+                        .0;
+                    // Started from any point (a stale warm start), the same contact.
+                    let started =
+                        cloud_contact(c, &pose, &cloud, &cloud_pose, f64::MAX / 4.0, Some(k * 7919 % n))
+                            .unwrap()
+                            .0;
+                    assert_eq!(ours, started, "started from point {}", k * 7919 % n);
                     let brute = points
                         .iter()
                         .map(|p| {
@@ -260,11 +321,12 @@ mod tests {
         for c in &colliders {
             for _ in 0..20 {
                 let pose = PPose::from_parts(rng.vec(0.3), Rotation::from_scaled_axis(rng.vec(2.0)));
-                let exact = cloud_contact(c, &pose, &cloud, &PPose::IDENTITY, f64::MAX / 4.0)
+                let exact = cloud_contact(c, &pose, &cloud, &PPose::IDENTITY, f64::MAX / 4.0, None)
                     .unwrap()
+                    .0
                     .dist;
                 let limit = exact * 0.6;
-                let bound = cloud_contact(c, &pose, &cloud, &PPose::IDENTITY, limit).unwrap_err();
+                let bound = cloud_contact(c, &pose, &cloud, &PPose::IDENTITY, limit, None).unwrap_err();
                 assert!(
                     bound >= limit && bound <= exact + 1e-12,
                     "{limit} ≤ {bound} ≤ {exact}"

@@ -158,12 +158,15 @@ fn capsules_apart(a: &Collider, pa: &PPose, b: &Collider, pb: &PPose) -> f64 {
 type Placed<'a> = (&'a PPose, &'a dyn Shape, Option<&'a HullIndex>);
 
 /// Where a pair's last query ended, to start the next one there (temporal coherence): the
-/// separating direction (in the first shape's frame) and each hull's last support vertex.
+/// separating direction (in the first shape's frame) and each hull's last support vertex, or
+/// a cloud's last nearest point.
 /// Only a start: the query's result does not depend on it beyond GJK's tolerance.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Warm {
     dir: Option<PVec>,
     vertex: [Option<u32>; 2],
+    /// A cloud pair's nearest point (the cloud's version, the point's index in it).
+    point: Option<(u64, u32)>,
 }
 
 /// parry's `query::contact` (the same dispatch: a ball against a convex shape by projecting
@@ -529,9 +532,23 @@ impl Distances {
                     continue;
                 }
                 if let Some(cloud) = obstacle.cloud() {
-                    let limit = self.exact_within.map_or(cutoff, |w| w.min(cutoff));
-                    match cloud_contact(c, &self.poses[ci], cloud, &cache.parry, limit) {
-                        Ok(h) => keep(out, pair(c.link, ci, oi, &h, true)),
+                    // Only a point nearer than the link's pair so far could change it.
+                    let link_best = out
+                        .last()
+                        .filter(|q| q.link == c.link && q.obstacle == oi && q.exact)
+                        .map(|q| q.distance);
+                    let limit = self
+                        .exact_within
+                        .map_or(cutoff, |w| w.min(cutoff))
+                        .min(link_best.unwrap_or(f64::INFINITY));
+                    let warm = &mut self.warm[oi * colliders + ci];
+                    let start = warm.point.filter(|&(id, _)| id == shape).map(|(_, i)| i as usize);
+                    match cloud_contact(c, &self.poses[ci], cloud, &cache.parry, limit, start) {
+                        Ok((h, index)) => {
+                            warm.point = Some((shape, index as u32));
+                            keep(out, pair(c.link, ci, oi, &h, true));
+                        }
+                        Err(_) if link_best.is_some() => {}
                         Err(bound) if bound <= cutoff => {
                             let h = bound_contact(c, &self.poses[ci], cache.aabb.as_ref(), bound);
                             keep(out, pair(c.link, ci, oi, &h, false));

@@ -257,14 +257,15 @@ pub struct Collider {
     /// A ball holding the shape (centre in the shape's frame, radius), for the cheap lower
     /// bound of a far pair's distance.
     pub(crate) sphere: (PVec, f64),
-    /// For a hull, a capsule holding it (segment ends in the shape's frame, radius): along
-    /// its vertices' principal axis, much tighter than the ball for a long link.
+    /// A capsule holding it (segment ends in the shape's frame, radius): a hull's along its
+    /// vertices' principal axis, a primitive's along its own axis; much tighter than the ball
+    /// for a long link, a ball's itself.
     pub(crate) capsule: Option<(PVec, PVec, f64)>,
 }
 
 impl Collider {
-    /// The capsule holding the shape (segment ends in the shape's frame, radius): a hull's
-    /// fitted capsule, else the holding ball as a capsule of no length.
+    /// The capsule holding the shape (segment ends in the shape's frame, radius): its fitted
+    /// capsule, else the holding ball as a capsule of no length.
     pub(crate) fn holding(&self) -> (PVec, PVec, f64) {
         self.capsule
             .unwrap_or((self.sphere.0, self.sphere.0, self.sphere.1))
@@ -285,7 +286,10 @@ impl Collider {
                 .fold(0.0, f64::max),
             None => local_aabb.half_extents().length(),
         };
-        let capsule = polyhedron.and_then(|h| holding_capsule(h.points()));
+        let capsule = match polyhedron {
+            Some(h) => holding_capsule(h.points()),
+            None => primitive_capsule(&shape),
+        };
         Collider {
             link,
             local,
@@ -331,6 +335,26 @@ fn holding_capsule(points: &[PVec]) -> Option<(PVec, PVec, f64)> {
         .map(|p| segment_distance(*p, a, b))
         .fold(0.0, f64::max);
     radius.is_finite().then_some((a, b, radius))
+}
+
+/// The capsule holding a ball or a capsule (itself), a cylinder (its axis, its radius) or a box (its
+/// longest axis, the half diagonal of its cross-section); `None` for other shapes.
+fn primitive_capsule(shape: &SharedShape) -> Option<(PVec, PVec, f64)> {
+    if let Some(b) = shape.as_ball() {
+        return Some((PVec::ZERO, PVec::ZERO, b.radius));
+    }
+    if let Some(c) = shape.as_capsule() {
+        return Some((c.segment.a, c.segment.b, c.radius));
+    }
+    if let Some(c) = shape.as_cylinder() {
+        return Some((PVec::Y * -c.half_height, PVec::Y * c.half_height, c.radius));
+    }
+    let e = shape.as_cuboid()?.half_extents;
+    let axis = e.max_position();
+    let mut end = PVec::ZERO;
+    end[axis] = e[axis];
+    let across = (e.length_squared() - e[axis] * e[axis]).sqrt();
+    Some((-end, end, across))
 }
 
 /// The distance from `p` to the segment `[a, b]`.

@@ -49,3 +49,19 @@ pub fn binary_ply(points: &[[f64; 3]]) -> Vec<u8> {
     }
     bytes
 }
+
+/// `count` points spread evenly on a sphere of `radius` about `centre` (a Fibonacci
+/// lattice), each moved by up to `noise` along every axis (seeded).
+pub fn ball_surface(centre: [f64; 3], radius: f64, count: usize, noise: f64, seed: u64) -> Vec<[f64; 3]> {
+    let mut rng = Rng::new(seed);
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..count)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / count as f64;
+            let ring = (1.0 - z * z).sqrt();
+            let a = golden * i as f64;
+            let p = [ring * a.cos(), ring * a.sin(), z];
+            std::array::from_fn(|k| centre[k] + radius * p[k] + rng.uniform(-noise, noise))
+        })
+        .collect()
+}
