@@ -136,6 +136,8 @@ fn ticks_allocate_nothing_with_chains_active_inactive_and_damped() {
         ("scenes/panda_ball.toml", 1200, false, false, false),
         ("scenes/ur5_ball.toml", 1200, false, false, false),
         ("scenes/kinova_ball.toml", 1200, false, false, false),
+        // A point cloud (its tree's branch and bound, warm-started).
+        ("scenes/p6r_box_cloud.toml", 1500, false, false, false),
     ];
     let mut total = Seen::default();
     for (file, ticks, damp, authority, escape) in runs {
@@ -206,4 +208,73 @@ fn sweep_cells_allocate_nothing() {
     }
     assert_eq!(allocations() - before, 0);
     assert!(singular >= 40, "the singular path was taken: {singular}");
+}
+
+/// A sensor's cloud replaced every tick within its capacity (a cloud drifting 0.1 mm per
+/// tick, its size changing between half and all of the capacity), the controller ticking
+/// against it with chains active: no allocation, and the distances follow the new points.
+#[test]
+fn cloud_updates_within_capacity_and_their_ticks_allocate_nothing() {
+    use assur::world::Obstacle;
+    use nalgebra::{Point3, Vector3};
+    let s = scene::load(crate_path("scenes/p6r_box_cloud.toml")).unwrap();
+    let shipped = s.obstacles[0].obstacle.cloud().unwrap();
+    let base: Vec<Point3<f64>> = shipped
+        .points()
+        .iter()
+        .map(|p| Point3::new(p.x, p.y, p.z))
+        .collect();
+    let mut cloud = Obstacle::points_with_capacity(
+        "camera",
+        &base,
+        shipped.radius(),
+        base.len(),
+        s.obstacles[0].obstacle.pose,
+    )
+    .unwrap();
+    let mut c = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+    c.reserve_obstacles(1);
+    c.start(&s.q0).unwrap();
+    let n = s.robot.dof();
+    let (mut q, mut qdot, mut stages) = (s.q0.clone(), vec![0.0; n], Stages::new(n));
+    let mut frame = base.clone();
+    let (mut with_chains, mut nearest) = (0, f64::INFINITY);
+    let before = allocations();
+    for i in 0..1500 {
+        let t = i as f64 * s.dt;
+        let count = base.len() / 2 + (i * 37) % (base.len() / 2 + 1);
+        let drift = Vector3::new(0.0, 1e-4 * i as f64, 0.0);
+        for (f, b) in frame.iter_mut().zip(&base) {
+            *f = b - drift;
+        }
+        // A prefix of the points in the index's order: part of the box, then all of it.
+        cloud.set_points(&frame[..count]).unwrap();
+        let obstacles = std::slice::from_ref(&cloud);
+        let target = s.trajectory.sample(t);
+        let cmd = c.step(t, &q, &target, obstacles).unwrap();
+        qdot.copy_from_slice(cmd.qdot);
+        with_chains += usize::from(!cmd.report.chains.is_empty());
+        nearest = cmd
+            .report
+            .pairs
+            .iter()
+            .map(|p| p.distance)
+            .fold(nearest, f64::min);
+        integrate::step(
+            s.integrator,
+            t,
+            s.dt,
+            &mut q,
+            &mut stages,
+            &qdot,
+            |ts, qs, out| c.stage(ts, qs, &s.trajectory.sample(ts), out),
+        )
+        .unwrap();
+    }
+    assert_eq!(allocations() - before, 0);
+    assert!(with_chains > 100, "chains active in {with_chains} ticks");
+    assert!(nearest.is_finite() && nearest < 0.1, "nearest pair {nearest}");
+    let over = vec![Point3::origin(); base.len() + 1];
+    let e = cloud.set_points(&over).unwrap_err().to_string();
+    assert!(e.contains("`camera`") && e.contains("capacity"), "{e}");
 }

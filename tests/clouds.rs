@@ -64,3 +64,122 @@ fn the_cloud_scene_keeps_the_safety_distance_like_the_box_scene() {
         );
     }
 }
+
+/// Writes `files` (name, bytes) and a copy of `scenes/p6r_box_cloud.toml` pointing at
+/// `cloud` into a fresh folder; returns the scene's path.
+fn cloud_scene(case: &str, cloud: &str, files: &[(&str, &[u8])]) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("assur-clouds-{}-{case}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, bytes) in files {
+        std::fs::write(dir.join(name), bytes).unwrap();
+    }
+    let text = std::fs::read_to_string(crate_path("scenes/p6r_box_cloud.toml"))
+        .unwrap()
+        .replace("../urdf/", &format!("{}/urdf/", env!("CARGO_MANIFEST_DIR")))
+        .replace("clouds/p6r_box.ply", cloud);
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// A cloud file that is empty, truncated, holds a NaN, lacks a coordinate or is missing:
+/// `assur run` exits 2 with one line naming the scene key, the file and the element or line.
+#[test]
+fn bad_cloud_files_are_refused_by_name() {
+    let ply = binary_ply(&p6r_box_cloud());
+    let truncated = &ply[..ply.len() - 7];
+    let count = p6r_box_cloud().len();
+    let cut = format!("expected {count}, got {}", count - 1);
+    let cases: [(&str, &str, Vec<(&str, &[u8])>, Vec<&str>); 6] = [
+        (
+            "empty",
+            "empty.xyz",
+            vec![("empty.xyz", b"# no points\n")],
+            vec!["empty.xyz", "no points"],
+        ),
+        (
+            "truncated",
+            "cut.ply",
+            vec![("cut.ply", truncated)],
+            vec!["cut.ply", "element `vertex`", &cut],
+        ),
+        (
+            "nan",
+            "nan.xyz",
+            vec![("nan.xyz", b"0 0 0\n0.1 nan 0.2\n")],
+            vec!["box_cloud", "point 1 is not finite"],
+        ),
+        (
+            "short",
+            "short.xyz",
+            vec![("short.xyz", b"0 0 0\n\n0.1 0.2\n")],
+            vec!["short.xyz", "line 3"],
+        ),
+        ("missing", "nowhere.ply", vec![], vec!["nowhere.ply"]),
+        (
+            "format",
+            "cloud.pcd",
+            vec![("cloud.pcd", b"")],
+            vec!["unsupported point-cloud format `pcd`"],
+        ),
+    ];
+    for (case, cloud, files, needles) in cases {
+        let path = cloud_scene(case, cloud, &files);
+        let out = common::assur(&["run", path.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{case}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{case}: {err}");
+        assert!(err.contains("obstacles[0].shape"), "{case}: {err}");
+        for n in &needles {
+            assert!(err.contains(n), "{case}: `{n}` not in {err}");
+        }
+    }
+}
+
+/// The public API refuses bad clouds by the obstacle's name, and `set_points` on another
+/// shape; a refused update leaves the cloud as it was.
+#[test]
+fn bad_points_through_the_api_are_refused_by_name() {
+    use assur::spatial::screw::Pose;
+    use assur::world::{Geometry, Obstacle};
+    use nalgebra::Point3;
+    let p = |x: f64| Point3::new(x, 0.0, 0.0);
+    let err = |r: Result<Obstacle, assur::world::GeometryError>| r.unwrap_err().to_string();
+    let none: &[Point3<f64>] = &[];
+    assert!(
+        err(Obstacle::points("cam", none, 0.01, Pose::identity()))
+            .contains("`cam`: the point cloud is empty")
+    );
+    let e = err(Obstacle::points(
+        "cam",
+        &[p(0.0), p(f64::NAN)],
+        0.01,
+        Pose::identity(),
+    ));
+    assert!(e.contains("`cam`") && e.contains("point 1 is not finite"), "{e}");
+    let e = err(Obstacle::points_with_capacity(
+        "cam",
+        &[p(0.0), p(1.0)],
+        0.01,
+        1,
+        Pose::identity(),
+    ));
+    assert!(e.contains("2 points exceed the cloud's capacity of 1"), "{e}");
+    assert!(err(Obstacle::points("cam", &[p(0.0)], -0.01, Pose::identity())).contains("point radius"));
+    let mut cam =
+        Obstacle::points_with_capacity("cam", &[p(0.0), p(1.0)], 0.01, 4, Pose::identity()).unwrap();
+    assert!(
+        cam.set_points(&[p(0.0); 5])
+            .unwrap_err()
+            .to_string()
+            .contains("capacity of 4")
+    );
+    assert!(cam.set_points(&[p(2.0), p(f64::INFINITY)]).is_err());
+    assert!(cam.set_points(none).is_err());
+    assert_eq!(cam.cloud().unwrap().len(), 2);
+    cam.set_points(&[p(3.0); 4]).unwrap();
+    assert_eq!(cam.cloud().unwrap().len(), 4);
+    let mut ball = Obstacle::new("ball", Geometry::Sphere { radius: 0.1 }, Pose::identity()).unwrap();
+    let e = ball.set_points(&[p(0.0)]).unwrap_err().to_string();
+    assert!(e.contains("`ball` is not a point cloud"), "{e}");
+}

@@ -111,6 +111,11 @@ impl Cloud {
                 value: radius,
             });
         }
+        if points.is_empty() {
+            return Err(GeometryError::EmptyCloud {
+                obstacle: owner.to_string(),
+            });
+        }
         if capacity == 0 || capacity > MAX_POINTS {
             return Err(GeometryError::BadCapacity {
                 obstacle: owner.to_string(),

@@ -101,7 +101,7 @@ fn read_ply(path: &Path) -> Result<Vec<[f64; 3]>, String> {
     let parser = Parser::<Vertex>::new();
     let header = parser
         .read_header(&mut reader)
-        .map_err(|e| format!("header: {e}"))?;
+        .map_err(|e| format!("header: {}", one_line(&e.to_string())))?;
     let Some(vertex) = header.elements.get("vertex") else {
         return Err("no `vertex` element in the header".into());
     };
@@ -114,7 +114,7 @@ fn read_ply(path: &Path) -> Result<Vec<[f64; 3]>, String> {
     for (name, element) in &header.elements {
         let read = parser
             .read_payload_for_element(&mut reader, element, &header)
-            .map_err(|e| format!("element `{name}`: {e}"))?;
+            .map_err(|e| format!("element `{name}`: {}", one_line(&e.to_string())))?;
         if name == "vertex" {
             return read
                 .iter()
@@ -127,6 +127,11 @@ fn read_ply(path: &Path) -> Result<Vec<[f64; 3]>, String> {
         }
     }
     Err("no `vertex` element in the file".into())
+}
+
+/// ply-rs-bw's message on one line (it indents its details on further lines).
+fn one_line(message: &str) -> String {
+    message.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 #[cfg(test)]
