@@ -23,7 +23,6 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Translation3, Vector3};
 
 #[path = "../tests/common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use common::cloud::{ball_surface, box_surface};

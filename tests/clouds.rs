@@ -82,6 +82,10 @@ fn cloud_scene(case: &str, cloud: &str, files: &[(&str, &[u8])]) -> std::path::P
     path
 }
 
+/// A bad-file case: its name, the cloud path the scene names, the files written, and what the
+/// error must say.
+type Case<'a> = (&'a str, &'a str, Vec<(&'a str, &'a [u8])>, Vec<&'a str>);
+
 /// A cloud file that is empty, truncated, holds a NaN, lacks a coordinate or is missing:
 /// `assur run` exits 2 with one line naming the scene key, the file and the element or line.
 #[test]
@@ -90,7 +94,7 @@ fn bad_cloud_files_are_refused_by_name() {
     let truncated = &ply[..ply.len() - 7];
     let count = p6r_box_cloud().len();
     let cut = format!("expected {count}, got {}", count - 1);
-    let cases: [(&str, &str, Vec<(&str, &[u8])>, Vec<&str>); 6] = [
+    let cases: [Case<'_>; 6] = [
         (
             "empty",
             "empty.xyz",
