@@ -80,6 +80,19 @@ class Obstacle:
     @staticmethod
     def mesh(name: str, path: Path, pose: Array | None = None, scale: Array | None = None) -> Obstacle:
         """An STL, OBJ or COLLADA mesh, as its convex hull."""
+    @staticmethod
+    def points(
+        name: str, points: Array, radius: float, capacity: int | None = None, pose: Array | None = None
+    ) -> Obstacle:
+        """A point cloud: (N, 3) points in the pose's frame, each inflated by radius, room for capacity (default N)."""
+    @staticmethod
+    def points_file(name: str, path: Path, radius: float, pose: Array | None = None) -> Obstacle:
+        """A point cloud from a PLY (ASCII or binary) or x y z text file."""
+    def set_points(self, points: Array) -> None:
+        """Replaces a cloud's points ((N, 3), the pose's frame): no allocation within its capacity."""
+    @property
+    def cloud_points(self) -> npt.NDArray[np.float64] | None:
+        """A cloud's points, (N, 3), in its index's order; None for other shapes."""
     @property
     def name(self) -> str: ...
     @property

@@ -154,7 +154,8 @@ impl Controller {
     }
 
     /// Brings the kept obstacles up to `list` (a sequence of `assur.Obstacle`): the same
-    /// obstacle at the same place gets its pose and twist copied, anything else is cloned.
+    /// obstacle at the same place gets its pose and twist copied (a cloud's points when they
+    /// changed), anything else is cloned.
     fn sync_obstacles(&mut self, list: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
         let mut count = 0;
         let mut renamed = false;
@@ -168,9 +169,8 @@ impl Controller {
                 })?;
                 let o = o.borrow();
                 if self.ids.get(count) == Some(&o.id) {
-                    let kept = &mut self.obstacles[count];
-                    kept.pose = o.inner.pose;
-                    kept.twist = o.inner.twist;
+                    // Pose, twist, and a cloud's new points (in the kept copy's storage).
+                    self.obstacles[count].sync_from(&o.inner).map_err(|e| error(&e))?;
                 } else if count < self.obstacles.len() {
                     self.obstacles[count] = o.inner.clone();
                     self.ids[count] = o.id;

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use assur::kinematics::Geometry;
 use assur::world;
 use nalgebra::Vector3;
-use numpy::{PyArray1, PyArray2};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::convert::{error, fixed, invalid, pose, pose_array, vector_array};
@@ -17,8 +17,8 @@ static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 
 /// An obstacle: a named shape at a pose in the robot's base frame, moving with a twist
 /// (zero by default). Build it with one of the static constructors (`sphere`, `box`,
-/// `plane`, `capsule`, `cylinder`, `mesh`); update `pose` and `set_velocity` as perception
-/// reports them. Lengths in metres, velocities in m/s and rad/s.
+/// `plane`, `capsule`, `cylinder`, `mesh`, `points`, `points_file`); update `pose`,
+/// `set_velocity` and a cloud's `set_points` as perception reports them. Lengths in metres, velocities in m/s and rad/s.
 #[pyclass(module = "assur")]
 pub struct Obstacle {
     pub(crate) inner: world::Obstacle,
@@ -51,6 +51,36 @@ fn length(v: f64, what: &str) -> PyResult<f64> {
     } else {
         Err(invalid(format!("{what} is {v}, not a finite number")))
     }
+}
+
+/// An (N, 3) float64 C-contiguous array viewed from `obj` (a copy only when it is not one).
+fn rows<'py>(obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArray2<'py, f64>> {
+    if let Ok(a) = obj.cast::<PyArray2<f64>>()
+        && let Ok(r) = a.try_readonly()
+        && r.is_c_contiguous()
+    {
+        return Ok(r);
+    }
+    let np = obj.py().import("numpy")?;
+    let arr = np
+        .call_method1("ascontiguousarray", (obj, "float64"))
+        .map_err(|e| invalid(format!("points: not an array of numbers ({e})")))?;
+    let arr = arr
+        .cast_into::<PyArray2<f64>>()
+        .map_err(|_| invalid("points: expected an (N, 3) array of numbers"))?;
+    arr.try_readonly().map_err(|e| invalid(format!("points: {e}")))
+}
+
+/// The rows of an (N, 3) array as `[x, y, z]`, in place.
+fn xyz<'a>(array: &'a PyReadonlyArray2<'_, f64>) -> PyResult<&'a [[f64; 3]]> {
+    let shape = array.shape();
+    if shape[1] != 3 {
+        return Err(invalid(format!(
+            "points: expected an (N, 3) array, got shape {shape:?}"
+        )));
+    }
+    let flat = array.as_slice().map_err(|e| invalid(format!("points: {e}")))?;
+    Ok(flat.as_chunks::<3>().0)
 }
 
 #[pymethods]
@@ -116,6 +146,69 @@ impl Obstacle {
             mode: None,
         };
         Obstacle::build(name, kind, pose)
+    }
+
+    /// A point cloud: `points` an (N, 3) float64 array in the pose's frame (read in place
+    /// when C-contiguous, no copy through Python lists), each point inflated by `radius`,
+    /// with room for `capacity` points (default N) that `set_points` can replace without
+    /// allocating.
+    #[staticmethod]
+    #[pyo3(signature = (name, points, radius, capacity=None, pose=None))]
+    fn points(
+        name: String,
+        points: &Bound<'_, PyAny>,
+        radius: f64,
+        capacity: Option<usize>,
+        pose: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let radius = length(radius, "radius")?;
+        let p = match pose {
+            Some(p) => self::pose(p, "pose")?,
+            None => assur::spatial::screw::Pose::identity(),
+        };
+        let array = rows(points)?;
+        let xyz = xyz(&array)?;
+        world::Obstacle::points_with_capacity(name, xyz, radius, capacity.unwrap_or(xyz.len()), p)
+            .map(Obstacle::wrap)
+            .map_err(|e| error(&e))
+    }
+
+    /// A point cloud read from `path`: PLY (ASCII or binary; the vertices' x, y, z) or
+    /// `x y z` text (.xyz, .txt, .pts, .asc), each point inflated by `radius`.
+    #[staticmethod]
+    #[pyo3(signature = (name, path, radius, pose=None))]
+    fn points_file(
+        name: String,
+        path: PathBuf,
+        radius: f64,
+        pose: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let radius = length(radius, "radius")?;
+        let kind = Geometry::Points {
+            path: Some(path),
+            radius,
+        };
+        Obstacle::build(name, kind, pose)
+    }
+
+    /// Replaces a point cloud's points ((N, 3) float64, the pose's frame) and rebuilds its
+    /// index, allocating nothing within the capacity; refused by name beyond it, for an empty
+    /// or non-finite cloud, and for an obstacle that is not a cloud.
+    fn set_points(&mut self, points: &Bound<'_, PyAny>) -> PyResult<()> {
+        let array = rows(points)?;
+        self.inner.set_points(xyz(&array)?).map_err(|e| error(&e))
+    }
+
+    /// A point cloud's points as an (N, 3) array (a copy, in the index's order); `None` for
+    /// other shapes.
+    #[getter]
+    fn cloud_points<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
+        self.inner.cloud().map(|c| {
+            let flat: Vec<f64> = c.points().iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+            numpy::PyArray1::from_vec(py, flat)
+                .reshape([c.len(), 3])
+                .expect("N × 3 floats")
+        })
     }
 
     /// The obstacle's name (how pairs and summaries refer to it).

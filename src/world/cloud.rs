@@ -28,7 +28,7 @@ pub const LEAF: usize = 16;
 pub const MAX_POINTS: usize = 1 << 31;
 
 /// A point cloud in its obstacle's frame, each point inflated by `radius`, with its index.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct Cloud {
     radius: f64,
     capacity: usize,
@@ -58,6 +58,34 @@ impl Xyz for [f64; 3] {
 impl Xyz for nalgebra::Point3<f64> {
     fn xyz(&self) -> [f64; 3] {
         [self.x, self.y, self.z]
+    }
+}
+
+impl Clone for Cloud {
+    fn clone(&self) -> Self {
+        let mut c = Cloud {
+            radius: self.radius,
+            capacity: self.capacity,
+            points: Vec::with_capacity(self.capacity),
+            keys: Vec::with_capacity(self.capacity),
+            spare: Vec::with_capacity(self.capacity),
+            nodes: Vec::with_capacity(self.nodes.capacity()),
+            leaves: 1,
+        };
+        c.clone_from(self);
+        c
+    }
+
+    /// Copies `source`'s points and index into this cloud's storage: no allocation when
+    /// this cloud's capacity holds them (a clone's does).
+    fn clone_from(&mut self, source: &Self) {
+        self.radius = source.radius;
+        self.capacity = self.capacity.max(source.capacity);
+        self.points.clone_from(&source.points);
+        self.nodes.clone_from(&source.nodes);
+        self.leaves = source.leaves;
+        self.keys.clear();
+        self.spare.clear();
     }
 }
 

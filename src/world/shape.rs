@@ -87,6 +87,14 @@ pub enum GeometryError {
         /// Obstacle name.
         obstacle: String,
     },
+    /// An obstacle brought up to one of another shape ([`Obstacle::sync_from`]).
+    #[error("obstacle `{obstacle}` cannot take the place of `{other}`: another shape")]
+    OtherShape {
+        /// Obstacle name.
+        obstacle: String,
+        /// The other obstacle's name.
+        other: String,
+    },
     /// A point-cloud file could not be read or parsed.
     #[error("point cloud `{path}`: {reason}")]
     BadCloudFile {
@@ -531,6 +539,37 @@ impl Obstacle {
         };
         cloud.set(&self.name, points)?;
         self.shape_id = next_shape_id();
+        Ok(())
+    }
+
+    /// Brings this obstacle up to `source` (a copy of it that moved or got new points): its
+    /// pose and twist, and a cloud's points and index when they changed. Allocation-free
+    /// within this cloud's capacity. Refuses, by name, a source of another kind of shape.
+    pub fn sync_from(&mut self, source: &Obstacle) -> Result<(), GeometryError> {
+        match (self.cloud.as_mut(), source.cloud.as_ref()) {
+            (Some(mine), Some(theirs)) => {
+                if self.shape_id != source.shape_id {
+                    if theirs.len() > mine.capacity() {
+                        return Err(GeometryError::OverCapacity {
+                            obstacle: self.name.clone(),
+                            count: theirs.len(),
+                            capacity: mine.capacity(),
+                        });
+                    }
+                    mine.clone_from(theirs);
+                    self.shape_id = source.shape_id;
+                }
+            }
+            (None, None) if self.kind == source.kind => {}
+            _ => {
+                return Err(GeometryError::OtherShape {
+                    obstacle: self.name.clone(),
+                    other: source.name.clone(),
+                });
+            }
+        }
+        self.pose = source.pose;
+        self.twist = source.twist;
         Ok(())
     }
 
