@@ -3,11 +3,12 @@
 //! branch-and-bound query, not a scan of every point.
 //!
 //! The index: the points sorted along a Morton (Z-order) curve of their bounding box — a
-//! radix sort in preallocated buffers — and cut into leaves of [`LEAF`] consecutive points,
-//! with a complete binary tree of bounding boxes over the leaves in heap order (node 1 the
-//! root, node `i`'s children `2i` and `2i + 1`, the leaves from `P`, the number of leaves
-//! rounded up to a power of two). Building it is linear in the points and allocates nothing
-//! within the capacity fixed at construction, so a sensor's cloud can be replaced every tick.
+//! radix sort in preallocated buffers — and a binary tree of bounding boxes over that order
+//! split where the codes' highest differing bit changes (a linear BVH: every node an octree
+//! cell of the points, down to leaves of at most [`LEAF`] points), nodes in depth-first order
+//! (a node's first child next to it). Building it is linear in the points and allocates
+//! nothing within the capacity fixed at construction, so a sensor's cloud can be replaced
+//! every tick.
 //!
 //! The query walks the tree nearer child first and prunes every box whose lower bound is no
 //! nearer than the best point found (a box's bound: the larger of the gap between it and the
@@ -22,7 +23,7 @@ use parry3d_f64::math::Vector as PVec;
 use super::shape::GeometryError;
 
 /// Points per leaf of the tree.
-pub const LEAF: usize = 16;
+pub const LEAF: usize = 32;
 
 /// The most points a cloud may hold (its indices are 32-bit).
 pub const MAX_POINTS: usize = 1 << 31;
@@ -37,10 +38,17 @@ pub struct Cloud {
     /// Sort keys `morton << 32 | input index`, and the radix sort's second buffer.
     keys: Vec<u64>,
     spare: Vec<u64>,
-    /// The tree's boxes, heap order (`nodes[0]` unused).
-    nodes: Vec<Aabb>,
-    /// Leaves of the tree: the number of leaves rounded up to a power of two.
-    leaves: usize,
+    /// The tree, depth first (`nodes[0]` the root).
+    nodes: Vec<Node>,
+}
+
+/// A node of the tree: its box, and for a leaf its points (`first`, `count` > 0), for an
+/// inner node its second child (`first`; the first child is the next node) and `count` 0.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    aabb: Aabb,
+    first: u32,
+    count: u32,
 }
 
 /// A point given as `[x, y, z]` or `Point3<f64>`.
@@ -70,7 +78,6 @@ impl Clone for Cloud {
             keys: Vec::with_capacity(self.capacity),
             spare: Vec::with_capacity(self.capacity),
             nodes: Vec::with_capacity(self.nodes.capacity()),
-            leaves: 1,
         };
         c.clone_from(self);
         c
@@ -83,7 +90,6 @@ impl Clone for Cloud {
         self.capacity = self.capacity.max(source.capacity);
         self.points.clone_from(&source.points);
         self.nodes.clone_from(&source.nodes);
-        self.leaves = source.leaves;
         self.keys.clear();
         self.spare.clear();
     }
@@ -95,10 +101,8 @@ pub(crate) trait Probe {
     /// A lower bound of [`Probe::exact`] over every point of `b` (never called on an empty
     /// box); it may stop refining once the bound reaches `cut`.
     fn node(&self, b: &Aabb, cut: f64) -> f64;
-    /// Whether [`Probe::exact`] at `p` is surely at least `cut` (a cheaper test than it).
-    fn beyond(&self, p: PVec, cut: f64) -> bool;
-    /// The exact signed distance to `p`.
-    fn exact(&self, p: PVec) -> f64;
+    /// The exact signed distance to `p` if it is below `cut` (cheap tests first).
+    fn nearer(&self, p: PVec, cut: f64) -> Option<f64>;
 }
 
 /// A bare point as a probe: the distance from `0` to the cloud's points.
@@ -108,11 +112,9 @@ impl Probe for PointProbe {
     fn node(&self, b: &Aabb, _: f64) -> f64 {
         (self.0 - self.0.clamp(b.mins, b.maxs)).length()
     }
-    fn beyond(&self, p: PVec, cut: f64) -> bool {
-        (p - self.0).length_squared() >= cut * cut
-    }
-    fn exact(&self, p: PVec) -> f64 {
-        (p - self.0).length()
+    fn nearer(&self, p: PVec, cut: f64) -> Option<f64> {
+        let d = (p - self.0).length();
+        (d < cut).then_some(d)
     }
 }
 
@@ -150,15 +152,14 @@ impl Cloud {
                 capacity,
             });
         }
-        let leaves = capacity.div_ceil(LEAF).next_power_of_two();
         let mut cloud = Cloud {
             radius,
             capacity,
             points: Vec::with_capacity(capacity),
             keys: Vec::with_capacity(capacity),
             spare: Vec::with_capacity(capacity),
-            nodes: Vec::with_capacity(2 * leaves),
-            leaves: 1,
+            // A leaf per point at worst.
+            nodes: Vec::with_capacity(2 * capacity),
         };
         cloud.set(owner, points)?;
         Ok(cloud)
@@ -206,21 +207,8 @@ impl Cloud {
         self.points.clear();
         self.points
             .extend(self.keys.iter().map(|k| v(&points[(k & 0xffff_ffff) as usize])));
-        // The tree over the leaves.
-        let used = self.points.len().div_ceil(LEAF);
-        self.leaves = used.next_power_of_two();
         self.nodes.clear();
-        self.nodes.resize(2 * self.leaves, EMPTY);
-        for (j, chunk) in self.points.chunks(LEAF).enumerate() {
-            let b = chunk
-                .iter()
-                .fold(EMPTY, |b, p| Aabb::new(b.mins.min(*p), b.maxs.max(*p)));
-            self.nodes[self.leaves + j] = b;
-        }
-        for i in (1..self.leaves).rev() {
-            let (a, b) = (self.nodes[2 * i], self.nodes[2 * i + 1]);
-            self.nodes[i] = Aabb::new(a.mins.min(b.mins), a.maxs.max(b.maxs));
-        }
+        build(&mut self.nodes, &self.keys, &self.points, 0, self.points.len());
         Ok(())
     }
 
@@ -251,7 +239,7 @@ impl Cloud {
 
     /// The box of the inflated points (obstacle frame).
     pub fn aabb(&self) -> Aabb {
-        let b = self.nodes[1];
+        let b = self.nodes[0].aabb;
         Aabb::new(
             b.mins - PVec::splat(self.radius),
             b.maxs + PVec::splat(self.radius),
@@ -273,8 +261,7 @@ impl Cloud {
         let mut cut = limit;
         // A likely near point first: what it beats is all that is searched for.
         if let Some(i) = start.filter(|&i| i < self.points.len()) {
-            let d = probe.exact(self.points[i]);
-            if d < cut {
+            if let Some(d) = probe.nearer(self.points[i], cut) {
                 best = Some((i, d));
                 cut = d;
             }
@@ -282,8 +269,8 @@ impl Cloud {
         // The smallest bound of what was pruned or measured without beating `limit`.
         let mut floor = f64::INFINITY;
         let mut stack = [(0usize, 0.0f64); 64];
-        let root = probe.node(&self.nodes[1], cut);
-        stack[0] = (1, root);
+        let root = probe.node(&self.nodes[0].aabb, cut);
+        stack[0] = (0, root);
         let mut top = 1;
         while top > 0 {
             top -= 1;
@@ -292,34 +279,25 @@ impl Cloud {
                 floor = floor.min(bound);
                 continue;
             }
-            if node >= self.leaves {
-                let first = (node - self.leaves) * LEAF;
-                let last = (first + LEAF).min(self.points.len());
+            let Node { first, count, .. } = self.nodes[node];
+            if count > 0 {
+                let (first, last) = (first as usize, (first + count) as usize);
                 for (i, p) in self.points[first..last].iter().enumerate() {
-                    if probe.beyond(*p, cut) {
-                        floor = floor.min(cut);
-                        continue;
-                    }
-                    let d = probe.exact(*p);
-                    if d < cut {
-                        best = Some((first + i, d));
-                        cut = d;
-                    } else {
-                        floor = floor.min(d);
+                    match probe.nearer(*p, cut) {
+                        Some(d) => {
+                            best = Some((first + i, d));
+                            cut = d;
+                        }
+                        None => floor = floor.min(cut),
                     }
                 }
                 continue;
             }
-            let (a, b) = (2 * node, 2 * node + 1);
-            let bound_of = |n: usize| {
-                let b = &self.nodes[n];
-                if b.mins.x > b.maxs.x {
-                    f64::INFINITY
-                } else {
-                    probe.node(b, cut)
-                }
-            };
-            let (ba, bb) = (bound_of(a), bound_of(b));
+            let (a, b) = (node + 1, first as usize);
+            let (ba, bb) = (
+                probe.node(&self.nodes[a].aabb, cut),
+                probe.node(&self.nodes[b].aabb, cut),
+            );
             // Farther pushed first, nearer popped next.
             let ((near, bn), (far, bf)) = if ba <= bb {
                 ((a, ba), (b, bb))
@@ -337,6 +315,42 @@ impl Cloud {
         }
         best.ok_or(floor)
     }
+}
+
+/// Appends the subtree of the Morton-sorted `points[lo..hi]` (`keys` their sort keys) to
+/// `nodes`, depth first, split where the codes' highest differing bit changes (at the middle
+/// when they are all one code); returns its box.
+fn build(nodes: &mut Vec<Node>, keys: &[u64], points: &[PVec], lo: usize, hi: usize) -> Aabb {
+    let at = nodes.len();
+    nodes.push(Node {
+        aabb: EMPTY,
+        first: lo as u32,
+        count: (hi - lo) as u32,
+    });
+    if hi - lo <= LEAF {
+        let aabb = points[lo..hi]
+            .iter()
+            .fold(EMPTY, |b, p| Aabb::new(b.mins.min(*p), b.maxs.max(*p)));
+        nodes[at].aabb = aabb;
+        return aabb;
+    }
+    let (a, b) = (keys[lo] >> 32, keys[hi - 1] >> 32);
+    let split = if a == b {
+        (lo + hi) / 2
+    } else {
+        let bit = 63 - (a ^ b).leading_zeros();
+        lo + keys[lo..hi].partition_point(|k| (k >> 32) >> bit & 1 == 0)
+    };
+    let left = build(nodes, keys, points, lo, split);
+    let second = nodes.len();
+    let right = build(nodes, keys, points, split, hi);
+    let aabb = Aabb::new(left.mins.min(right.mins), left.maxs.max(right.maxs));
+    nodes[at] = Node {
+        aabb,
+        first: second as u32,
+        count: 0,
+    };
+    aabb
 }
 
 /// The low 10 bits of `v` spread to every third bit (a Morton code's one axis).
@@ -407,20 +421,25 @@ mod tests {
         theirs.sort();
         assert_eq!(ours, theirs);
         assert!(c.keys.windows(2).all(|w| w[0] >> 32 <= w[1] >> 32));
-        for (j, chunk) in c.points().chunks(LEAF).enumerate() {
-            let b = c.nodes[c.leaves + j];
-            assert!(chunk.iter().all(|p| b.contains_local_point(*p)));
-        }
-        for i in 1..c.leaves {
-            for child in [2 * i, 2 * i + 1] {
-                let b = c.nodes[child];
-                if b.mins.x <= b.maxs.x {
-                    let n = c.nodes[i];
-                    let inside = n.mins.cmple(b.mins).all() && b.maxs.cmple(n.maxs).all();
+        // Every point in one leaf, within its box; every node's box holds its children's.
+        let mut seen = vec![0; c.len()];
+        for (i, n) in c.nodes.iter().enumerate() {
+            if n.count > 0 {
+                assert!(n.count as usize <= LEAF);
+                for j in n.first..n.first + n.count {
+                    seen[j as usize] += 1;
+                    assert!(n.aabb.contains_local_point(c.points()[j as usize]));
+                }
+            } else {
+                for child in [i + 1, n.first as usize] {
+                    let b = c.nodes[child].aabb;
+                    let inside = n.aabb.mins.cmple(b.mins).all() && b.maxs.cmple(n.aabb.maxs).all();
                     assert!(inside, "node {i} does not hold {child}");
                 }
             }
         }
+        assert!(seen.iter().all(|&k| k == 1));
+        assert!(c.nodes.len() < 2 * c.len());
     }
 
     /// The nearest point to random probes is the scan's, and with a limit below it the bound

@@ -15,6 +15,8 @@ use super::shape::{Collider, segment_point};
 /// A collider seen from a cloud's frame, as a probe of the cloud's points.
 struct ColliderProbe<'a> {
     shape: &'a dyn Shape,
+    /// A primitive's formula (else the projection).
+    primitive: Option<Primitive>,
     climb: Option<Climb<'a>>,
     /// The collider's pose in the cloud's frame.
     pose: PPose,
@@ -25,7 +27,7 @@ struct ColliderProbe<'a> {
     /// Its own frame's box (the shape's bounding box in the shape's frame) and the map from
     /// the cloud's frame to that frame, as a matrix.
     local_box: Aabb,
-    to_local: (DMat3, PVec),
+    to_local: (DMat3, DMat3, PVec),
 }
 
 impl ColliderProbe<'_> {
@@ -49,30 +51,41 @@ impl Probe for ColliderProbe<'_> {
     /// the box's centre, and from the collider's own box to it (each the gap between the
     /// box's and the shape's extents along that line; a convex set lies behind the plane
     /// through its point nearest an outside point, normal to the line between them), and the
-    /// gap between the boxes when they are apart. The own box's only when the others are
-    /// below `cut`.
+    /// gap between the boxes when they are apart. Each only while those before it are below
+    /// `cut`, the first a test against the ball holding the box (returning `cut` itself).
+    #[inline]
     fn node(&self, b: &Aabb, cut: f64) -> f64 {
         let (a, e, r) = self.capsule;
         let (centre, half) = (b.center(), b.half_extents());
-        let across = |n: PVec| n.abs().dot(half);
-        let (n, length) = (centre - segment_point(centre, a, e)).normalize_and_length();
+        let v = centre - segment_point(centre, a, e);
+        let length2 = v.length_squared();
+        // Beyond the ball holding the box (its half diagonal bounded by the sum of the half
+        // sides): no root needed.
+        let far = cut + r + half.x + half.y + half.z;
+        if far > 0.0 && length2 >= far * far {
+            return cut;
+        }
+        let length = length2.sqrt();
         let capsule = if length > 0.0 {
-            length - across(n) - r
+            length - v.abs().dot(half) / length - r
         } else {
             -half.length() - r
         };
+        if capsule >= cut {
+            return capsule;
+        }
         // Apart boxes bound the distance from below; overlapping ones say nothing of a
         // point inside the collider (negative distance).
         let apart = gap(&self.aabb, b);
-        let bound = capsule.max(if apart > 0.0 { apart } else { f64::NEG_INFINITY });
+        let bound = if apart > 0.0 { capsule.max(apart) } else { capsule };
         if bound >= cut {
             return bound;
         }
-        let (m, o) = &self.to_local;
+        let (m, back, o) = &self.to_local;
         let local = *m * (centre - *o);
-        let (n, length) =
-            (local - local.clamp(self.local_box.mins, self.local_box.maxs)).normalize_and_length();
-        let own = length - across(m.transpose() * n);
+        let w = local - local.clamp(self.local_box.mins, self.local_box.maxs);
+        let length = w.length();
+        let own = length - (*back * w).abs().dot(half) / length;
         if length > 0.0 && own > 0.0 {
             bound.max(own)
         } else {
@@ -80,26 +93,75 @@ impl Probe for ColliderProbe<'_> {
         }
     }
 
-    /// Beyond the holding capsule's `cut`, or outside the own box by `cut` (squared
-    /// distances: no root).
-    fn beyond(&self, p: PVec, cut: f64) -> bool {
+    /// A primitive's exact distance from its formula; a hull's after the holding capsule's
+    /// and the own box's tests (squared distances: no root), by its projection.
+    #[inline]
+    fn nearer(&self, p: PVec, cut: f64) -> Option<f64> {
+        let (m, _, o) = &self.to_local;
+        let local = *m * (p - *o);
+        if let Some(d) = self.primitive.map(|f| f.distance(local)) {
+            return (d < cut).then_some(d);
+        }
         let (a, e, r) = self.capsule;
         let reach = cut + r;
         if reach > 0.0 && (p - segment_point(p, a, e)).length_squared() >= reach * reach {
-            return true;
+            return None;
         }
-        if cut <= 0.0 {
-            return false;
+        let outside = (local - local.clamp(self.local_box.mins, self.local_box.maxs)).length_squared();
+        if cut > 0.0 && outside >= cut * cut {
+            return None;
         }
-        let (m, o) = &self.to_local;
-        let local = *m * (p - *o);
-        (local - local.clamp(self.local_box.mins, self.local_box.maxs)).length_squared() >= cut * cut
-    }
-
-    fn exact(&self, p: PVec) -> f64 {
         let proj = self.project(p);
         let length = (self.pose.transform_point(proj.point) - p).length();
-        if proj.is_inside { -length } else { length }
+        let d = if proj.is_inside { -length } else { length };
+        (d < cut).then_some(d)
+    }
+}
+
+/// A primitive collider's signed distance to a point of its frame, from its formula (the
+/// distance of parry's projection, to rounding).
+#[derive(Clone, Copy, Debug)]
+enum Primitive {
+    Ball(f64),
+    /// Segment ends and radius.
+    Capsule(PVec, PVec, f64),
+    /// Along y: half height, radius.
+    Cylinder(f64, f64),
+    /// Half extents.
+    Cuboid(PVec),
+}
+
+impl Primitive {
+    fn of(shape: &dyn Shape) -> Option<Self> {
+        if let Some(b) = shape.as_ball() {
+            Some(Primitive::Ball(b.radius))
+        } else if let Some(c) = shape.as_capsule() {
+            Some(Primitive::Capsule(c.segment.a, c.segment.b, c.radius))
+        } else if let Some(c) = shape.as_cylinder() {
+            Some(Primitive::Cylinder(c.half_height, c.radius))
+        } else {
+            shape.as_cuboid().map(|c| Primitive::Cuboid(c.half_extents))
+        }
+    }
+
+    #[inline]
+    fn distance(self, p: PVec) -> f64 {
+        match self {
+            Primitive::Ball(r) => p.length() - r,
+            Primitive::Capsule(a, e, r) => (p - segment_point(p, a, e)).length() - r,
+            Primitive::Cylinder(h, r) => {
+                let (radial, axial) = ((p.x * p.x + p.z * p.z).sqrt() - r, p.y.abs() - h);
+                if radial > 0.0 && axial > 0.0 {
+                    (radial * radial + axial * axial).sqrt()
+                } else {
+                    radial.max(axial)
+                }
+            }
+            Primitive::Cuboid(half) => {
+                let q = p.abs() - half;
+                q.max(PVec::ZERO).length() + q.max_element().min(0.0)
+            }
+        }
     }
 }
 
@@ -121,15 +183,16 @@ pub(crate) fn cloud_contact(
     let (a, e, radius) = c.holding();
     let probe = ColliderProbe {
         shape: c.shape.as_ref(),
+        primitive: Primitive::of(c.shape.as_ref()),
         climb: c.hull.as_deref().map(|h| h.climber()),
         pose: relative,
         aabb: c.local_aabb.transform_by(&relative),
         capsule: (relative.transform_point(a), relative.transform_point(e), radius),
         local_box: c.local_aabb,
-        to_local: (
-            DMat3::from_quat(relative.rotation.inverse()),
-            relative.translation,
-        ),
+        to_local: {
+            let m = DMat3::from_quat(relative.rotation.inverse());
+            (m, m.transpose(), relative.translation)
+        },
     };
     let (index, _) = cloud
         .nearest(&probe, limit + r, start)
