@@ -181,32 +181,35 @@ impl Cloud {
                 capacity: self.capacity,
             });
         }
-        if let Some(index) = points.iter().position(|p| p.xyz().iter().any(|c| !c.is_finite())) {
-            return Err(GeometryError::BadPoint {
-                obstacle: owner.to_string(),
-                index,
-                point: points[index].xyz(),
-            });
+        // One pass: the first point that is not finite, and the box.
+        let first = vector(&points[0]);
+        let (mut lo, mut hi) = (first, first);
+        for (index, p) in points.iter().enumerate() {
+            let v = vector(p);
+            if !v.is_finite() {
+                return Err(GeometryError::BadPoint {
+                    obstacle: owner.to_string(),
+                    index,
+                    point: p.xyz(),
+                });
+            }
+            (lo, hi) = (lo.min(v), hi.max(v));
         }
-        let v = |p: &dyn Xyz| {
-            let [x, y, z] = p.xyz();
-            PVec::new(x, y, z)
-        };
-        let (lo, hi) = points.iter().fold((v(&points[0]), v(&points[0])), |(lo, hi), p| {
-            (lo.min(v(p)), hi.max(v(p)))
-        });
         // 10 bits of each coordinate within the box, interleaved.
         let scale = (hi - lo).max(PVec::splat(1e-300)).recip() * 1023.0;
         self.keys.clear();
         self.keys.extend(points.iter().enumerate().map(|(i, p)| {
-            let cell = ((v(p) - lo) * scale).clamp(PVec::ZERO, PVec::splat(1023.0));
+            let cell = ((vector(p) - lo) * scale).clamp(PVec::ZERO, PVec::splat(1023.0));
             let code = spread(cell.x as u64) | spread(cell.y as u64) << 1 | spread(cell.z as u64) << 2;
             code << 32 | i as u64
         }));
         radix_sort(&mut self.keys, &mut self.spare);
         self.points.clear();
-        self.points
-            .extend(self.keys.iter().map(|k| v(&points[(k & 0xffff_ffff) as usize])));
+        self.points.extend(
+            self.keys
+                .iter()
+                .map(|k| vector(&points[(k & 0xffff_ffff) as usize])),
+        );
         self.nodes.clear();
         build(&mut self.nodes, &self.keys, &self.points, 0, self.points.len());
         Ok(())
@@ -315,6 +318,12 @@ impl Cloud {
         }
         best.ok_or(floor)
     }
+}
+
+/// A point as parry's vector.
+fn vector(p: &impl Xyz) -> PVec {
+    let [x, y, z] = p.xyz();
+    PVec::new(x, y, z)
 }
 
 /// Appends the subtree of the Morton-sorted `points[lo..hi]` (`keys` their sort keys) to
