@@ -42,11 +42,13 @@ pub struct Cloud {
     nodes: Vec<Node>,
 }
 
-/// A node of the tree: its box, and for a leaf its points (`first`, `count` > 0), for an
-/// inner node its second child (`first`; the first child is the next node) and `count` 0.
+/// A node of the tree: its box, the first point of its subtree (`lo`), and for a leaf its
+/// points (`first`, `count` > 0), for an inner node its second child (`first`; the first
+/// child is the next node) and `count` 0.
 #[derive(Clone, Copy, Debug)]
 struct Node {
     aabb: Aabb,
+    lo: u32,
     first: u32,
     count: u32,
 }
@@ -262,19 +264,43 @@ impl Cloud {
     ) -> Result<(usize, f64), f64> {
         let mut best: Option<(usize, f64)> = None;
         let mut cut = limit;
-        // A likely near point first: what it beats is all that is searched for.
-        if let Some(i) = start.filter(|&i| i < self.points.len()) {
-            if let Some(d) = probe.nearer(self.points[i], cut) {
-                best = Some((i, d));
-                cut = d;
-            }
-        }
         // The smallest bound of what was pruned or measured without beating `limit`.
         let mut floor = f64::INFINITY;
-        let mut stack = [(0usize, 0.0f64); 64];
-        let root = probe.node(&self.nodes[0].aabb, cut);
-        stack[0] = (0, root);
-        let mut top = 1;
+        // Depth first; the tree is at most 30 Morton bits plus 31 halvings deep, and a path
+        // from the root adds at most one node a level.
+        let mut stack = [(0usize, 0.0f64); 128];
+        let mut top = 0;
+        match start.filter(|&i| i < self.points.len()) {
+            // A likely near point first, then the way down to its leaf with each sibling
+            // left for later (deepest on top): only what beats it is searched for, and the
+            // bounds of the path's own nodes are not needed.
+            Some(i) => {
+                if let Some(d) = probe.nearer(self.points[i], cut) {
+                    best = Some((i, d));
+                    cut = d;
+                }
+                let mut node = 0;
+                while self.nodes[node].count == 0 {
+                    let (a, b) = (node + 1, self.nodes[node].first as usize);
+                    let (on, off) = if i < self.nodes[b].lo as usize {
+                        (a, b)
+                    } else {
+                        (b, a)
+                    };
+                    let bound = probe.node(&self.nodes[off].aabb, cut);
+                    if bound < cut {
+                        stack[top] = (off, bound);
+                        top += 1;
+                    } else {
+                        floor = floor.min(bound);
+                    }
+                    node = on;
+                }
+                stack[top] = (node, f64::NEG_INFINITY);
+            }
+            None => stack[top] = (0, probe.node(&self.nodes[0].aabb, cut)),
+        }
+        top += 1;
         while top > 0 {
             top -= 1;
             let (node, bound) = stack[top];
@@ -333,6 +359,7 @@ fn build(nodes: &mut Vec<Node>, keys: &[u64], points: &[PVec], lo: usize, hi: us
     let at = nodes.len();
     nodes.push(Node {
         aabb: EMPTY,
+        lo: lo as u32,
         first: lo as u32,
         count: (hi - lo) as u32,
     });
@@ -356,6 +383,7 @@ fn build(nodes: &mut Vec<Node>, keys: &[u64], points: &[PVec], lo: usize, hi: us
     let aabb = Aabb::new(left.mins.min(right.mins), left.maxs.max(right.maxs));
     nodes[at] = Node {
         aabb,
+        lo: lo as u32,
         first: second as u32,
         count: 0,
     };
