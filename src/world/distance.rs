@@ -35,7 +35,8 @@ pub struct Pair {
     pub normal: Vector3<f64>,
     /// Whether `distance` is the exact signed distance (true for every pair within
     /// [`Distances::set_exact_within`]); otherwise a lower bound from a ball around the
-    /// link's collider, with its witness points on that ball and the obstacle.
+    /// link's collider (a point cloud's: from its tree), with its witness points on that ball
+    /// and the obstacle.
     pub exact: bool,
 }
 
