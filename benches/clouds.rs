@@ -8,7 +8,9 @@
 //! * `clouds/iiwa_cloud_100k_distances`: the distances of every link to that cloud alone at
 //!   the loop's postures, as the controller asks them (target ≤ 30 µs);
 //! * `clouds/set_points_100k`: replacing the cloud's 10⁵ points and rebuilding its index
-//!   (target ≤ 3 ms).
+//!   (target ≤ 3 ms);
+//! * `clouds/panda_ball` and `clouds/panda_cloud_20k`: a mesh robot (convex hulls) replaying
+//!   `scenes/panda_ball.toml`'s loop, and the same with its ball as 2·10⁴ points.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -130,6 +132,21 @@ fn clouds(c: &mut Criterion) {
     let mut g = c.benchmark_group("clouds");
     replay(&mut g, "iiwa_4_primitives", &four);
     replay(&mut g, "iiwa_cloud_100k", &clouded);
+
+    // A mesh robot: the Panda's ball as 2·10⁴ points (hull colliders: projections by GJK).
+    let panda = scene::load(root().join("scenes/panda_ball.toml")).unwrap();
+    let ball = &panda.obstacles[0].obstacle;
+    let Geometry::Sphere { radius } = ball.kind else {
+        panic!("panda_ball's obstacle is a ball")
+    };
+    let surface = ball_surface([0.0; 3], radius, 20_000, 0.002, 7);
+    let panda_cloud = Obstacle::points("ball_cloud", &surface, 0.004, ball.pose).unwrap();
+    replay(&mut g, "panda_ball", &panda);
+    replay(
+        &mut g,
+        "panda_cloud_20k",
+        &with_obstacles(&panda, vec![panda_cloud]),
+    );
 
     // The distances alone, as the controller measures them, at the cloud run's postures.
     let mut run = Loop::default();

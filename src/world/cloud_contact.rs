@@ -2,10 +2,12 @@
 //! the cloud's branch and bound ([`Cloud::nearest`]), the collider's own point projection
 //! (parry's, a hull's by climbing its edges) giving the exact distance, witnesses and normal.
 
+use std::cell::Cell;
+
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::{Mat3 as DMat3, Pose as PPose, Vector as PVec};
 use parry3d_f64::query::{self, PointProjection};
-use parry3d_f64::shape::Shape;
+use parry3d_f64::shape::{Shape, SupportMap};
 
 use super::cloud::{Cloud, PointProbe, Probe};
 use super::distance::gap;
@@ -18,6 +20,10 @@ struct ColliderProbe<'a> {
     /// A primitive's formula (else the projection).
     primitive: Option<Primitive>,
     climb: Option<Climb<'a>>,
+    /// A hull's separating axis from its first measured point (unit, its frame) and the
+    /// hull's support height along it: every point's height above that plane bounds its
+    /// distance, tightly near the nearest point.
+    axis: Cell<Option<(PVec, f64)>>,
     /// The collider's pose in the cloud's frame.
     pose: PPose,
     /// Its bounding box in the cloud's frame.
@@ -31,6 +37,14 @@ struct ColliderProbe<'a> {
 }
 
 impl ColliderProbe<'_> {
+    /// The shape's support map: a hull's climbing one.
+    fn support(&self) -> Option<&dyn SupportMap> {
+        match &self.climb {
+            Some(c) => Some(c),
+            None => self.shape.as_support_map(),
+        }
+    }
+
     /// The projection of the cloud-frame point `p` on the collider's surface (collider frame).
     fn project(&self, p: PVec) -> PointProjection {
         let local = self.pose.inverse_transform_point(p);
@@ -86,22 +100,38 @@ impl Probe for ColliderProbe<'_> {
         let w = local - local.clamp(self.local_box.mins, self.local_box.maxs);
         let length = w.length();
         let own = length - (*back * w).abs().dot(half) / length;
-        if length > 0.0 && own > 0.0 {
+        let bound = if length > 0.0 && own > 0.0 {
             bound.max(own)
         } else {
             bound
+        };
+        if bound >= cut || self.primitive.is_some() {
+            return bound;
         }
+        self.hull_node(local, half, bound, cut)
     }
 
     /// A primitive's exact distance from its formula; a hull's after the holding capsule's
-    /// and the own box's tests (squared distances: no root), by its projection.
+    /// and the own box's tests (squared distances: no root) and its support plane's along the
+    /// line from its centre, by its projection.
     #[inline]
     fn nearer(&self, p: PVec, cut: f64) -> Option<f64> {
         let (m, _, o) = &self.to_local;
         let local = *m * (p - *o);
-        if let Some(d) = self.primitive.map(|f| f.distance(local)) {
-            return (d < cut).then_some(d);
+        match self.primitive {
+            Some(f) => {
+                let d = f.distance(local);
+                (d < cut).then_some(d)
+            }
+            None => self.hull_nearer(p, local, cut),
         }
+    }
+}
+
+impl ColliderProbe<'_> {
+    /// [`Probe::nearer`] of a shape without a formula (`local`: `p` in its frame).
+    #[inline(never)]
+    fn hull_nearer(&self, p: PVec, local: PVec, cut: f64) -> Option<f64> {
         let (a, e, r) = self.capsule;
         let reach = cut + r;
         if reach > 0.0 && (p - segment_point(p, a, e)).length_squared() >= reach * reach {
@@ -111,10 +141,53 @@ impl Probe for ColliderProbe<'_> {
         if cut > 0.0 && outside >= cut * cut {
             return None;
         }
+        // Separating-axis bounds (valid inside too): the point's height above the support
+        // plane of the first measured point's axis (a dot product), then above the one along
+        // the line from the shape's centre (one climb).
+        if let Some((n, height)) = self.axis.get()
+            && n.dot(local) - height >= cut
+        {
+            return None;
+        }
+        if let Some(map) = self.support()
+            && let Some(u) = (local - self.local_box.center()).try_normalize()
+            && u.dot(local - map.local_support_point_toward(u)) >= cut
+        {
+            return None;
+        }
         let proj = self.project(p);
         let length = (self.pose.transform_point(proj.point) - p).length();
         let d = if proj.is_inside { -length } else { length };
+        if self.axis.get().is_none()
+            && let (Some(map), Some(n)) = (
+                self.support(),
+                ((local - proj.point) * d.signum()).try_normalize(),
+            )
+        {
+            self.axis.set(Some((n, n.dot(map.local_support_point_toward(n)))));
+        }
         (d < cut).then_some(d)
+    }
+
+    /// The rest of [`Probe::node`]'s bound for a shape without a formula: the box's gap to
+    /// its support planes along the first measured point's axis and along the line from its
+    /// centre (`local`: the box's centre in its frame).
+    #[inline(never)]
+    fn hull_node(&self, local: PVec, half: PVec, bound: f64, cut: f64) -> f64 {
+        let back = &self.to_local.1;
+        if let Some((n, height)) = self.axis.get() {
+            let apart = n.dot(local) - (*back * n).abs().dot(half) - height;
+            if apart >= cut {
+                return apart;
+            }
+        }
+        match (self.support(), (local - self.local_box.center()).try_normalize()) {
+            (Some(map), Some(u)) => {
+                let apart = u.dot(local - map.local_support_point_toward(u)) - (*back * u).abs().dot(half);
+                bound.max(apart)
+            }
+            _ => bound,
+        }
     }
 }
 
@@ -185,6 +258,7 @@ pub(crate) fn cloud_contact(
         shape: c.shape.as_ref(),
         primitive: Primitive::of(c.shape.as_ref()),
         climb: c.hull.as_deref().map(|h| h.climber()),
+        axis: Cell::new(None),
         pose: relative,
         aabb: c.local_aabb.transform_by(&relative),
         capsule: (relative.transform_point(a), relative.transform_point(e), radius),
