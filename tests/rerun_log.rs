@@ -282,3 +282,18 @@ fn long_rrd_runs_keep_memory_flat() {
     eprintln!("peak resident memory: 2×10⁵ steps {short} kB, 4×10⁵ steps {long} kB");
     assert!(long <= short + 4096, "grew from {short} kB to {long} kB");
 }
+
+/// A point-cloud obstacle is drawn as its points (static), each with the cloud's radius.
+#[test]
+fn a_cloud_obstacle_is_recorded_as_its_points() {
+    let scene = scene::load(crate_path("scenes/p6r_box_cloud.toml")).unwrap();
+    let (rec, storage) = rerun::RecordingStreamBuilder::new("assur_test").memory().unwrap();
+    let mut logger = RerunLogger::new(rec, 50);
+    sim::run(&scene, Some(&mut logger)).unwrap();
+    logger.finish().unwrap();
+    let t = tabulate(storage.take());
+    let shape = &t["world/obstacles/box_cloud/shape"];
+    assert_eq!(shape["Points3D:positions"], (1, 0), "{shape:?}");
+    assert_eq!(shape["Points3D:radii"], (1, 0), "{shape:?}");
+    assert!(t.contains_key("world/obstacles/box_cloud"));
+}
