@@ -7,7 +7,7 @@ mod common;
 use assur::Method;
 use assur::io::scene;
 use assur::sim::{self, RunStatus};
-use common::cloud::{binary_ply, box_surface};
+use common::cloud::{ball_surface, binary_ply, box_surface};
 use common::crate_path;
 
 /// The shipped `scenes/clouds/p6r_box.ply`: p6r_box's box (0.20 × 0.10 × 0.40 m), a 1 cm
@@ -16,21 +16,58 @@ fn p6r_box_cloud() -> Vec<[f64; 3]> {
     box_surface([0.20, 0.10, 0.40], 0.01, 0.003, 26)
 }
 
-/// The shipped file is what the generator writes (`ASSUR_WRITE_CLOUDS=1` rewrites it).
+/// The shipped `scenes/clouds/ball_8cm.ply`: p6r_falling_ball's ball (radius 0.08 m) as 5000
+/// points, 1 mm noise.
+fn ball_8cm_cloud() -> Vec<[f64; 3]> {
+    ball_surface([0.0; 3], 0.08, 5000, 0.001, 24)
+}
+
+/// The shipped files are what the generator writes (`ASSUR_WRITE_CLOUDS=1` rewrites them).
 #[test]
-fn the_shipped_box_cloud_is_the_generators() {
-    let path = crate_path("scenes/clouds/p6r_box.ply");
-    let bytes = binary_ply(&p6r_box_cloud());
-    if std::env::var_os("ASSUR_WRITE_CLOUDS").is_some() {
-        std::fs::write(&path, &bytes).unwrap();
+fn the_shipped_clouds_are_the_generators() {
+    for (file, points) in [
+        ("scenes/clouds/p6r_box.ply", p6r_box_cloud()),
+        ("scenes/clouds/ball_8cm.ply", ball_8cm_cloud()),
+    ] {
+        let path = crate_path(file);
+        let bytes = binary_ply(&points);
+        if std::env::var_os("ASSUR_WRITE_CLOUDS").is_some() {
+            std::fs::write(&path, &bytes).unwrap();
+        }
+        assert!(
+            std::fs::read(&path).unwrap() == bytes,
+            "{file} differs from the generator"
+        );
+        assert_eq!(assur::world::read_points(&path).unwrap().len(), points.len());
     }
-    assert!(
-        std::fs::read(&path).unwrap() == bytes,
-        "{} differs from the generator",
-        path.display()
-    );
-    let read = assur::world::read_points(&path).unwrap();
-    assert_eq!(read.len(), p6r_box_cloud().len());
+}
+
+/// A moving cloud (the falling ball's surface, scripted like the ball): the baseline lets it
+/// into the elbow; the default keeps the safety distance and the pose, with the look-ahead
+/// escape acting, as for the ball.
+#[test]
+fn a_falling_cloud_is_kept_out_like_the_falling_ball() {
+    for file in ["scenes/p6r_falling_ball.toml", "scenes/p6r_falling_cloud.toml"] {
+        let mut s = scene::load(crate_path(file)).unwrap();
+        let ann = sim::run(&s, None).unwrap();
+        s.params.method = Method::Pseudoinverse;
+        let pinv = sim::run(&s, None).unwrap();
+        assert_eq!(pinv.status, RunStatus::Collision, "{file}: the baseline must hit");
+        let floor = s.params.avoidance.safety_distance - s.clearance_tolerance;
+        let kept = ann.min_clearance.unwrap();
+        assert!(kept >= floor, "{file}: clearance {kept}");
+        assert_eq!(ann.status, RunStatus::Completed, "{file}");
+        assert!(
+            ann.max_position_error <= 1e-3,
+            "{file}: {:e}",
+            ann.max_position_error
+        );
+        eprintln!(
+            "{file}: default clearance {kept:.4} m, position error {:.1e} m; baseline {:.4} m",
+            ann.max_position_error,
+            pinv.min_clearance.unwrap()
+        );
+    }
 }
 
 /// The box seen as a cloud: the pseudo-inverse baseline drives the elbow into the inflated

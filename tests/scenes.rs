@@ -143,16 +143,18 @@ fn damper_keeps_every_suite_scene_above_the_safety_distance() {
         }
         let summary = sim::run(&s, None).unwrap();
         let c = summary.min_clearance.unwrap_or(f64::INFINITY);
-        // Primitive colliders hold the safety distance itself; a convex-hull mesh (the
-        // vendored robots) may dip by a fraction of a millimetre when the nearest vertex
-        // changes, within the scene's clearance tolerance (what `completed` allows).
+        // Primitive colliders against primitive obstacles hold the safety distance itself; a
+        // convex-hull mesh (the vendored robots) may dip by a fraction of a millimetre when
+        // the nearest vertex changes, and so may a link near a point cloud when the nearest
+        // point changes: within the scene's clearance tolerance (what `completed` allows).
         let meshes = s
             .robot
             .links
             .iter()
             .flat_map(|l| &l.collisions)
             .any(|c| matches!(c.geometry, assur::kinematics::Geometry::Mesh { .. }));
-        let floor = if meshes {
+        let clouds = s.obstacles.iter().any(|o| o.obstacle.cloud().is_some());
+        let floor = if meshes || clouds {
             s.params.avoidance.safety_distance - s.clearance_tolerance
         } else {
             s.params.avoidance.safety_distance
