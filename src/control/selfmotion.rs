@@ -77,7 +77,12 @@ impl SelfMotion {
             basis: vec![0.0; n * n],
             rank: 0,
             pairs: Vec::with_capacity(obstacles * robot.links.len()),
-            distances: Distances::new(shapes, obstacles),
+            distances: {
+                // The clearance and the nearest pair are all it reads.
+                let mut d = Distances::new(shapes, obstacles);
+                d.set_nearest_only(true);
+                d
+            },
             held: vec![false; n],
             step: vec![0.0; n],
         }

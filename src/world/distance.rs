@@ -331,6 +331,8 @@ pub struct Distances {
     /// Pairs whose lower bound is beyond this are reported with the bound (`None`: every
     /// pair exact).
     exact_within: Option<f64>,
+    /// Only the nearest moving-link pair is wanted ([`Distances::set_nearest_only`]).
+    nearest_only: bool,
 }
 
 /// A lower bound of the distance from collider `c` at `pose` to a bounded obstacle: from
@@ -404,6 +406,7 @@ impl Distances {
             obstacles: Vec::new(),
             warm: Vec::new(),
             exact_within: None,
+            nearest_only: false,
         };
         d.reserve(obstacles);
         d
@@ -415,6 +418,15 @@ impl Distances {
     /// always exact (their query is as cheap). `None` (the default): every pair exact.
     pub fn set_exact_within(&mut self, within: Option<f64>) {
         self.exact_within = within;
+    }
+
+    /// Only the nearest pair of a moving link (its body not the base's) is wanted, as by a
+    /// clearance score: a point cloud's query is then cut at the nearest exact moving-link
+    /// distance found so far, so pairs that cannot be the nearest may be missing; the nearest
+    /// pair, and so the smallest moving-link distance, are those of a full measure (a tie
+    /// stays with the pair found first). Off by default.
+    pub fn set_nearest_only(&mut self, on: bool) {
+        self.nearest_only = on;
     }
 
     /// Room for `obstacles` obstacles without allocating.
@@ -484,6 +496,13 @@ impl Distances {
             self.obstacles.resize(obstacles.len(), None);
         }
         let colliders = geometry.colliders.len();
+        // The nearest exact moving-link distance so far (for `nearest_only`).
+        let mut nearest = f64::INFINITY;
+        let seen = |p: &Pair, nearest: &mut f64| {
+            if p.exact && robot.link(p.link).body > 0 {
+                *nearest = nearest.min(p.distance);
+            }
+        };
         if self.warm.len() < obstacles.len() * colliders {
             self.warm.resize(obstacles.len() * colliders, Warm::default());
         }
@@ -533,11 +552,18 @@ impl Distances {
                     continue;
                 }
                 if let Some(cloud) = obstacle.cloud() {
-                    // Only a point nearer than the link's pair so far could change it.
+                    // Only a point nearer than the link's pair so far could change it (and,
+                    // when only the nearest pair is wanted, nearer than the nearest so far).
                     let link_best = out
                         .last()
                         .filter(|q| q.link == c.link && q.obstacle == oi && q.exact)
                         .map(|q| q.distance);
+                    let moving = self.nearest_only && robot.link(c.link).body > 0;
+                    let cut_at = link_best
+                        .into_iter()
+                        .chain(moving.then_some(nearest))
+                        .fold(f64::INFINITY, f64::min);
+                    let link_best = cut_at.is_finite().then_some(cut_at);
                     let limit = self
                         .exact_within
                         .map_or(cutoff, |w| w.min(cutoff))
@@ -547,7 +573,9 @@ impl Distances {
                     match cloud_contact(c, &self.poses[ci], cloud, &cache.parry, limit, start) {
                         Ok((h, index)) => {
                             warm.point = Some((shape, index as u32));
-                            keep(out, pair(c.link, ci, oi, &h, true));
+                            let p = pair(c.link, ci, oi, &h, true);
+                            seen(&p, &mut nearest);
+                            keep(out, p);
                         }
                         Err(_) if link_best.is_some() => {}
                         Err(bound) if bound <= cutoff => {
@@ -583,7 +611,9 @@ impl Distances {
                     })?,
                 };
                 if let Some(h) = contact {
-                    keep(out, pair(c.link, ci, oi, &h, true));
+                    let p = pair(c.link, ci, oi, &h, true);
+                    seen(&p, &mut nearest);
+                    keep(out, p);
                 }
             }
         }
