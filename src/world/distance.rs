@@ -333,6 +333,8 @@ pub struct Distances {
     exact_within: Option<f64>,
     /// Only the nearest moving-link pair is wanted ([`Distances::set_nearest_only`]).
     nearest_only: bool,
+    /// Then the first collider of the link nearest last time.
+    first_collider: usize,
 }
 
 /// A lower bound of the distance from collider `c` at `pose` to a bounded obstacle: from
@@ -407,6 +409,7 @@ impl Distances {
             warm: Vec::new(),
             exact_within: None,
             nearest_only: false,
+            first_collider: 0,
         };
         d.reserve(obstacles);
         d
@@ -534,7 +537,16 @@ impl Distances {
             {
                 continue;
             }
-            for (ci, c) in geometry.colliders.iter().enumerate() {
+            // With only the nearest pair wanted, the link nearest last time first: its distance
+            // cuts the other links' cloud queries from the start (a link's colliders stay
+            // together, so `keep` still sees them in a row).
+            let first = if self.nearest_only {
+                self.first_collider % colliders
+            } else {
+                0
+            };
+            for ci in (first..colliders).chain(0..first) {
+                let c = &geometry.colliders[ci];
                 if let Some(b) = &cache.aabb
                     && gap(&self.boxes[ci], b) > cutoff
                 {
@@ -616,6 +628,18 @@ impl Distances {
                     keep(out, p);
                 }
             }
+        }
+        if self.nearest_only
+            && let Some(p) = out
+                .iter()
+                .filter(|p| p.exact && robot.link(p.link).body > 0)
+                .min_by(|a, b| a.distance.total_cmp(&b.distance))
+        {
+            self.first_collider = geometry
+                .colliders
+                .iter()
+                .position(|c| c.link == p.link)
+                .unwrap_or(0);
         }
         Ok(())
     }
