@@ -18,7 +18,8 @@ static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 /// An obstacle: a named shape at a pose in the robot's base frame, moving with a twist
 /// (zero by default). Build it with one of the static constructors (`sphere`, `box`,
 /// `plane`, `capsule`, `cylinder`, `mesh`, `points`, `points_file`); update `pose`,
-/// `set_velocity` and a cloud's `set_points` as perception reports them. Lengths in metres, velocities in m/s and rad/s.
+/// `set_velocity` and a cloud's `set_points` as perception reports them. Lengths in metres,
+/// velocities in m/s and rad/s.
 #[pyclass(module = "assur")]
 pub struct Obstacle {
     pub(crate) inner: world::Obstacle,
@@ -202,13 +203,14 @@ impl Obstacle {
     /// A point cloud's points as an (N, 3) array (a copy, in the index's order); `None` for
     /// other shapes.
     #[getter]
-    fn cloud_points<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray2<f64>>> {
-        self.inner.cloud().map(|c| {
-            let flat: Vec<f64> = c.points().iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-            numpy::PyArray1::from_vec(py, flat)
-                .reshape([c.len(), 3])
-                .expect("N × 3 floats")
-        })
+    fn cloud_points<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        self.inner
+            .cloud()
+            .map(|c| {
+                let flat: Vec<f64> = c.points().iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+                numpy::PyArray1::from_vec(py, flat).reshape([c.len(), 3])
+            })
+            .transpose()
     }
 
     /// The obstacle's name (how pairs and summaries refer to it).
