@@ -9,7 +9,7 @@ use std::path::Path;
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{Property, PropertyAccess, PropertyAccessResult};
 
-use super::shape::GeometryError;
+use super::shape::{GeometryError, extension};
 
 /// The points of a PLY or text file (extension `.ply`; `.xyz`, `.txt`, `.pts` or `.asc`).
 pub fn read_points(path: &Path) -> Result<Vec<[f64; 3]>, GeometryError> {
@@ -17,11 +17,7 @@ pub fn read_points(path: &Path) -> Result<Vec<[f64; 3]>, GeometryError> {
         path: path.to_path_buf(),
         reason,
     };
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = extension(path);
     let points = match ext.as_str() {
         "ply" => read_ply(path).map_err(bad)?,
         "xyz" | "txt" | "pts" | "asc" => {

@@ -133,6 +133,14 @@ pub fn from_parry(v: PVec) -> Vector3<f64> {
     Vector3::new(v.x, v.y, v.z)
 }
 
+/// A file's extension, lower case (empty when it has none): what its format is read by.
+pub(crate) fn extension(path: &Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
 /// A triangle mesh: vertices (scaled, in the file's frame) and triangles.
 pub type TriangleMesh = (Vec<[f64; 3]>, Vec<[u32; 3]>);
 
@@ -143,11 +151,7 @@ pub fn load_mesh(path: &Path, scale: &Vector3<f64>) -> Result<TriangleMesh, Geom
         path: path.to_path_buf(),
         reason,
     };
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
+    let ext = extension(path);
     if !["stl", "obj", "dae"].contains(&ext.as_str()) {
         return Err(bad(format!(
             "unsupported mesh format `{ext}` (STL, OBJ and COLLADA .dae are supported)"
@@ -467,17 +471,27 @@ impl Obstacle {
     /// file's points; without a path it is refused as empty (see [`Obstacle::points`]).
     pub fn new(name: impl Into<String>, kind: Geometry, pose: Pose) -> Result<Self, GeometryError> {
         let name = name.into();
-        let (shape, fix) = parry_shape(&name, &kind, MeshMode::default())?;
         let cloud = match &kind {
             Geometry::Points { path, radius } => {
                 let Some(path) = path else {
                     return Err(GeometryError::EmptyCloud { obstacle: name });
                 };
                 let points = read_points(path)?;
-                Some(Box::new(Cloud::new(&name, &points, *radius, points.len())?))
+                Some(Cloud::new(&name, &points, *radius, points.len())?)
             }
             _ => None,
         };
+        Self::assemble(name, kind, pose, cloud)
+    }
+
+    /// The obstacle of `kind` (with its cloud, for points) at `pose`, not moving.
+    fn assemble(
+        name: String,
+        kind: Geometry,
+        pose: Pose,
+        cloud: Option<Cloud>,
+    ) -> Result<Self, GeometryError> {
+        let (shape, fix) = parry_shape(&name, &kind, MeshMode::default())?;
         Ok(Obstacle {
             name,
             kind,
@@ -486,7 +500,7 @@ impl Obstacle {
             shape,
             fix,
             shape_id: next_shape_id(),
-            cloud,
+            cloud: cloud.map(Box::new),
         })
     }
 
@@ -513,18 +527,7 @@ impl Obstacle {
     ) -> Result<Self, GeometryError> {
         let name = name.into();
         let cloud = Cloud::new(&name, points, radius, capacity)?;
-        let kind = Geometry::Points { path: None, radius };
-        let (shape, fix) = parry_shape(&name, &kind, MeshMode::default())?;
-        Ok(Obstacle {
-            name,
-            kind,
-            pose,
-            twist: Screw::zeros(),
-            shape,
-            fix,
-            shape_id: next_shape_id(),
-            cloud: Some(Box::new(cloud)),
-        })
+        Self::assemble(name, Geometry::Points { path: None, radius }, pose, Some(cloud))
     }
 
     /// Replaces a point cloud's points (its frame; `Point3<f64>` or `[x, y, z]` rows, as a
