@@ -4,9 +4,7 @@
 
 mod common;
 
-use assur::Method;
-use assur::io::scene;
-use assur::sim::{self, RunStatus};
+use assur::sim::RunStatus;
 use common::cloud::{ball_surface, binary_ply, box_surface};
 use common::crate_path;
 
@@ -42,23 +40,19 @@ fn the_shipped_clouds_are_the_generators() {
     }
 }
 
-/// A moving cloud (the falling ball's surface, scripted like the ball): the baseline lets it
-/// into the elbow; the default keeps the safety distance and the pose, with the look-ahead
-/// escape acting, as for the ball.
-#[test]
-fn a_falling_cloud_is_kept_out_like_the_falling_ball() {
-    for file in ["scenes/p6r_falling_ball.toml", "scenes/p6r_falling_cloud.toml"] {
-        let mut s = scene::load(crate_path(file)).unwrap();
-        let ann = sim::run(&s, None).unwrap();
-        s.params.method = Method::Pseudoinverse;
-        let pinv = sim::run(&s, None).unwrap();
+/// Each scene of `files` (a primitive and its cloud twin): the pseudo-inverse baseline goes
+/// inside the obstacle; the default keeps the safety distance (less the clearance tolerance),
+/// completes, and holds the tip within `tracking` (m).
+fn kept_out_like_the_twin(files: [&str; 2], tracking: f64) {
+    for file in files {
+        let (s, ann, pinv) = common::default_and_baseline(file);
         assert_eq!(pinv.status, RunStatus::Collision, "{file}: the baseline must hit");
         let floor = s.params.avoidance.safety_distance - s.clearance_tolerance;
         let kept = ann.min_clearance.unwrap();
         assert!(kept >= floor, "{file}: clearance {kept}");
         assert_eq!(ann.status, RunStatus::Completed, "{file}");
         assert!(
-            ann.max_position_error <= 1e-3,
+            ann.max_position_error <= tracking,
             "{file}: {:e}",
             ann.max_position_error
         );
@@ -70,36 +64,22 @@ fn a_falling_cloud_is_kept_out_like_the_falling_ball() {
     }
 }
 
+/// A moving cloud (the falling ball's surface, scripted like the ball): the baseline lets it
+/// into the elbow; the default keeps the safety distance and the pose, with the look-ahead
+/// escape acting, as for the ball.
+#[test]
+fn a_falling_cloud_is_kept_out_like_the_falling_ball() {
+    kept_out_like_the_twin(
+        ["scenes/p6r_falling_ball.toml", "scenes/p6r_falling_cloud.toml"],
+        1e-3,
+    );
+}
+
 /// The box seen as a cloud: the pseudo-inverse baseline drives the elbow into the inflated
 /// points; the default method keeps the safety distance and tracks, as it does for the box.
 #[test]
 fn the_cloud_scene_keeps_the_safety_distance_like_the_box_scene() {
-    for file in ["scenes/p6r_box.toml", "scenes/p6r_box_cloud.toml"] {
-        let mut s = scene::load(crate_path(file)).unwrap();
-        assert_eq!(s.params.method, Method::Annihilator);
-        let ann = sim::run(&s, None).unwrap();
-        s.params.method = Method::Pseudoinverse;
-        let pinv = sim::run(&s, None).unwrap();
-        assert_eq!(
-            pinv.status,
-            RunStatus::Collision,
-            "{file}: the baseline must cross"
-        );
-        let floor = s.params.avoidance.safety_distance - s.clearance_tolerance;
-        let kept = ann.min_clearance.unwrap();
-        assert!(kept >= floor, "{file}: clearance {kept}");
-        assert_eq!(ann.status, RunStatus::Completed, "{file}");
-        assert!(
-            ann.max_position_error <= 1e-4,
-            "{file}: {:e}",
-            ann.max_position_error
-        );
-        eprintln!(
-            "{file}: default clearance {kept:.4} m, position error {:.1e} m; baseline {:.4} m",
-            ann.max_position_error,
-            pinv.min_clearance.unwrap()
-        );
-    }
+    kept_out_like_the_twin(["scenes/p6r_box.toml", "scenes/p6r_box_cloud.toml"], 1e-4);
 }
 
 /// Writes `files` (name, bytes) and a copy of `scenes/p6r_box_cloud.toml` pointing at

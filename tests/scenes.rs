@@ -85,11 +85,7 @@ fn vendored_robots_baseline_hits_and_the_default_keeps_the_safety_distance() {
         ("scenes/panda_fingers.toml", RunStatus::TaskRelaxed),
         ("scenes/kinova_ball.toml", RunStatus::TaskRelaxed),
     ] {
-        let mut s = scene::load(crate_path(file)).unwrap();
-        assert_eq!(s.params.method, Method::Annihilator);
-        let ann = sim::run(&s, None).unwrap();
-        s.params.method = Method::Pseudoinverse;
-        let pinv = sim::run(&s, None).unwrap();
+        let (s, ann, pinv) = common::default_and_baseline(file);
         assert_eq!(pinv.status, RunStatus::Collision, "{file}: the baseline must hit");
         let floor = s.params.avoidance.safety_distance - s.clearance_tolerance;
         let kept = ann.min_clearance.unwrap();

@@ -14,6 +14,19 @@ pub fn crate_path(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
+/// The scene `file` (crate path) run with its default method, asserted the annihilator, and
+/// with the pseudo-inverse baseline: `(scene, default, baseline)`.
+pub fn default_and_baseline(
+    file: &str,
+) -> (assur::io::scene::Scene, assur::sim::Summary, assur::sim::Summary) {
+    let mut s = assur::io::scene::load(crate_path(file)).unwrap();
+    assert_eq!(s.params.method, assur::Method::Annihilator, "{file}");
+    let default = assur::sim::run(&s, None).unwrap();
+    s.params.method = assur::Method::Pseudoinverse;
+    let baseline = assur::sim::run(&s, None).unwrap();
+    (s, default, baseline)
+}
+
 /// Runs the `assur` binary in the crate folder.
 pub fn assur(args: &[&str]) -> std::process::Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_assur"))
