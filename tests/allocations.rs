@@ -56,6 +56,15 @@ struct Seen {
     allocations: u64,
 }
 
+/// Integrates `q` over one step of `s` from `t` with the tick's rates `qdot`, the controller
+/// giving the rates of the integrator's stages (what `sim::run` does).
+fn advance(s: &scene::Scene, c: &mut Controller, t: f64, q: &mut [f64], stages: &mut Stages, qdot: &[f64]) {
+    integrate::step(s.integrator, t, s.dt, q, stages, qdot, |ts, qs, out| {
+        c.stage(ts, qs, &s.trajectory.sample(ts), out)
+    })
+    .unwrap();
+}
+
 /// Runs `ticks` control ticks of `scene` (RK4 stages included) outside `sim::run`, counting
 /// the allocations of the ticks alone.
 fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool, escape: bool) -> Seen {
@@ -100,16 +109,7 @@ fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool, escape: boo
         if cmd.report.escape.is_some() {
             seen.escaping += 1;
         }
-        integrate::step(
-            s.integrator,
-            t,
-            s.dt,
-            &mut q,
-            &mut stages,
-            &qdot,
-            |ts, qs, out| c.stage(ts, qs, &s.trajectory.sample(ts), out),
-        )
-        .unwrap();
+        advance(&s, &mut c, t, &mut q, &mut stages, &qdot);
     }
     seen.allocations = allocations() - before;
     seen
@@ -260,16 +260,7 @@ fn cloud_updates_within_capacity_and_their_ticks_allocate_nothing() {
             .iter()
             .map(|p| p.distance)
             .fold(nearest, f64::min);
-        integrate::step(
-            s.integrator,
-            t,
-            s.dt,
-            &mut q,
-            &mut stages,
-            &qdot,
-            |ts, qs, out| c.stage(ts, qs, &s.trajectory.sample(ts), out),
-        )
-        .unwrap();
+        advance(&s, &mut c, t, &mut q, &mut stages, &qdot);
     }
     assert_eq!(allocations() - before, 0);
     assert!(with_chains > 100, "chains active in {with_chains} ticks");
