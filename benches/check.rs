@@ -21,7 +21,7 @@ use assur::spatial::screw::Pose;
 use assur::suite;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 use criterion::{Criterion, criterion_group, criterion_main};
-use draw::{start_clearance, unit};
+use draw::{obstacle_near, start_clearance, unit};
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -153,40 +153,17 @@ fn scene(arm: &Arm, rng: &mut ChaCha8Rng, index: usize) -> Option<String> {
             let p = robot.link_pose(&k, link).translation.vector;
             let u = unit(rng);
             let gap = rng.random_range(SAFETY + 0.02..0.2);
-            let (kind, shape, position, rpy) = match rng.random_range(0..3) {
-                0 => {
-                    let rot = Rotation3::rotation_between(&Vector3::z(), &u).unwrap_or(Rotation3::identity());
-                    let (r, p_, y) = rot.euler_angles();
-                    (
-                        Geometry::Plane,
-                        "{ type = \"plane\" }".to_string(),
-                        p - u * gap,
-                        Some(Vector3::new(r, p_, y)),
-                    )
+            let (kind, drawn) = obstacle_near(rng, p, u, gap);
+            // As the file gives it: a plane's rotation as roll, pitch, yaw.
+            let position = drawn.translation.vector;
+            let (shape, rpy) = match &kind {
+                Geometry::Plane => {
+                    let (r, p_, y) = drawn.rotation.euler_angles();
+                    ("{ type = \"plane\" }".to_string(), Some(Vector3::new(r, p_, y)))
                 }
-                1 => {
-                    let r = rng.random_range(0.03..0.1);
-                    (
-                        Geometry::Sphere { radius: r },
-                        format!("{{ type = \"sphere\", radius = {r} }}"),
-                        p - u * (gap + r),
-                        None,
-                    )
-                }
-                _ => {
-                    let size = Vector3::new(
-                        rng.random_range(0.05..0.3),
-                        rng.random_range(0.05..0.3),
-                        rng.random_range(0.05..0.3),
-                    );
-                    let half = size.abs().max() / 2.0;
-                    (
-                        Geometry::Box { size },
-                        format!("{{ type = \"box\", size = {} }}", v3(&size)),
-                        p - u * (gap + half),
-                        None,
-                    )
-                }
+                Geometry::Sphere { radius } => (format!("{{ type = \"sphere\", radius = {radius} }}"), None),
+                Geometry::Box { size } => (format!("{{ type = \"box\", size = {} }}", v3(size)), None),
+                other => unreachable!("not drawn: {other:?}"),
             };
             let rotation = rpy.map_or(Rotation3::identity(), |a| {
                 Rotation3::from_euler_angles(a.x, a.y, a.z)

@@ -22,7 +22,7 @@ use assur::sim::{self, Observer, RunStatus, Scene, ScriptedObstacle, StepView};
 use assur::spatial::screw::Pose;
 use assur::world::{Geometry, MeshMode, Obstacle, RobotGeometry};
 use common::crate_path;
-use common::draw::{start_clearance, unit};
+use common::draw::{obstacle_near, start_clearance, unit};
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -135,34 +135,7 @@ fn scene(arm: &Arm, geometry: &RobotGeometry, rng: &mut ChaCha8Rng, index: usize
             let p = robot.link_pose(&k, link).translation.vector;
             let u = unit(rng);
             let gap = rng.random_range(SAFETY + 0.02..0.2);
-            let (kind, pose) = match rng.random_range(0..3) {
-                0 => {
-                    let rot = Rotation3::rotation_between(&Vector3::z(), &u).unwrap_or(Rotation3::identity());
-                    (
-                        Geometry::Plane,
-                        Pose::from_parts(Translation3::from(p - u * gap), rot),
-                    )
-                }
-                1 => {
-                    let r = rng.random_range(0.03..0.1);
-                    (
-                        Geometry::Sphere { radius: r },
-                        Pose::from_parts(Translation3::from(p - u * (gap + r)), Default::default()),
-                    )
-                }
-                _ => {
-                    let size = Vector3::new(
-                        rng.random_range(0.05..0.3),
-                        rng.random_range(0.05..0.3),
-                        rng.random_range(0.05..0.3),
-                    );
-                    let half = size.abs().max() / 2.0;
-                    (
-                        Geometry::Box { size },
-                        Pose::from_parts(Translation3::from(p - u * (gap + half)), Default::default()),
-                    )
-                }
-            };
+            let (kind, pose) = obstacle_near(rng, p, u, gap);
             let obstacle = Obstacle::new(format!("o{o}"), kind, pose).unwrap();
             let mut trial: Vec<Obstacle> = obstacles
                 .iter()
