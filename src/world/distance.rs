@@ -501,8 +501,9 @@ impl Distances {
         let colliders = geometry.colliders.len();
         // The nearest exact moving-link distance so far (for `nearest_only`).
         let mut nearest = f64::INFINITY;
+        let nearest_only = self.nearest_only;
         let seen = |p: &Pair, nearest: &mut f64| {
-            if p.exact && robot.link(p.link).body > 0 {
+            if nearest_only && p.exact && robot.link(p.link).body > 0 {
                 *nearest = nearest.min(p.distance);
             }
         };
