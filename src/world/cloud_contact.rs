@@ -61,12 +61,15 @@ impl ColliderProbe<'_> {
 }
 
 impl Probe for ColliderProbe<'_> {
-    /// The larger of two separating-axis bounds: along the line from the capsule's axis to
-    /// the box's centre, and from the collider's own box to it (each the gap between the
-    /// box's and the shape's extents along that line; a convex set lies behind the plane
-    /// through its point nearest an outside point, normal to the line between them), and the
-    /// gap between the boxes when they are apart. Each only while those before it are below
-    /// `cut`, the first a test against the ball holding the box (returning `cut` itself).
+    /// A lower bound of the distance over the box `b`: `cut` itself beyond the ball holding
+    /// it. Else, for a primitive, its tangent plane's bound at the box's centre
+    /// ([`Primitive::box_bound`], tight for a small box). For a hull, the larger of
+    /// separating-axis bounds, each only while those before it are below `cut`: along the
+    /// line from the capsule's axis to the box's centre and from the collider's own box to it
+    /// (each the gap between the box's and the shape's extents along that line; a convex set
+    /// lies behind the plane through its point nearest an outside point, normal to the line
+    /// between them), the gap between the boxes when they are apart, and the hull's support
+    /// planes ([`ColliderProbe::hull_node`]).
     #[inline]
     fn node(&self, b: &Aabb, cut: f64) -> f64 {
         let (a, e, r) = self.capsule;
@@ -78,6 +81,9 @@ impl Probe for ColliderProbe<'_> {
         let far = cut + r + half.x + half.y + half.z;
         if far > 0.0 && length2 >= far * far {
             return cut;
+        }
+        if let Some(f) = self.primitive {
+            return f.box_bound(self.to_local.0 * (centre - self.to_local.2), &self.to_local.1, half);
         }
         let length = length2.sqrt();
         let capsule = if length > 0.0 {
@@ -105,7 +111,7 @@ impl Probe for ColliderProbe<'_> {
         } else {
             bound
         };
-        if bound >= cut || self.primitive.is_some() {
+        if bound >= cut {
             return bound;
         }
         self.hull_node(local, half, bound, cut)
@@ -214,6 +220,71 @@ impl Primitive {
             Some(Primitive::Cylinder(c.half_height, c.radius))
         } else {
             shape.as_cuboid().map(|c| Primitive::Cuboid(c.half_extents))
+        }
+    }
+
+    /// A lower bound of the signed distance over the box of centre `local` (the collider's
+    /// frame) and half extents `half` (axes of the frame `back` maps to): the signed distance
+    /// of a convex set is a convex function, so it lies above its tangent plane at the
+    /// centre, `d(c) + n·(p − c) ≥ d(c) − |back n|·half` (n its unit gradient); where the
+    /// gradient is not unique (a point on a capsule's axis, a box's centre), `d(c) − |half|`
+    /// (it is 1-Lipschitz).
+    #[inline]
+    fn box_bound(self, local: PVec, back: &DMat3, half: PVec) -> f64 {
+        let (d, n) = self.gradient(local);
+        match n {
+            Some(n) => d - (*back * n).abs().dot(half),
+            None => d - half.length(),
+        }
+    }
+
+    /// The signed distance to the point `p` of its frame and its unit gradient there, if
+    /// unique.
+    #[inline]
+    fn gradient(self, p: PVec) -> (f64, Option<PVec>) {
+        match self {
+            Primitive::Ball(r) => {
+                let (n, length) = p.normalize_and_length();
+                (length - r, (length > 0.0).then_some(n))
+            }
+            Primitive::Capsule(a, e, r) => {
+                let (n, length) = (p - segment_point(p, a, e)).normalize_and_length();
+                (length - r, (length > 0.0).then_some(n))
+            }
+            Primitive::Cylinder(h, r) => {
+                let rho = (p.x * p.x + p.z * p.z).sqrt();
+                let (radial, axial) = (rho - r, p.y.abs() - h);
+                let out = PVec::new(p.x / rho, 0.0, p.z / rho);
+                let up = PVec::new(0.0, p.y.signum(), 0.0);
+                if radial > 0.0 && axial > 0.0 {
+                    let d = (radial * radial + axial * axial).sqrt();
+                    (d, Some((out * radial + up * axial) / d))
+                } else if radial > axial {
+                    (radial, (rho > 0.0).then_some(out))
+                } else if axial > radial {
+                    (axial, (p.y != 0.0).then_some(up))
+                } else {
+                    (radial, None)
+                }
+            }
+            Primitive::Cuboid(half) => {
+                let q = p.abs() - half;
+                let outside = q.max(PVec::ZERO);
+                let length = outside.length();
+                if length > 0.0 {
+                    (length, Some(outside * p.signum() / length))
+                } else {
+                    let m = q.max_element();
+                    let axis = q.cmpeq(PVec::splat(m));
+                    // One face nearest: its normal; else (an edge, a corner, the centre) none.
+                    if axis.bitmask().count_ones() == 1 && p.abs().max_element() > 0.0 {
+                        let unit = PVec::select(axis, p.signum(), PVec::ZERO);
+                        (m, Some(unit))
+                    } else {
+                        (m, None)
+                    }
+                }
+            }
         }
     }
 
