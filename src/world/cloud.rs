@@ -10,12 +10,17 @@
 //! nothing within the capacity fixed at construction, so a sensor's cloud can be replaced
 //! every tick.
 //!
-//! The query walks the tree nearer child first and prunes every box whose lower bound is no
-//! nearer than the best point found (a box's bound: the larger of the gap between it and the
-//! collider's box, and the distance from the capsule holding the collider to the box's
-//! bounding ball). A leaf's points are bounded by the holding capsule before the collider's
-//! own point projection (parry's), which gives the exact distance. The nearest point is the
-//! one a scan would find (up to ties), at the same distance.
+//! Each node also keeps a slab across the surface its points sample (the normal of their
+//! covariance's least spread, fitted at the leaves from the points' moments and at inner
+//! nodes from their children's), so that a patch of a surface oblique to the axes, whose box
+//! is thick, is still bounded as thin.
+//!
+//! The query walks the tree nearer child first and prunes every node whose lower bound is no
+//! nearer than the best point found (the probe's: for a primitive collider its tangent plane
+//! at the box's centre, the distance being convex; for a hull separating axes; each with the
+//! node's extent along the axis from its box and slab). A leaf's points are measured by the
+//! collider's formula or its own point projection (parry's), which gives the exact distance.
+//! The nearest point is the one a scan would find (up to ties), at the same distance.
 
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::Vector as PVec;
@@ -42,15 +47,192 @@ pub struct Cloud {
     nodes: Vec<Node>,
 }
 
-/// A node of the tree: its box, the first point of its subtree (`lo`), and for a leaf its
-/// points (`first`, `count` > 0), for an inner node its second child (`first`; the first
-/// child is the next node) and `count` 0.
+/// A node of the tree: where its points lie, the first point of its subtree (`lo`), and for a
+/// leaf its points (`first`, `count` > 0), for an inner node its second child (`first`; the
+/// first child is the next node) and `count` 0.
 #[derive(Clone, Copy, Debug)]
 struct Node {
-    aabb: Aabb,
+    bounds: Bounds,
     lo: u32,
     first: u32,
     count: u32,
+}
+
+/// Where a node's points lie: in a box and in a slab `low ≤ normal·(p − centre) ≤ high`
+/// across the surface they sample (the normal fitted to them), thin where the box is not: a
+/// patch of a surface oblique to the axes. Both are padded by a few ulps of their scale, so
+/// rounding never puts a point outside.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Bounds {
+    centre: PVec,
+    half: PVec,
+    normal: PVec,
+    low: f64,
+    high: f64,
+}
+
+impl Bounds {
+    /// The box's centre.
+    pub fn center(&self) -> PVec {
+        self.centre
+    }
+
+    /// The box's half extents.
+    pub fn half(&self) -> PVec {
+        self.half
+    }
+
+    /// The box.
+    pub fn aabb(&self) -> Aabb {
+        Aabb::new(self.centre - self.half, self.centre + self.half)
+    }
+
+    /// An upper bound of `u·(p − c)` over the points `p` (`c` the box's centre): the box's,
+    /// or the slab's along `u`'s part along the normal plus the box's along the rest,
+    /// whichever is smaller.
+    #[inline(always)]
+    pub fn spread(&self, u: PVec) -> f64 {
+        let boxed = u.abs().dot(self.half);
+        let a = u.dot(self.normal);
+        let along = a * if a >= 0.0 { self.high } else { self.low };
+        boxed.min(along + (u - self.normal * a).abs().dot(self.half))
+    }
+
+    /// The distance from `x` to the box and slab (a lower bound of a point's distance).
+    fn distance(&self, x: PVec) -> f64 {
+        let d = x - self.centre;
+        let boxed = (d.abs() - self.half).max(PVec::ZERO).length();
+        let h = self.normal.dot(d);
+        boxed.max(self.low - h).max(h - self.high)
+    }
+
+    /// The box from `mins` to `maxs` and the slab of `normal` from `low` to `high` (about the
+    /// origin), padded.
+    fn padded(mins: PVec, maxs: PVec, normal: PVec, (low, high): (f64, f64)) -> Self {
+        let (centre, half) = ((mins + maxs) * 0.5, (maxs - mins) * 0.5);
+        let eps = (centre.abs().max_element() + half.max_element()) * f64::EPSILON * 4.0;
+        let s = normal.dot(centre);
+        Bounds {
+            centre,
+            half: half + PVec::splat(eps),
+            normal,
+            low: low - s - eps,
+            high: high - s + eps,
+        }
+    }
+
+    /// The bounds of `points` (not empty), the slab's normal the covariance's least direction.
+    fn of_points(points: &[PVec]) -> (Self, Moments) {
+        let mut moments = Moments::default();
+        let (mut mins, mut maxs) = (points[0], points[0]);
+        for p in points {
+            (mins, maxs) = (lesser(mins, *p), greater(maxs, *p));
+            moments.add(*p);
+        }
+        let normal = moments.normal(maxs - mins);
+        let (mut low, mut high) = (f64::INFINITY, f64::NEG_INFINITY);
+        for p in points {
+            let h = normal.dot(*p);
+            (low, high) = (if h < low { h } else { low }, if h > high { h } else { high });
+        }
+        (Bounds::padded(mins, maxs, normal, (low, high)), moments)
+    }
+
+    /// The bounds of two children's points together, the slab's normal fitted to the union
+    /// (`moments`), its extent from the children's bounds.
+    fn union(a: &Bounds, b: &Bounds, moments: &Moments) -> Self {
+        let (mins, maxs) = (
+            (a.centre - a.half).min(b.centre - b.half),
+            (a.centre + a.half).max(b.centre + b.half),
+        );
+        let normal = moments.normal(maxs - mins);
+        let range = |c: &Bounds| {
+            let h = normal.dot(c.centre);
+            (h - c.spread(-normal), h + c.spread(normal))
+        };
+        let ((la, ha), (lb, hb)) = (range(a), range(b));
+        Bounds::padded(mins, maxs, normal, (la.min(lb), ha.max(hb)))
+    }
+}
+
+/// The count, sum and sum of outer products of a node's points (about the origin: the
+/// cloud's coordinates are of the scene's scale).
+#[derive(Clone, Copy, Debug, Default)]
+struct Moments {
+    n: f64,
+    sum: PVec,
+    /// xx, yy, zz, xy, xz, yz.
+    outer: [f64; 6],
+}
+
+impl Moments {
+    fn add(&mut self, p: PVec) {
+        self.n += 1.0;
+        self.sum += p;
+        let o = &mut self.outer;
+        o[0] += p.x * p.x;
+        o[1] += p.y * p.y;
+        o[2] += p.z * p.z;
+        o[3] += p.x * p.y;
+        o[4] += p.x * p.z;
+        o[5] += p.y * p.z;
+    }
+
+    fn merged(&self, other: &Moments) -> Self {
+        let mut outer = self.outer;
+        outer.iter_mut().zip(other.outer).for_each(|(a, b)| *a += b);
+        Moments {
+            n: self.n + other.n,
+            sum: self.sum + other.sum,
+            outer,
+        }
+    }
+
+    /// The covariance's direction of least spread, as the largest cross product of two of
+    /// its rows (exact for points on a plane, near it for a thin patch); the thinnest axis of
+    /// the points' `extent` when they span no plane. Any unit vector gives true bounds: this
+    /// one makes the slab thin.
+    fn normal(&self, extent: PVec) -> PVec {
+        let m = self.sum / self.n;
+        let o = self.outer;
+        let inv = 1.0 / self.n;
+        let (xx, yy, zz) = (
+            o[0] * inv - m.x * m.x,
+            o[1] * inv - m.y * m.y,
+            o[2] * inv - m.z * m.z,
+        );
+        let (xy, xz, yz) = (
+            o[3] * inv - m.x * m.y,
+            o[4] * inv - m.x * m.z,
+            o[5] * inv - m.y * m.z,
+        );
+        let (r0, r1, r2) = (
+            PVec::new(xx, xy, xz),
+            PVec::new(xy, yy, yz),
+            PVec::new(xz, yz, zz),
+        );
+        let (a, b, c) = (r0.cross(r1), r0.cross(r2), r1.cross(r2));
+        let (la, lb, lc) = (a.length_squared(), b.length_squared(), c.length_squared());
+        let (best, l2) = if la >= lb && la >= lc {
+            (a, la)
+        } else if lb >= lc {
+            (b, lb)
+        } else {
+            (c, lc)
+        };
+        let scale = xx + yy + zz;
+        if l2 > 1e-18 * (scale * scale) * (scale * scale) {
+            return best / l2.sqrt();
+        }
+        let e = extent;
+        if e.x <= e.y && e.x <= e.z {
+            PVec::X
+        } else if e.y <= e.z {
+            PVec::Y
+        } else {
+            PVec::Z
+        }
+    }
 }
 
 /// A point given as `[x, y, z]` or `Point3<f64>`.
@@ -100,9 +282,9 @@ impl Clone for Cloud {
 /// Something whose distance to the cloud's points is asked ([`Cloud::nearest`]): lower bounds
 /// for a box and for a point, and the exact distance to a point (signed: negative inside).
 pub(crate) trait Probe {
-    /// A lower bound of [`Probe::exact`] over every point of `b` (never called on an empty
-    /// box); it may stop refining once the bound reaches `cut`.
-    fn node(&self, b: &Aabb, cut: f64) -> f64;
+    /// A lower bound of [`Probe::nearer`]'s distance over every point within `b` (never
+    /// called on an empty node); it may stop refining once the bound reaches `cut`.
+    fn node(&self, b: &Bounds, cut: f64) -> f64;
     /// The exact signed distance to `p` if it is below `cut` (cheap tests first).
     fn nearer(&self, p: PVec, cut: f64) -> Option<f64>;
 }
@@ -111,20 +293,14 @@ pub(crate) trait Probe {
 pub(crate) struct PointProbe(pub PVec);
 
 impl Probe for PointProbe {
-    fn node(&self, b: &Aabb, _: f64) -> f64 {
-        (self.0 - self.0.clamp(b.mins, b.maxs)).length()
+    fn node(&self, b: &Bounds, _: f64) -> f64 {
+        b.distance(self.0)
     }
     fn nearer(&self, p: PVec, cut: f64) -> Option<f64> {
         let d = (p - self.0).length();
         (d < cut).then_some(d)
     }
 }
-
-/// An empty box (a padding leaf of the tree).
-const EMPTY: Aabb = Aabb {
-    mins: PVec::splat(f64::INFINITY),
-    maxs: PVec::splat(f64::NEG_INFINITY),
-};
 
 impl Cloud {
     /// A cloud of `points` (obstacle frame, `[x, y, z]`) with room for `capacity`. `owner`
@@ -195,15 +371,14 @@ impl Cloud {
                     point: p.xyz(),
                 });
             }
-            (lo, hi) = (lo.min(v), hi.max(v));
+            (lo, hi) = (lesser(lo, v), greater(hi, v));
         }
         // 10 bits of each coordinate within the box, interleaved.
         let scale = (hi - lo).max(PVec::splat(1e-300)).recip() * 1023.0;
         self.keys.clear();
         self.keys.extend(points.iter().enumerate().map(|(i, p)| {
-            let cell = ((vector(p) - lo) * scale).clamp(PVec::ZERO, PVec::splat(1023.0));
-            let code = spread(cell.x as u64) | spread(cell.y as u64) << 1 | spread(cell.z as u64) << 2;
-            code << 32 | i as u64
+            let cell = lesser(greater((vector(p) - lo) * scale, PVec::ZERO), PVec::splat(1023.0));
+            morton(cell) << 32 | i as u64
         }));
         radix_sort(&mut self.keys, &mut self.spare);
         self.points.clear();
@@ -244,7 +419,7 @@ impl Cloud {
 
     /// The box of the inflated points (obstacle frame).
     pub fn aabb(&self) -> Aabb {
-        let b = self.nodes[0].aabb;
+        let b = self.nodes[0].bounds.aabb();
         Aabb::new(
             b.mins - PVec::splat(self.radius),
             b.maxs + PVec::splat(self.radius),
@@ -287,7 +462,8 @@ impl Cloud {
                     } else {
                         (b, a)
                     };
-                    let bound = probe.node(&self.nodes[off].aabb, cut);
+                    let bound = probe.node(&self.nodes[off].bounds, cut);
+
                     if bound < cut {
                         stack[top] = (off, bound);
                         top += 1;
@@ -298,7 +474,7 @@ impl Cloud {
                 }
                 stack[top] = (node, f64::NEG_INFINITY);
             }
-            None => stack[top] = (0, probe.node(&self.nodes[0].aabb, cut)),
+            None => stack[top] = (0, probe.node(&self.nodes[0].bounds, cut)),
         }
         top += 1;
         while top > 0 {
@@ -324,8 +500,8 @@ impl Cloud {
             }
             let (a, b) = (node + 1, first as usize);
             let (ba, bb) = (
-                probe.node(&self.nodes[a].aabb, cut),
-                probe.node(&self.nodes[b].aabb, cut),
+                probe.node(&self.nodes[a].bounds, cut),
+                probe.node(&self.nodes[b].bounds, cut),
             );
             // Farther pushed first, nearer popped next.
             let ((near, bn), (far, bf)) = if ba <= bb {
@@ -344,6 +520,38 @@ impl Cloud {
         }
         best.ok_or(floor)
     }
+
+    /// Every node's bounds and its subtree's points (for tests of [`Probe::node`]).
+    #[cfg(test)]
+    pub(crate) fn subtrees(&self) -> Vec<(Bounds, &[PVec])> {
+        (0..self.nodes.len())
+            .map(|i| (self.nodes[i].bounds, &self.points[self.subtree(i)]))
+            .collect()
+    }
+
+    /// The points of node `i`'s subtree.
+    #[cfg(test)]
+    fn subtree(&self, i: usize) -> std::ops::Range<usize> {
+        let n = self.nodes[i];
+        if n.count > 0 {
+            n.first as usize..(n.first + n.count) as usize
+        } else {
+            n.lo as usize..self.subtree(n.first as usize).end
+        }
+    }
+}
+
+/// The componentwise smaller of `a` and `b` (either where they are not ordered: the build's
+/// points are finite, and this is one instruction where `f64::min`'s NaN rule is three).
+#[inline(always)]
+fn lesser(a: PVec, b: PVec) -> PVec {
+    PVec::select(a.cmplt(b), a, b)
+}
+
+/// The componentwise larger of `a` and `b` (as [`lesser`]).
+#[inline(always)]
+fn greater(a: PVec, b: PVec) -> PVec {
+    PVec::select(a.cmpgt(b), a, b)
 }
 
 /// A point as parry's vector.
@@ -354,21 +562,26 @@ fn vector(p: &impl Xyz) -> PVec {
 
 /// Appends the subtree of the Morton-sorted `points[lo..hi]` (`keys` their sort keys) to
 /// `nodes`, depth first, split where the codes' highest differing bit changes (at the middle
-/// when they are all one code); returns its box.
-fn build(nodes: &mut Vec<Node>, keys: &[u64], points: &[PVec], lo: usize, hi: usize) -> Aabb {
+/// when they are all one code); returns its bounds and its points' moments.
+fn build(nodes: &mut Vec<Node>, keys: &[u64], points: &[PVec], lo: usize, hi: usize) -> (Bounds, Moments) {
     let at = nodes.len();
     nodes.push(Node {
-        aabb: EMPTY,
+        // Set once the subtree is built.
+        bounds: Bounds {
+            centre: PVec::ZERO,
+            half: PVec::ZERO,
+            normal: PVec::X,
+            low: 0.0,
+            high: 0.0,
+        },
         lo: lo as u32,
         first: lo as u32,
         count: (hi - lo) as u32,
     });
     if hi - lo <= LEAF {
-        let aabb = points[lo..hi]
-            .iter()
-            .fold(EMPTY, |b, p| Aabb::new(b.mins.min(*p), b.maxs.max(*p)));
-        nodes[at].aabb = aabb;
-        return aabb;
+        let (bounds, moments) = Bounds::of_points(&points[lo..hi]);
+        nodes[at].bounds = bounds;
+        return (bounds, moments);
     }
     let (a, b) = (keys[lo] >> 32, keys[hi - 1] >> 32);
     let split = if a == b {
@@ -377,27 +590,46 @@ fn build(nodes: &mut Vec<Node>, keys: &[u64], points: &[PVec], lo: usize, hi: us
         let bit = 63 - (a ^ b).leading_zeros();
         lo + keys[lo..hi].partition_point(|k| (k >> 32) >> bit & 1 == 0)
     };
-    let left = build(nodes, keys, points, lo, split);
+    let (left, ml) = build(nodes, keys, points, lo, split);
     let second = nodes.len();
-    let right = build(nodes, keys, points, split, hi);
-    let aabb = Aabb::new(left.mins.min(right.mins), left.maxs.max(right.maxs));
+    let (right, mr) = build(nodes, keys, points, split, hi);
+    let moments = ml.merged(&mr);
+    let bounds = Bounds::union(&left, &right, &moments);
     nodes[at] = Node {
-        aabb,
+        bounds,
         lo: lo as u32,
         first: second as u32,
         count: 0,
     };
-    aabb
+    (bounds, moments)
 }
 
 /// The low 10 bits of `v` spread to every third bit (a Morton code's one axis).
-fn spread(v: u64) -> u64 {
+const fn spread(v: u64) -> u64 {
     let mut x = v & 0x3ff;
     x = (x | x << 16) & 0x0300_00ff;
     x = (x | x << 8) & 0x0300_f00f;
     x = (x | x << 4) & 0x030c_30c3;
     x = (x | x << 2) & 0x0924_9249;
     x
+}
+
+/// [`spread`] of every 10-bit value.
+static SPREAD: [u32; 1024] = {
+    let mut table = [0u32; 1024];
+    let mut i = 0;
+    while i < 1024 {
+        table[i] = spread(i as u64) as u32;
+        i += 1;
+    }
+    table
+};
+
+/// The Morton code of a cell (each coordinate in `0..1024`, as a float).
+#[inline(always)]
+fn morton(cell: PVec) -> u64 {
+    let axis = |x: f64| SPREAD[(x as i32 as usize) & 1023] as u64;
+    axis(cell.x) | axis(cell.y) << 1 | axis(cell.z) << 2
 }
 
 /// Sorts `keys` by their bits 32–61 (the Morton code), stable, in three passes of 10 bits
@@ -442,8 +674,8 @@ mod tests {
             .collect()
     }
 
-    /// The sort is a permutation ordered by Morton code, and every leaf box holds its points
-    /// and every node box its children's.
+    /// The sort is a permutation ordered by Morton code, every leaf box holds its points and
+    /// every node box its children's, and every node's slab holds its subtree's points.
     #[test]
     fn the_index_holds_every_point_once_in_its_boxes() {
         let input = random_points(1000, 3);
@@ -465,18 +697,31 @@ mod tests {
                 assert!(n.count as usize <= LEAF);
                 for j in n.first..n.first + n.count {
                     seen[j as usize] += 1;
-                    assert!(n.aabb.contains_local_point(c.points()[j as usize]));
+                    assert!(n.bounds.aabb().contains_local_point(c.points()[j as usize]));
                 }
             } else {
                 for child in [i + 1, n.first as usize] {
-                    let b = c.nodes[child].aabb;
-                    let inside = n.aabb.mins.cmple(b.mins).all() && b.maxs.cmple(n.aabb.maxs).all();
+                    let (outer, b) = (n.bounds.aabb(), c.nodes[child].bounds.aabb());
+                    let inside = outer.mins.cmple(b.mins).all() && b.maxs.cmple(outer.maxs).all();
                     assert!(inside, "node {i} does not hold {child}");
                 }
             }
         }
         assert!(seen.iter().all(|&k| k == 1));
         assert!(c.nodes.len() < 2 * c.len());
+        for (i, n) in c.nodes.iter().enumerate() {
+            let b = &n.bounds;
+            assert!((b.normal.length() - 1.0).abs() < 1e-12);
+            for p in &c.points()[c.subtree(i)] {
+                let h = b.normal.dot(*p - b.centre);
+                assert!(
+                    b.low <= h && h <= b.high,
+                    "node {i}: {h} outside {}..{}",
+                    b.low,
+                    b.high
+                );
+            }
+        }
     }
 
     /// The nearest point to random probes is the scan's, and with a limit below it the bound

@@ -9,7 +9,7 @@ use parry3d_f64::math::{Mat3 as DMat3, Pose as PPose, Vector as PVec};
 use parry3d_f64::query::{self, PointProjection};
 use parry3d_f64::shape::{Shape, SupportMap};
 
-use super::cloud::{Cloud, PointProbe, Probe};
+use super::cloud::{Bounds, Cloud, PointProbe, Probe};
 use super::distance::gap;
 use super::hull::Climb;
 use super::shape::{Collider, segment_point};
@@ -34,6 +34,25 @@ struct ColliderProbe<'a> {
     /// the cloud's frame to that frame, as a matrix.
     local_box: Aabb,
     to_local: (DMat3, DMat3, PVec),
+}
+
+impl<'a> ColliderProbe<'a> {
+    /// Collider `c` at `relative`, its pose in the cloud's frame.
+    fn new(c: &'a Collider, relative: PPose) -> Self {
+        let (a, e, radius) = c.holding();
+        let m = DMat3::from_quat(relative.rotation.inverse());
+        ColliderProbe {
+            shape: c.shape.as_ref(),
+            primitive: Primitive::of(c.shape.as_ref()),
+            climb: c.hull.as_deref().map(|h| h.climber()),
+            axis: Cell::new(None),
+            pose: relative,
+            aabb: c.local_aabb.transform_by(&relative),
+            capsule: (relative.transform_point(a), relative.transform_point(e), radius),
+            local_box: c.local_aabb,
+            to_local: (m, m.transpose(), relative.translation),
+        }
+    }
 }
 
 impl ColliderProbe<'_> {
@@ -61,19 +80,23 @@ impl ColliderProbe<'_> {
 }
 
 impl Probe for ColliderProbe<'_> {
-    /// A lower bound of the distance over the box `b`: `cut` itself beyond the ball holding
-    /// it. Else, for a primitive, its tangent plane's bound at the box's centre
+    /// A lower bound of the distance over the points within `b`: `cut` itself beyond the ball
+    /// holding its box. Else, for a primitive, its tangent plane's bound at the box's centre
     /// ([`Primitive::box_bound`], tight for a small box). For a hull, the larger of
     /// separating-axis bounds, each only while those before it are below `cut`: along the
     /// line from the capsule's axis to the box's centre and from the collider's own box to it
-    /// (each the gap between the box's and the shape's extents along that line; a convex set
+    /// (each the gap between the points' and the shape's extents along that line, the points'
+    /// from [`Bounds::spread`]; a convex set
     /// lies behind the plane through its point nearest an outside point, normal to the line
     /// between them), the gap between the boxes when they are apart, and the hull's support
     /// planes ([`ColliderProbe::hull_node`]).
-    #[inline]
-    fn node(&self, b: &Aabb, cut: f64) -> f64 {
+    #[inline(always)]
+    fn node(&self, b: &Bounds, cut: f64) -> f64 {
         let (a, e, r) = self.capsule;
-        let (centre, half) = (b.center(), b.half_extents());
+        let (centre, half) = (b.center(), b.half());
+        if let Some(f) = self.primitive {
+            return f.box_bound(self.to_local.0 * (centre - self.to_local.2), &self.to_local.1, b);
+        }
         let v = centre - segment_point(centre, a, e);
         let length2 = v.length_squared();
         // Beyond the ball holding the box (its half diagonal bounded by the sum of the half
@@ -82,12 +105,9 @@ impl Probe for ColliderProbe<'_> {
         if far > 0.0 && length2 >= far * far {
             return cut;
         }
-        if let Some(f) = self.primitive {
-            return f.box_bound(self.to_local.0 * (centre - self.to_local.2), &self.to_local.1, half);
-        }
         let length = length2.sqrt();
         let capsule = if length > 0.0 {
-            length - v.abs().dot(half) / length - r
+            length - b.spread(-v) / length - r
         } else {
             -half.length() - r
         };
@@ -96,7 +116,7 @@ impl Probe for ColliderProbe<'_> {
         }
         // Apart boxes bound the distance from below; overlapping ones say nothing of a
         // point inside the collider (negative distance).
-        let apart = gap(&self.aabb, b);
+        let apart = gap(&self.aabb, &b.aabb());
         let bound = if apart > 0.0 { capsule.max(apart) } else { capsule };
         if bound >= cut {
             return bound;
@@ -105,7 +125,7 @@ impl Probe for ColliderProbe<'_> {
         let local = *m * (centre - *o);
         let w = local - local.clamp(self.local_box.mins, self.local_box.maxs);
         let length = w.length();
-        let own = length - (*back * w).abs().dot(half) / length;
+        let own = length - b.spread(*back * -w) / length;
         let bound = if length > 0.0 && own > 0.0 {
             bound.max(own)
         } else {
@@ -114,7 +134,7 @@ impl Probe for ColliderProbe<'_> {
         if bound >= cut {
             return bound;
         }
-        self.hull_node(local, half, bound, cut)
+        self.hull_node(local, b, bound, cut)
     }
 
     /// A primitive's exact distance from its formula; a hull's after the holding capsule's
@@ -179,17 +199,17 @@ impl ColliderProbe<'_> {
     /// its support planes along the first measured point's axis and along the line from its
     /// centre (`local`: the box's centre in its frame).
     #[inline(never)]
-    fn hull_node(&self, local: PVec, half: PVec, bound: f64, cut: f64) -> f64 {
+    fn hull_node(&self, local: PVec, b: &Bounds, bound: f64, cut: f64) -> f64 {
         let back = &self.to_local.1;
         if let Some((n, height)) = self.axis.get() {
-            let apart = n.dot(local) - (*back * n).abs().dot(half) - height;
+            let apart = n.dot(local) - b.spread(*back * -n) - height;
             if apart >= cut {
                 return apart;
             }
         }
         match (self.support(), (local - self.local_box.center()).try_normalize()) {
             (Some(map), Some(u)) => {
-                let apart = u.dot(local - map.local_support_point_toward(u)) - (*back * u).abs().dot(half);
+                let apart = u.dot(local - map.local_support_point_toward(u)) - b.spread(*back * -u);
                 bound.max(apart)
             }
             _ => bound,
@@ -223,24 +243,24 @@ impl Primitive {
         }
     }
 
-    /// A lower bound of the signed distance over the box of centre `local` (the collider's
-    /// frame) and half extents `half` (axes of the frame `back` maps to): the signed distance
+    /// A lower bound of the signed distance over the points within `b`, its box's centre at
+    /// `local` in the collider's frame (`back` maps that frame to `b`'s): the signed distance
     /// of a convex set is a convex function, so it lies above its tangent plane at the
-    /// centre, `d(c) + n·(p − c) ≥ d(c) − |back n|·half` (n its unit gradient); where the
-    /// gradient is not unique (a point on a capsule's axis, a box's centre), `d(c) − |half|`
-    /// (it is 1-Lipschitz).
-    #[inline]
-    fn box_bound(self, local: PVec, back: &DMat3, half: PVec) -> f64 {
+    /// centre, `d(c) + n·(p − c) ≥ d(c) − spread(−back n)` (n its unit gradient,
+    /// [`Bounds::spread`]); where the gradient is not unique (a point on a capsule's axis, a
+    /// box's centre), `d(c) − |half|` (it is 1-Lipschitz).
+    #[inline(always)]
+    fn box_bound(self, local: PVec, back: &DMat3, b: &Bounds) -> f64 {
         let (d, n) = self.gradient(local);
         match n {
-            Some(n) => d - (*back * n).abs().dot(half),
-            None => d - half.length(),
+            Some(n) => d - b.spread(*back * -n),
+            None => d - b.half().length(),
         }
     }
 
     /// The signed distance to the point `p` of its frame and its unit gradient there, if
     /// unique.
-    #[inline]
+    #[inline(always)]
     fn gradient(self, p: PVec) -> (f64, Option<PVec>) {
         match self {
             Primitive::Ball(r) => {
@@ -324,21 +344,7 @@ pub(crate) fn cloud_contact(
 ) -> Result<(query::Contact, usize), f64> {
     let r = cloud.radius();
     let relative = cloud_pose.inv_mul(pose);
-    let (a, e, radius) = c.holding();
-    let probe = ColliderProbe {
-        shape: c.shape.as_ref(),
-        primitive: Primitive::of(c.shape.as_ref()),
-        climb: c.hull.as_deref().map(|h| h.climber()),
-        axis: Cell::new(None),
-        pose: relative,
-        aabb: c.local_aabb.transform_by(&relative),
-        capsule: (relative.transform_point(a), relative.transform_point(e), radius),
-        local_box: c.local_aabb,
-        to_local: {
-            let m = DMat3::from_quat(relative.rotation.inverse());
-            (m, m.transpose(), relative.translation)
-        },
-    };
+    let probe = ColliderProbe::new(c, relative);
     let (index, _) = cloud
         .nearest(&probe, limit + r, start)
         .map_err(|bound| bound - r)?;
@@ -432,6 +438,56 @@ mod tests {
         .into_iter()
         .map(|s| Collider::new(LinkId(0), crate::spatial::screw::Pose::identity(), s))
         .collect()
+    }
+
+    /// The probe's bound of every node of the tree is at most the exact distance of each of
+    /// the node's points: clouds filling a box and clouds on surfaces (a tilted plane patch,
+    /// a ball's surface: thin slabs), every collider at random poses near, in and off them.
+    #[test]
+    fn a_nodes_bound_is_below_each_of_its_points() {
+        let mut rng = Rng(23);
+        let colliders = colliders(&mut rng);
+        let tilt = Rotation::from_scaled_axis(PVec::new(0.4, -0.7, 0.2));
+        let clouds: Vec<Vec<[f64; 3]>> = vec![
+            (0..4000).map(|_| rng.vec(0.2).to_array()).collect(),
+            (0..4000)
+                .map(|_| {
+                    let v = rng.vec(0.25);
+                    (tilt * PVec::new(v.x, v.y, v.z * 0.01)).to_array()
+                })
+                .collect(),
+            (0..4000)
+                .map(|_| (rng.vec(1.0).normalize_or(PVec::X) * 0.15).to_array())
+                .collect(),
+        ];
+        let mut checked = 0usize;
+        for (ki, points) in clouds.iter().enumerate() {
+            let cloud = Cloud::new("cloud", points, 0.005, points.len()).unwrap();
+            let subtrees = cloud.subtrees();
+            for (ci, c) in colliders.iter().enumerate() {
+                for k in 0..6 {
+                    // Its pose in the cloud's frame: within 0.1 m of the middle, then farther.
+                    let relative = PPose::from_parts(
+                        rng.vec(0.1 + 0.1 * k as f64),
+                        Rotation::from_scaled_axis(rng.vec(2.0)),
+                    );
+                    let probe = ColliderProbe::new(c, relative);
+                    for (b, pts) in &subtrees {
+                        let bound = probe.node(b, f64::INFINITY);
+                        let nearest = pts
+                            .iter()
+                            .filter_map(|p| probe.nearer(*p, f64::INFINITY))
+                            .fold(f64::INFINITY, f64::min);
+                        assert!(
+                            bound <= nearest + 1e-12,
+                            "cloud {ki}, collider {ci}, pose {k}: bound {bound} above {nearest}"
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked} nodes checked");
     }
 
     /// Random clouds of 10³–10⁵ points in a box around each collider (some inside it, so
