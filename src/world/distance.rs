@@ -825,7 +825,7 @@ fn facing_vertices(
 }
 
 /// The most vertices of a hull's facing side walked by its edges (beyond, a scan).
-const FACING_MAX: usize = 64;
+const FACING_MAX: usize = 1024;
 
 /// Up to [`HULL_WITNESSES`] of `candidates`, each the farthest from `own` and those already
 /// taken (ties: the last), into `out`.
@@ -836,11 +836,12 @@ fn spread(
 ) -> usize {
     let mut count = 0;
     while count < HULL_WITNESSES {
+        // Squared: the same order, no roots.
         let apart = |p: &PVec| {
             out[..count]
                 .iter()
-                .map(|q| (*p - *q).length())
-                .fold((*p - own).length(), f64::min)
+                .map(|q| (*p - *q).length_squared())
+                .fold((*p - own).length_squared(), f64::min)
         };
         let Some((best, far)) = candidates
             .clone()
@@ -850,7 +851,7 @@ fn spread(
             break;
         };
         // Nothing left apart from the points taken (1 mm).
-        if far < 1e-3 {
+        if far < 1e-6 {
             break;
         }
         out[count] = best;

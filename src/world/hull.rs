@@ -110,7 +110,7 @@ impl HullIndex {
     /// facing that way), into `out` in ascending order: the support vertex by climbing, then
     /// a walk over the edges among vertices that high (a polytope's vertices above a plane
     /// are connected by its edges), the climb started at `from` if given. `None` when there
-    /// are more than `out` holds.
+    /// are more than `out` holds, or the hull has more than [`FACING_VERTICES`] vertices.
     pub(crate) fn facing(
         &self,
         toward: PVec,
@@ -118,22 +118,44 @@ impl HullIndex {
         from: Option<u32>,
         out: &mut [u32],
     ) -> Option<usize> {
+        if self.points.len() > FACING_VERTICES {
+            return None;
+        }
         let top = self.climb(toward, from.filter(|&v| (v as usize) < self.points.len()));
         let floor = self.points[top as usize].dot(toward) - slack;
+        // The vertices reached, one bit each; `out` is the walk's queue.
+        let mut seen = [0u64; FACING_VERTICES / 64];
+        let mut mark = |v: u32| {
+            let (word, bit) = ((v / 64) as usize, 1u64 << (v % 64));
+            let new = seen[word] & bit == 0;
+            seen[word] |= bit;
+            new
+        };
+        mark(top);
         *out.first_mut()? = top;
         let mut len = 1;
         let mut i = 0;
         while i < len {
             let v = out[i] as usize;
-            for &n in &self.neighbours[self.start[v] as usize..self.start[v + 1] as usize] {
-                if self.points[n as usize].dot(toward) >= floor && !out[..len].contains(&n) {
+            let (lo, hi) = (self.start[v] as usize, self.start[v + 1] as usize);
+            for (&n, p) in self.neighbours[lo..hi].iter().zip(&self.around[lo..hi]) {
+                if p.dot(toward) >= floor && mark(n) {
                     *out.get_mut(len)? = n;
                     len += 1;
                 }
             }
             i += 1;
         }
-        out[..len].sort_unstable();
+        // In ascending order, from the bits.
+        let mut k = 0;
+        for (w, &bits) in seen[..self.points.len().div_ceil(64)].iter().enumerate() {
+            let mut b = bits;
+            while b != 0 {
+                out[k] = (w * 64) as u32 + b.trailing_zeros();
+                k += 1;
+                b &= b - 1;
+            }
+        }
         Some(len)
     }
 
@@ -151,6 +173,10 @@ impl HullIndex {
         }
     }
 }
+
+/// The most vertices of a hull whose facing side [`HullIndex::facing`] walks (beyond, the
+/// caller scans): its marks are one bit a vertex on the stack.
+pub(crate) const FACING_VERTICES: usize = 8192;
 
 /// The vertex of `points` farthest along `dir`, by a scan (the first of equals).
 fn scan(points: &[PVec], dir: PVec) -> u32 {
