@@ -159,15 +159,54 @@ fn capsules_apart(a: &Collider, pa: &PPose, b: &Collider, pb: &PPose) -> f64 {
 type Placed<'a> = (&'a PPose, &'a dyn Shape, Option<&'a HullIndex>);
 
 /// Where a pair's last query ended, to start the next one there (temporal coherence): the
-/// separating direction (in the first shape's frame) and each hull's last support vertex, or
-/// a cloud's last nearest point.
+/// separating direction (in the first shape's frame), GJK's last simplex, each hull's last
+/// support vertex, or a cloud's last nearest point.
 /// Only a start: the query's result does not depend on it beyond GJK's tolerance.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Warm {
     dir: Option<PVec>,
+    simplex: Simplex,
     vertex: [Option<u32>; 2],
     /// A cloud pair's nearest point (the cloud's version, the point's index in it).
     point: Option<(u64, u32)>,
+}
+
+/// GJK's last simplex as its shapes' support points, each in its own shape's frame, so that
+/// the next query starts from the same points at the shapes' new poses: the closest feature
+/// moves little from one tick to the next, and GJK started from it ends in a step or two.
+#[derive(Clone, Copy, Debug, Default)]
+struct Simplex {
+    points: [(PVec, PVec); 4],
+    len: usize,
+}
+
+impl Simplex {
+    /// `simplex` started from these points at `pos12` (shape 2's pose in shape 1's frame);
+    /// `false` when there are none.
+    fn start(&self, pos12: &PPose, simplex: &mut query::gjk::VoronoiSimplex) -> bool {
+        for (i, &(a, b)) in self.points[..self.len].iter().enumerate() {
+            let p = query::gjk::CsoPoint::new(a, pos12.transform_point(b));
+            if i == 0 {
+                simplex.reset(p);
+            } else {
+                simplex.add_point(p);
+            }
+        }
+        self.len > 0
+    }
+
+    /// The points of `simplex`, ended at `pos12`.
+    fn keep(simplex: &query::gjk::VoronoiSimplex, pos12: &PPose) -> Self {
+        let mut s = Simplex {
+            len: (simplex.dimension() + 1).min(4),
+            ..Simplex::default()
+        };
+        for i in 0..s.len {
+            let p = simplex.point(i);
+            s.points[i] = (p.orig1, pos12.inverse_transform_point(p.orig2));
+        }
+        s
+    }
 }
 
 /// parry's `query::contact` (the same dispatch: a ball against a convex shape by projecting
@@ -189,11 +228,17 @@ fn contact(
         h2.map(|h| h.climber_from(warm.vertex[1])),
     );
     let local = match (&c1, &c2, g1.as_ball(), g2.as_ball()) {
-        (None, Some(hull), Some(ball), _) => {
-            ball_hull(&pos12.inverse(), hull, ball, prediction, &mut warm.dir)
-                .map(|c| c.map(query::Contact::flipped))
+        (None, Some(hull), Some(ball), _) => ball_hull(
+            &pos12.inverse(),
+            hull,
+            ball,
+            prediction,
+            (&mut warm.dir, &mut warm.simplex),
+        )
+        .map(|c| c.map(query::Contact::flipped)),
+        (Some(hull), None, _, Some(ball)) => {
+            ball_hull(&pos12, hull, ball, prediction, (&mut warm.dir, &mut warm.simplex))
         }
-        (Some(hull), None, _, Some(ball)) => ball_hull(&pos12, hull, ball, prediction, &mut warm.dir),
         _ => {
             let s1: Option<&dyn SupportMap> = match &c1 {
                 Some(c) => Some(c),
@@ -205,7 +250,7 @@ fn contact(
             };
             match (s1, s2) {
                 (Some(s1), Some(s2)) if g1.as_halfspace().is_none() && g2.as_halfspace().is_none() => {
-                    support_maps(&pos12, s1, s2, prediction, &mut warm.dir)
+                    support_maps(&pos12, s1, s2, prediction, (&mut warm.dir, &mut warm.simplex))
                 }
                 _ => None,
             }
@@ -232,14 +277,21 @@ fn support_maps(
     g1: &dyn SupportMap,
     g2: &dyn SupportMap,
     prediction: f64,
-    dir: &mut Option<PVec>,
+    (dir, last): (&mut Option<PVec>, &mut Simplex),
 ) -> Option<Option<query::Contact>> {
-    let start = dir
-        .or_else(|| pos12.translation.try_normalize())
-        .unwrap_or(PVec::X);
     let simplex = &mut query::gjk::VoronoiSimplex::new();
-    simplex.reset(query::gjk::CsoPoint::from_shapes(pos12, g1, g2, start));
-    match query::gjk::closest_points(pos12, g1, g2, prediction, true, simplex) {
+    if !last.start(pos12, simplex) {
+        let start = dir
+            .or_else(|| pos12.translation.try_normalize())
+            .unwrap_or(PVec::X);
+        simplex.reset(query::gjk::CsoPoint::from_shapes(pos12, g1, g2, start));
+    }
+    let result = query::gjk::closest_points(pos12, g1, g2, prediction, true, simplex);
+    *last = match result {
+        query::gjk::GJKResult::ClosestPoints(..) => Simplex::keep(simplex, pos12),
+        _ => Simplex::default(),
+    };
+    match result {
         query::gjk::GJKResult::ClosestPoints(point1, point2_1, normal1) => {
             *dir = Some(normal1);
             let dist = (point2_1 - point1).dot(normal1);
@@ -268,22 +320,34 @@ fn ball_hull(
     hull: &Climb<'_>,
     ball: &parry3d_f64::shape::Ball,
     prediction: f64,
-    warm: &mut Option<PVec>,
+    (warm, last): (&mut Option<PVec>, &mut Simplex),
 ) -> Option<Option<query::Contact>> {
     let centre = pos12.translation;
-    // GJK on the hull seen from the centre (parry's point projection), started along the
-    // last direction; cold, or with the centre inside, parry's own projection (EPA inside).
+    // GJK on the hull seen from the centre (parry's point projection), started from the last
+    // simplex or along the last direction; cold, or with the centre inside, parry's own
+    // projection (EPA inside).
     let warm_projection = warm.and_then(|start| {
         let to_centre = PPose::from_translation(-centre);
+        let at = to_centre.inverse();
         let simplex = &mut query::gjk::VoronoiSimplex::new();
-        simplex.reset(query::gjk::CsoPoint::from_shapes(
-            &to_centre.inverse(),
-            hull,
-            &query::gjk::ConstantOrigin,
-            start,
-        ));
-        query::gjk::project_origin(&to_centre, hull, simplex).map(|p| query::PointProjection::new(false, p))
+        if !last.start(&at, simplex) {
+            simplex.reset(query::gjk::CsoPoint::from_shapes(
+                &at,
+                hull,
+                &query::gjk::ConstantOrigin,
+                start,
+            ));
+        }
+        let p = query::gjk::project_origin(&to_centre, hull, simplex);
+        *last = match p {
+            Some(_) => Simplex::keep(simplex, &at),
+            None => Simplex::default(),
+        };
+        p.map(|p| query::PointProjection::new(false, p))
     });
+    if warm_projection.is_none() {
+        *last = Simplex::default();
+    }
     let proj = warm_projection.unwrap_or_else(|| {
         query::point::local_point_projection_on_support_map(
             hull,
