@@ -336,3 +336,88 @@ fn far_pairs_get_a_lower_bound_and_near_ones_the_exact_distance() {
         "{bounds} bounds, {exact_near} exact pairs near"
     );
 }
+
+/// Warm-started queries (each pair's last simplex and direction, `Distances` and
+/// `world::Warm` kept from tick to tick) give the cold queries' distances and witnesses along
+/// a smooth motion: the Panda's hulls against a ball passing the arm, and its hull pairs.
+#[test]
+fn warm_started_distances_equal_cold_ones_along_a_motion() {
+    let panda = urdf::load(
+        crate_path("urdf/example-robot-data/robots/panda_description/urdf/panda.urdf"),
+        &LoadOptions {
+            tip: Some("panda_hand".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let geom = RobotGeometry::new(&panda, MeshMode::ConvexHull).unwrap();
+    let n = geom.colliders.len();
+    let pairs: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 2..n).map(move |b| (a, b))).collect();
+    let mut warm = world::Distances::new(&geom, 1);
+    let mut self_warm = vec![world::Warm::default(); pairs.len()];
+    let q0 = [0.0, -0.4, 0.0, -2.2, 0.0, 1.9, 0.8];
+    let (mut compared, mut self_compared) = (0, 0);
+    for step in 0..400 {
+        let t = step as f64 * 0.01;
+        let q: Vec<f64> = q0
+            .iter()
+            .enumerate()
+            .map(|(i, x)| x + 0.4 * (t * (0.7 + 0.1 * i as f64)).sin())
+            .collect();
+        let k = panda.forward(&q).unwrap();
+        let ball = Obstacle::new(
+            "ball",
+            Geometry::Sphere { radius: 0.05 },
+            pose(Vector3::new(0.5 - 0.2 * t, 0.1, 0.5), Vector3::zeros()),
+        )
+        .unwrap();
+        let obstacles = std::slice::from_ref(&ball);
+        let (mut ours, mut cold) = (Vec::new(), Vec::new());
+        warm.measure(&panda, &k, &geom, obstacles, 0.3, &mut ours)
+            .unwrap();
+        let mut fresh = world::Distances::new(&geom, 1);
+        fresh
+            .measure(&panda, &k, &geom, obstacles, 0.3, &mut cold)
+            .unwrap();
+        assert_eq!(ours.len(), cold.len(), "step {step}");
+        for (a, b) in ours.iter().zip(&cold) {
+            assert_eq!(a.collider, b.collider);
+            assert!(
+                (a.distance - b.distance).abs() < 1e-9,
+                "step {step}: {a:?} vs {b:?}"
+            );
+            assert!(
+                (a.point_on_link - b.point_on_link).norm() < 1e-6,
+                "step {step}: {a:?} vs {b:?}"
+            );
+            compared += 1;
+        }
+        for (i, &pair) in pairs.iter().enumerate() {
+            let ours = warm
+                .self_contact(&panda, &geom, i, pair, 0.05, &mut self_warm[i])
+                .unwrap();
+            let cold = fresh
+                .self_contact(&panda, &geom, i, pair, 0.05, &mut world::Warm::default())
+                .unwrap();
+            match (ours, cold) {
+                (Some(a), Some(b)) => {
+                    assert!(
+                        (a.distance - b.distance).abs() < 1e-9,
+                        "step {step}, pair {pair:?}: {a:?} vs {b:?}"
+                    );
+                    assert!(
+                        (a.point_a - b.point_a).norm() < 1e-6,
+                        "step {step}, pair {pair:?}"
+                    );
+                    self_compared += 1;
+                }
+                (None, None) => {}
+                other => panic!("step {step}, pair {pair:?}: {other:?}"),
+            }
+        }
+    }
+    assert!(
+        compared > 400 && self_compared > 400,
+        "{compared} obstacle pairs, {self_compared} self pairs"
+    );
+}
