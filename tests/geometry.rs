@@ -248,19 +248,24 @@ fn a_missing_collision_mesh_is_an_error_where_geometry_is_needed() {
     }
 }
 
-/// The bound of a far pair (`Distances::set_exact_within`) is a lower bound of the exact
-/// distance, and every pair the bound could bring within `within` is measured exactly: the
-/// Panda's mesh hulls and the P6R's primitives, among balls, boxes and capsules at random.
-#[test]
-fn far_pairs_get_a_lower_bound_and_near_ones_the_exact_distance() {
-    let panda = urdf::load(
+/// example-robot-data's Panda, to its hand.
+fn panda() -> assur::kinematics::Robot {
+    urdf::load(
         crate_path("urdf/example-robot-data/robots/panda_description/urdf/panda.urdf"),
         &LoadOptions {
             tip: Some("panda_hand".into()),
             ..Default::default()
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// The bound of a far pair (`Distances::set_exact_within`) is a lower bound of the exact
+/// distance, and every pair the bound could bring within `within` is measured exactly: the
+/// Panda's mesh hulls and the P6R's primitives, among balls, boxes and capsules at random.
+#[test]
+fn far_pairs_get_a_lower_bound_and_near_ones_the_exact_distance() {
+    let panda = panda();
     let p6r = urdf::load(crate_path("urdf/p6r.urdf"), &LoadOptions::default()).unwrap();
     let mut rng = Rng::new(31);
     let (mut bounds, mut exact_near) = (0, 0);
@@ -337,19 +342,17 @@ fn far_pairs_get_a_lower_bound_and_near_ones_the_exact_distance() {
     );
 }
 
+/// Two queries' distances agree to 1e-9 m and their witness points to 1e-6 m.
+fn agree((da, pa): (f64, Vector3<f64>), (db, pb): (f64, Vector3<f64>), what: &str) {
+    assert!((da - db).abs() < 1e-9 && (pa - pb).norm() < 1e-6, "{what}");
+}
+
 /// Warm-started queries (each pair's last simplex and direction, `Distances` and
 /// `world::Warm` kept from tick to tick) give the cold queries' distances and witnesses along
 /// a smooth motion: the Panda's hulls against a ball passing the arm, and its hull pairs.
 #[test]
 fn warm_started_distances_equal_cold_ones_along_a_motion() {
-    let panda = urdf::load(
-        crate_path("urdf/example-robot-data/robots/panda_description/urdf/panda.urdf"),
-        &LoadOptions {
-            tip: Some("panda_hand".into()),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let panda = panda();
     let geom = RobotGeometry::new(&panda, MeshMode::ConvexHull).unwrap();
     let n = geom.colliders.len();
     let pairs: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 2..n).map(move |b| (a, b))).collect();
@@ -382,13 +385,10 @@ fn warm_started_distances_equal_cold_ones_along_a_motion() {
         assert_eq!(ours.len(), cold.len(), "step {step}");
         for (a, b) in ours.iter().zip(&cold) {
             assert_eq!(a.collider, b.collider);
-            assert!(
-                (a.distance - b.distance).abs() < 1e-9,
-                "step {step}: {a:?} vs {b:?}"
-            );
-            assert!(
-                (a.point_on_link - b.point_on_link).norm() < 1e-6,
-                "step {step}: {a:?} vs {b:?}"
+            agree(
+                (a.distance, a.point_on_link),
+                (b.distance, b.point_on_link),
+                &format!("step {step}: {a:?} vs {b:?}"),
             );
             compared += 1;
         }
@@ -401,13 +401,10 @@ fn warm_started_distances_equal_cold_ones_along_a_motion() {
                 .unwrap();
             match (ours, cold) {
                 (Some(a), Some(b)) => {
-                    assert!(
-                        (a.distance - b.distance).abs() < 1e-9,
-                        "step {step}, pair {pair:?}: {a:?} vs {b:?}"
-                    );
-                    assert!(
-                        (a.point_a - b.point_a).norm() < 1e-6,
-                        "step {step}, pair {pair:?}"
+                    agree(
+                        (a.distance, a.point_a),
+                        (b.distance, b.point_a),
+                        &format!("step {step}, pair {pair:?}: {a:?} vs {b:?}"),
                     );
                     self_compared += 1;
                 }
