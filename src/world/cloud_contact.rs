@@ -80,16 +80,15 @@ impl ColliderProbe<'_> {
 }
 
 impl Probe for ColliderProbe<'_> {
-    /// A lower bound of the distance over the points within `b`: `cut` itself beyond the ball
-    /// holding its box. Else, for a primitive, its tangent plane's bound at the box's centre
-    /// ([`Primitive::box_bound`], tight for a small box). For a hull, the larger of
+    /// A lower bound of the distance over the points within `b`. For a primitive, its
+    /// tangent plane's bound at the box's centre ([`Primitive::box_bound`], tight for a small
+    /// node). For a hull, `cut` itself beyond the ball holding the box, else the larger of
     /// separating-axis bounds, each only while those before it are below `cut`: along the
     /// line from the capsule's axis to the box's centre and from the collider's own box to it
-    /// (each the gap between the points' and the shape's extents along that line, the points'
-    /// from [`Bounds::spread`]; a convex set
-    /// lies behind the plane through its point nearest an outside point, normal to the line
-    /// between them), the gap between the boxes when they are apart, and the hull's support
-    /// planes ([`ColliderProbe::hull_node`]).
+    /// (each the gap between the points' extent along that line, [`Bounds::spread`], and the
+    /// shape's; a convex set lies behind the plane through its point nearest an outside
+    /// point, normal to the line between them), the gap between the boxes when they are
+    /// apart, and the hull's support planes ([`ColliderProbe::hull_node`]).
     #[inline(always)]
     fn node(&self, b: &Bounds, cut: f64) -> f64 {
         let (a, e, r) = self.capsule;

@@ -914,7 +914,7 @@ fn spread(
         else {
             break;
         };
-        // Nothing left apart from the points taken (1 mm).
+        // Nothing left apart from the points taken (1 mm, squared).
         if far < 1e-6 {
             break;
         }
