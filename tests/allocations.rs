@@ -269,3 +269,53 @@ fn cloud_updates_within_capacity_and_their_ticks_allocate_nothing() {
     let e = cloud.set_points(&over).unwrap_err().to_string();
     assert!(e.contains("`camera`") && e.contains("capacity"), "{e}");
 }
+
+/// A mesh robot's hull with cloud points inside it (a cloud filling a box across the
+/// Panda's forearm at the start, the escape on): the inside points' projections are the
+/// nearest face planes', not parry's EPA (which allocates), so the ticks allocate nothing
+/// while the pair is measured in penetration.
+#[test]
+fn ticks_with_cloud_points_inside_a_hull_allocate_nothing() {
+    use assur::world::Obstacle;
+    let mut s = scene::load(crate_path("scenes/panda_ball.toml")).unwrap();
+    s.params.avoidance.escape.enabled = true;
+    let k = s.robot.forward(&s.q0).unwrap();
+    let link = s.robot.link_id("panda_link5").unwrap();
+    let centre = s.robot.link_pose(&k, link).translation.vector;
+    let points: Vec<[f64; 3]> = (0..4000)
+        .map(|i| {
+            let f = |m: usize| ((i * m) % 997) as f64 / 997.0 - 0.5;
+            [
+                centre.x + 0.2 * f(31),
+                centre.y + 0.2 * f(67),
+                centre.z + 0.2 * f(101),
+            ]
+        })
+        .collect();
+    let cloud = Obstacle::points("inside", &points, 0.004, assur::spatial::screw::Pose::identity()).unwrap();
+    let mut c = Controller::new(s.robot.clone(), s.geometry.clone(), s.params.clone()).unwrap();
+    c.reserve_obstacles(1);
+    c.start(&s.q0).unwrap();
+    let n = s.robot.dof();
+    let (mut q, mut qdot, mut stages) = (s.q0.clone(), vec![0.0; n], Stages::new(n));
+    let obstacles = std::slice::from_ref(&cloud);
+    // The first tick sizes the buffers.
+    let target = s.trajectory.sample(0.0);
+    c.step(0.0, &q, &target, obstacles).unwrap();
+    let (before, mut deepest) = (allocations(), f64::INFINITY);
+    for i in 1..300 {
+        let t = i as f64 * s.dt;
+        let target = s.trajectory.sample(t);
+        let cmd = c.step(t, &q, &target, obstacles).unwrap();
+        qdot.copy_from_slice(cmd.qdot);
+        deepest = cmd
+            .report
+            .pairs
+            .iter()
+            .map(|p| p.distance)
+            .fold(deepest, f64::min);
+        advance(&s, &mut c, t, &mut q, &mut stages, &qdot);
+    }
+    assert_eq!(allocations() - before, 0);
+    assert!(deepest < -0.01, "a link inside the cloud: deepest pair {deepest}");
+}

@@ -65,16 +65,21 @@ impl ColliderProbe<'_> {
     }
 
     /// The projection of the cloud-frame point `p` on the collider's surface (collider frame).
+    /// A hull's: GJK outside; inside, its nearest face plane (a point inside a convex polytope
+    /// is nearest the boundary on the face whose plane is nearest), so no EPA, which would
+    /// allocate.
     fn project(&self, p: PVec) -> PointProjection {
         let local = self.pose.inverse_transform_point(p);
-        match &self.climb {
-            Some(c) => query::point::local_point_projection_on_support_map(
-                c,
-                &mut query::gjk::VoronoiSimplex::new(),
-                local,
-                false,
-            ),
-            None => self.shape.project_local_point(local, false),
+        let Some(hull) = self.shape.as_convex_polyhedron() else {
+            return self.shape.project_local_point(local, false);
+        };
+        let outside = match &self.climb {
+            Some(c) => outside_projection(c, local),
+            None => outside_projection(hull, local),
+        };
+        match outside {
+            Some(point) => PointProjection::new(false, point),
+            None => PointProjection::new(true, inside_projection(hull, local)),
         }
     }
 }
@@ -214,6 +219,36 @@ impl ColliderProbe<'_> {
             _ => bound,
         }
     }
+}
+
+/// parry's projection of the point `p` on `shape` (its frame) by GJK, as
+/// `local_point_projection_on_support_map` starts it; `None` when `p` is inside.
+fn outside_projection<G: SupportMap + ?Sized>(shape: &G, p: PVec) -> Option<PVec> {
+    let (to, from) = (PPose::from_translation(-p), PPose::from_translation(p));
+    let dir = p.try_normalize().unwrap_or(PVec::X);
+    let simplex = &mut query::gjk::VoronoiSimplex::new();
+    simplex.reset(query::gjk::CsoPoint::from_shapes(
+        &from,
+        shape,
+        &query::gjk::ConstantOrigin,
+        dir,
+    ));
+    query::gjk::project_origin(&to, shape, simplex)
+}
+
+/// The point of `hull`'s boundary nearest `p`, a point inside it (both in its frame): the
+/// projection on the face plane nearest `p`.
+fn inside_projection(hull: &parry3d_f64::shape::ConvexPolyhedron, p: PVec) -> PVec {
+    let (points, around) = (hull.points(), hull.vertices_adj_to_face());
+    let mut best = (f64::INFINITY, p);
+    for f in hull.faces() {
+        let on = points[around[f.first_vertex_or_edge as usize] as usize];
+        let depth = f.normal.dot(on - p);
+        if depth < best.0 {
+            best = (depth, p + f.normal * depth);
+        }
+    }
+    best.1
 }
 
 /// A primitive collider's signed distance to a point of its frame, from its formula (the
@@ -437,6 +472,35 @@ mod tests {
         .into_iter()
         .map(|s| Collider::new(LinkId(0), crate::spatial::screw::Pose::identity(), s))
         .collect()
+    }
+
+    /// A hull's projection of a point (its own GJK outside, its nearest face plane inside)
+    /// is parry's (GJK, EPA inside) to 1e-12, for points inside and around random hulls with
+    /// and without an edge index.
+    #[test]
+    fn a_hulls_projection_is_parrys_inside_and_out() {
+        let mut rng = Rng(41);
+        let mut inside = 0;
+        for vertices in [12, 60, 400] {
+            let hull_points: Vec<PVec> = (0..vertices)
+                .map(|_| rng.vec(1.0) * PVec::new(0.05, 0.08, 0.15))
+                .collect();
+            let shape = SharedShape::convex_hull(&hull_points).unwrap();
+            let c = Collider::new(LinkId(0), crate::spatial::screw::Pose::identity(), shape);
+            let probe = ColliderProbe::new(&c, PPose::IDENTITY);
+            for _ in 0..400 {
+                let p = rng.vec(0.12);
+                let ours = probe.project(p);
+                let theirs = c.shape.project_local_point(p, false);
+                assert_eq!(ours.is_inside, theirs.is_inside, "{p:?}");
+                assert!(
+                    (ours.point - theirs.point).length() < 1e-12,
+                    "{p:?}: {ours:?} vs {theirs:?}"
+                );
+                inside += usize::from(ours.is_inside);
+            }
+        }
+        assert!(inside > 100, "{inside} points inside");
     }
 
     /// The probe's bound of every node of the tree is at most the exact distance of each of
