@@ -67,6 +67,11 @@ fn advance(s: &scene::Scene, c: &mut Controller, t: f64, q: &mut [f64], stages: 
 
 /// Runs `ticks` control ticks of `scene` (RK4 stages included) outside `sim::run`, counting
 /// the allocations of the ticks alone.
+/// The smallest distance of `pairs` (infinite when there are none).
+fn nearest_pair(pairs: &[assur::world::Pair]) -> f64 {
+    pairs.iter().map(|p| p.distance).fold(f64::INFINITY, f64::min)
+}
+
 fn tick_scene(file: &str, ticks: usize, damp: bool, authority: bool, escape: bool) -> Seen {
     let mut s = scene::load(crate_path(file)).unwrap();
     s.params.avoidance.escape.enabled = escape;
@@ -254,12 +259,7 @@ fn cloud_updates_within_capacity_and_their_ticks_allocate_nothing() {
         let cmd = c.step(t, &q, &target, obstacles).unwrap();
         qdot.copy_from_slice(cmd.qdot);
         with_chains += usize::from(!cmd.report.chains.is_empty());
-        nearest = cmd
-            .report
-            .pairs
-            .iter()
-            .map(|p| p.distance)
-            .fold(nearest, f64::min);
+        nearest = nearest.min(nearest_pair(&cmd.report.pairs));
         advance(&s, &mut c, t, &mut q, &mut stages, &qdot);
     }
     assert_eq!(allocations() - before, 0);
@@ -308,12 +308,7 @@ fn ticks_with_cloud_points_inside_a_hull_allocate_nothing() {
         let target = s.trajectory.sample(t);
         let cmd = c.step(t, &q, &target, obstacles).unwrap();
         qdot.copy_from_slice(cmd.qdot);
-        deepest = cmd
-            .report
-            .pairs
-            .iter()
-            .map(|p| p.distance)
-            .fold(deepest, f64::min);
+        deepest = deepest.min(nearest_pair(&cmd.report.pairs));
         advance(&s, &mut c, t, &mut q, &mut stages, &qdot);
     }
     assert_eq!(allocations() - before, 0);
