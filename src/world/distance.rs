@@ -861,8 +861,8 @@ const SIDE_ON: f64 = 2e-3;
 /// pair's witness, local) and the points already taken. Returns how many were written.
 /// The facing side comes from the hull's edges (`index`, with a vertex to start the climb
 /// from) when it has them and the side holds
-/// at most [`FACING_MAX`] vertices, else from a scan of every vertex; the same points in the
-/// same order either way.
+/// at most [`FACING_MAX`] vertices, else from a scan of every vertex; the same points either
+/// way (ties go to the higher vertex index, whatever order the side comes in).
 fn facing_vertices(
     points: &[PVec],
     index: Option<(&HullIndex, Option<u32>)>,
@@ -873,14 +873,16 @@ fn facing_vertices(
 ) -> usize {
     let mut side = [0u32; FACING_MAX];
     match index.and_then(|(h, from)| h.facing(toward, slack, from, &mut side)) {
-        Some(n) => spread(side[..n].iter().map(|&i| points[i as usize]), own, out),
+        Some(n) => spread(side[..n].iter().map(|&i| (i, points[i as usize])), own, out),
         None => {
             let top = points
                 .iter()
                 .map(|p| p.dot(toward))
                 .fold(f64::NEG_INFINITY, f64::max);
             spread(
-                points.iter().copied().filter(|p| p.dot(toward) >= top - slack),
+                (0u32..)
+                    .zip(points.iter().copied())
+                    .filter(|(_, p)| p.dot(toward) >= top - slack),
                 own,
                 out,
             )
@@ -891,34 +893,32 @@ fn facing_vertices(
 /// The most vertices of a hull's facing side walked by its edges (beyond, a scan).
 const FACING_MAX: usize = 1024;
 
-/// Up to [`HULL_WITNESSES`] of `candidates`, each the farthest from `own` and those already
-/// taken (ties: the last), into `out`.
+/// Up to [`HULL_WITNESSES`] of `candidates` (vertex index, point), each the farthest from
+/// `own` and those already taken (ties: the higher index), into `out`.
 fn spread(
-    candidates: impl Iterator<Item = PVec> + Clone,
+    candidates: impl Iterator<Item = (u32, PVec)> + Clone,
     own: PVec,
     out: &mut [PVec; MAX_WITNESSES],
 ) -> usize {
     let mut count = 0;
     while count < HULL_WITNESSES {
+        let taken = &out[..count];
         // Squared: the same order, no roots.
-        let apart = |p: &PVec| {
-            out[..count]
-                .iter()
-                .map(|q| (*p - *q).length_squared())
-                .fold((*p - own).length_squared(), f64::min)
-        };
-        let Some((best, far)) = candidates
-            .clone()
-            .map(|p| (p, apart(&p)))
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-        else {
-            break;
-        };
-        // Nothing left apart from the points taken (1 mm, squared).
-        if far < 1e-6 {
-            break;
+        let mut best: Option<(u32, PVec, f64)> = None;
+        for (i, p) in candidates.clone() {
+            let mut far = (p - own).length_squared();
+            for q in taken {
+                far = far.min((p - *q).length_squared());
+            }
+            if best.is_none_or(|(j, _, b)| far > b || (far == b && i > j)) {
+                best = Some((i, p, far));
+            }
         }
-        out[count] = best;
+        // Nothing left apart from the points taken (1 mm, squared).
+        let Some((_, p, _)) = best.filter(|b| b.2 >= 1e-6) else {
+            break;
+        };
+        out[count] = p;
         count += 1;
     }
     count

@@ -107,7 +107,7 @@ impl HullIndex {
     }
 
     /// The vertices within `slack` of the hull's support plane along `toward` (its side
-    /// facing that way), into `out` in ascending order: the support vertex by climbing, then
+    /// facing that way), into `out` in the walk's order: the support vertex by climbing, then
     /// a walk over the edges among vertices that high (a polytope's vertices above a plane
     /// are connected by its edges), the climb started at `from` if given. `None` when there
     /// are more than `out` holds, or the hull has more than [`FACING_VERTICES`] vertices.
@@ -125,13 +125,7 @@ impl HullIndex {
         let floor = self.points[top as usize].dot(toward) - slack;
         // The vertices reached, one bit each; `out` is the walk's queue.
         let mut seen = [0u64; FACING_VERTICES / 64];
-        let mut mark = |v: u32| {
-            let (word, bit) = ((v / 64) as usize, 1u64 << (v % 64));
-            let new = seen[word] & bit == 0;
-            seen[word] |= bit;
-            new
-        };
-        mark(top);
+        seen[(top / 64) as usize] |= 1u64 << (top % 64);
         *out.first_mut()? = top;
         let mut len = 1;
         let mut i = 0;
@@ -139,22 +133,15 @@ impl HullIndex {
             let v = out[i] as usize;
             let (lo, hi) = (self.start[v] as usize, self.start[v + 1] as usize);
             for (&n, p) in self.neighbours[lo..hi].iter().zip(&self.around[lo..hi]) {
-                if p.dot(toward) >= floor && mark(n) {
+                let (word, bit) = ((n / 64) as usize, 1u64 << (n % 64));
+                // One branch, rarely taken: high enough and not reached yet.
+                if (p.dot(toward) >= floor) & (seen[word] & bit == 0) {
+                    seen[word] |= bit;
                     *out.get_mut(len)? = n;
                     len += 1;
                 }
             }
             i += 1;
-        }
-        // In ascending order, from the bits.
-        let mut k = 0;
-        for (w, &bits) in seen[..self.points.len().div_ceil(64)].iter().enumerate() {
-            let mut b = bits;
-            while b != 0 {
-                out[k] = (w * 64) as u32 + b.trailing_zeros();
-                k += 1;
-                b &= b - 1;
-            }
         }
         Some(len)
     }
@@ -252,7 +239,9 @@ mod tests {
                 .filter(|&i| index.points[i as usize].dot(toward) >= top - slack)
                 .collect();
             if let Some(n) = index.facing(toward, slack, None, &mut out) {
-                assert_eq!(&out[..n], &scanned[..], "toward {toward:?}, slack {slack}");
+                let mut walked = out[..n].to_vec();
+                walked.sort_unstable();
+                assert_eq!(walked, scanned, "toward {toward:?}, slack {slack}");
                 compared += 1;
             } else {
                 assert!(scanned.len() > out.len());
