@@ -313,8 +313,13 @@ impl Controller {
         let factored = matches!(free.motion, FreeMotion::Factored { .. });
         self.selector
             .select_chains(&at, &mut self.report, obstacles, &mut self.ws, factored);
-        self.selector
-            .collect_guards(&at, &mut self.report, obstacles, &self.distances, &self.shapes);
+        self.selector.collect_guards(
+            &at,
+            &mut self.report,
+            obstacles,
+            &mut self.distances,
+            &self.shapes,
+        );
         let evaluated = solve::evaluate(&at, &mut self.report, free, &mut self.ws, &mut self.qdot)?;
         // The escape ranks below the task: a step whose task yielded while escaping stops the
         // escape until the next search.

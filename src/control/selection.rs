@@ -419,7 +419,7 @@ impl Selector {
         at: &At,
         report: &mut Report,
         obstacles: &[Obstacle],
-        distances: &Distances,
+        distances: &mut Distances,
         shapes: &RobotGeometry,
     ) {
         report.guards.clear();

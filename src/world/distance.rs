@@ -8,6 +8,7 @@ use parry3d_f64::query;
 use parry3d_f64::shape::{PolygonalFeature, Shape, SupportMap};
 
 use super::cloud_contact::{cloud_contact, cloud_projection};
+use super::facing::Sides;
 use super::hull::{Climb, HullIndex};
 use super::shape::{
     Collider, GeometryError, Obstacle, RobotGeometry, from_parry, segment_point, to_parry, to_parry_vector,
@@ -399,6 +400,8 @@ pub struct Distances {
     nearest_only: bool,
     /// Then the first collider of the link nearest last time.
     first_collider: usize,
+    /// The hulls' facing sides of the last witness calls.
+    sides: Sides,
 }
 
 /// A lower bound of the distance from collider `c` at `pose` to a bounded obstacle: from
@@ -474,6 +477,7 @@ impl Distances {
             exact_within: None,
             nearest_only: false,
             first_collider: 0,
+            sides: Sides::default(),
         };
         d.reserve(obstacles);
         d
@@ -764,7 +768,7 @@ impl Distances {
     /// Balls give none. Call after [`Distances::measure`] at the same posture.
     /// Allocation-free.
     pub fn witnesses(
-        &self,
+        &mut self,
         geometry: &RobotGeometry,
         obstacles: &[Obstacle],
         pair: &Pair,
@@ -793,10 +797,9 @@ impl Distances {
                     hull.points(),
                     collider.hull.as_deref().map(|h| {
                         // From where the pair's query left the hull: near the facing side.
-                        let from = self
-                            .warm
-                            .get(pair.obstacle * geometry.colliders.len() + pair.collider);
-                        (h, from.and_then(|w| w.vertex[1]))
+                        let key = pair.obstacle * geometry.colliders.len() + pair.collider;
+                        let from = self.warm.get(key).and_then(|w| w.vertex[1]);
+                        (h, key, from, &mut self.sides)
                     }),
                     toward,
                     own,
@@ -859,21 +862,27 @@ const SIDE_ON: f64 = 2e-3;
 /// Up to [`MAX_WITNESSES`] of a hull's `points` (local frame) within `slack` of its support
 /// plane in the direction `toward`, spread out: each the candidate farthest from `own` (the
 /// pair's witness, local) and the points already taken. Returns how many were written.
-/// The facing side comes from the hull's edges (`index`, with a vertex to start the climb
-/// from) when it has them and the side holds
-/// at most [`FACING_MAX`] vertices, else from a scan of every vertex; the same points either
-/// way (ties go to the higher vertex index, whatever order the side comes in).
+/// The facing side comes from the hull's edges (`index`, with the pair's key, a vertex to
+/// start the climb from and the kept sides) when it has them and the side holds at most
+/// [`SIDE_KEPT`](super::facing::SIDE_KEPT) vertices, else from a scan of every vertex; the
+/// same points either way (ties go to the higher vertex index, whatever order the side comes
+/// in).
 fn facing_vertices(
     points: &[PVec],
-    index: Option<(&HullIndex, Option<u32>)>,
+    index: Option<(&HullIndex, usize, Option<u32>, &mut Sides)>,
     toward: PVec,
     own: PVec,
     slack: f64,
     out: &mut [PVec; MAX_WITNESSES],
 ) -> usize {
-    let mut side = [0u32; FACING_MAX];
-    match index.and_then(|(h, from)| h.facing(toward, slack, from, &mut side)) {
-        Some(n) => spread(side[..n].iter().map(|&i| (i, points[i as usize])), own, out),
+    match index.and_then(|(h, key, from, sides)| sides.facing(h, key, toward, slack, from)) {
+        Some((side, floor)) => spread(
+            side.iter()
+                .map(|&i| (i, points[i as usize]))
+                .filter(|(_, p)| p.dot(toward) >= floor),
+            own,
+            out,
+        ),
         None => {
             let top = points
                 .iter()
@@ -889,9 +898,6 @@ fn facing_vertices(
         }
     }
 }
-
-/// The most vertices of a hull's facing side walked by its edges (beyond, a scan).
-const FACING_MAX: usize = 1024;
 
 /// Up to [`HULL_WITNESSES`] of `candidates` (vertex index, point), each the farthest from
 /// `own` and those already taken (ties: the higher index), into `out`.

@@ -12,6 +12,7 @@
 //! scan (up to ties between vertices equally far), so the same distances.
 
 use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use parry3d_f64::math::Vector as PVec;
 use parry3d_f64::shape::{ConvexPolyhedron, SupportMap};
@@ -19,8 +20,12 @@ use parry3d_f64::shape::{ConvexPolyhedron, SupportMap};
 /// A hull's edge graph and start table, built once at load.
 #[derive(Clone, Debug)]
 pub(crate) struct HullIndex {
+    /// Which hull this is (unique per [`HullIndex::new`]; a clone has the same vertices).
+    id: u64,
     /// The hull's vertices (its local frame), as parry's hull holds them.
     points: Vec<PVec>,
+    /// The largest distance of a vertex from the centre of the vertices' bounding box.
+    radius: f64,
     /// `neighbours[start[v]..start[v + 1]]`: the vertices one edge from `v`.
     start: Vec<u32>,
     neighbours: Vec<u32>,
@@ -67,8 +72,17 @@ impl HullIndex {
                 }
             }
         }
+        let (lo, hi) = points.iter().fold(
+            (PVec::splat(f64::INFINITY), PVec::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let centre = (lo + hi) / 2.0;
+        let radius = points.iter().map(|p| (*p - centre).length()).fold(0.0, f64::max);
+        static NEXT: AtomicU64 = AtomicU64::new(0);
         Some(HullIndex {
+            id: NEXT.fetch_add(1, Ordering::Relaxed),
             points,
+            radius,
             start,
             neighbours,
             around,
@@ -109,20 +123,22 @@ impl HullIndex {
     /// The vertices within `slack` of the hull's support plane along `toward` (its side
     /// facing that way), into `out` in the walk's order: the support vertex by climbing, then
     /// a walk over the edges among vertices that high (a polytope's vertices above a plane
-    /// are connected by its edges), the climb started at `from` if given. `None` when there
-    /// are more than `out` holds, or the hull has more than [`FACING_VERTICES`] vertices.
+    /// are connected by its edges), the climb started at `from` if given; with how many and
+    /// the support vertex's height along `toward`. `None` when there are more than `out`
+    /// holds, or the hull has more than [`FACING_VERTICES`] vertices.
     pub(crate) fn facing(
         &self,
         toward: PVec,
         slack: f64,
         from: Option<u32>,
         out: &mut [u32],
-    ) -> Option<usize> {
+    ) -> Option<(usize, f64)> {
         if self.points.len() > FACING_VERTICES {
             return None;
         }
         let top = self.climb(toward, from.filter(|&v| (v as usize) < self.points.len()));
-        let floor = self.points[top as usize].dot(toward) - slack;
+        let height = self.points[top as usize].dot(toward);
+        let floor = height - slack;
         // The vertices reached, one bit each; `out` is the walk's queue.
         let mut seen = [0u64; FACING_VERTICES / 64];
         seen[(top / 64) as usize] |= 1u64 << (top % 64);
@@ -143,7 +159,22 @@ impl HullIndex {
             }
             i += 1;
         }
-        Some(len)
+        Some((len, height))
+    }
+
+    /// The hull's vertices (its local frame).
+    pub(crate) fn points(&self) -> &[PVec] {
+        &self.points
+    }
+
+    /// Which hull this is: equal ids, equal vertices.
+    pub(crate) fn id(&self) -> u64 {
+        self.id
+    }
+
+    /// The largest distance of a vertex from the centre of the vertices' bounding box.
+    pub(crate) fn radius(&self) -> f64 {
+        self.radius
     }
 
     /// The hull as a support map for one query (it walks from where its last call ended).
@@ -238,7 +269,7 @@ mod tests {
             let scanned: Vec<u32> = (0..index.points.len() as u32)
                 .filter(|&i| index.points[i as usize].dot(toward) >= top - slack)
                 .collect();
-            if let Some(n) = index.facing(toward, slack, None, &mut out) {
+            if let Some((n, _)) = index.facing(toward, slack, None, &mut out) {
                 let mut walked = out[..n].to_vec();
                 walked.sort_unstable();
                 assert_eq!(walked, scanned, "toward {toward:?}, slack {slack}");

@@ -6,6 +6,7 @@ mod cloud;
 mod cloud_contact;
 mod cloud_file;
 mod distance;
+mod facing;
 mod hull;
 mod shape;
 
