@@ -876,13 +876,7 @@ fn facing_vertices(
     out: &mut [PVec; MAX_WITNESSES],
 ) -> usize {
     match index.and_then(|(h, key, from, sides)| sides.facing(h, key, toward, slack, from)) {
-        Some((side, floor)) => spread(
-            side.iter()
-                .map(|&i| (i, points[i as usize]))
-                .filter(|(_, p)| p.dot(toward) >= floor),
-            own,
-            out,
-        ),
+        Some(side) => spread(side.iter().map(|&i| (i, points[i as usize])), own, out),
         None => {
             let top = points
                 .iter()

@@ -29,6 +29,8 @@ pub(crate) struct Sides {
     kept: [Side; SIDES],
     /// The slot the next new key takes.
     next: usize,
+    /// The last answer: the side picked out of a kept one.
+    picked: [u32; SIDE_KEPT],
 }
 
 #[derive(Clone, Debug)]
@@ -60,16 +62,16 @@ impl Default for Sides {
         Sides {
             kept: std::array::from_fn(|_| Side::default()),
             next: 0,
+            picked: [0; SIDE_KEPT],
         }
     }
 }
 
 impl Sides {
-    /// The facing side of `hull` along `toward` within `slack` ([`HullIndex::facing`]'s set)
-    /// as vertices of which it is those whose height `v·toward` is at least the returned
-    /// floor. From the side kept for `pair` when every vertex facing now was kept, else
-    /// walked again (from vertex `from`), [`SIDE_MARGIN`] deeper, and kept. `None` when the
-    /// side has more than [`SIDE_KEPT`] vertices.
+    /// The facing side of `hull` along `toward` within `slack`: [`HullIndex::facing`]'s
+    /// vertices, in some order. Picked out of the side kept for `pair` when every vertex
+    /// facing now was kept, else walked again (from vertex `from`), [`SIDE_MARGIN`] deeper,
+    /// kept and picked out. `None` when the side has more than [`SIDE_KEPT`] vertices.
     ///
     /// Why a kept side holds the whole side: with `u` the support vertex along the kept
     /// direction `t₀`, a vertex `v` facing `t` within `slack` has `(v − u)·t ≥ −slack`, and
@@ -84,43 +86,52 @@ impl Sides {
         toward: PVec,
         slack: f64,
         from: Option<u32>,
-    ) -> Option<(&[u32], f64)> {
+    ) -> Option<&[u32]> {
         let key = Some((hull.id(), pair));
         let points = hull.points();
-        let found = self.kept.iter().position(|s| s.key == key);
-        if let Some(k) = found {
-            let s = &self.kept[k];
+        let found = self.kept.iter().position(|s| s.key == key).filter(|&k| {
             // 1e-12 m: room for rounding in the heights.
-            if slack + 2.0 * hull.radius() * (toward - s.toward).length() + 1e-12 <= s.depth {
+            let s = &self.kept[k];
+            slack + 2.0 * hull.radius() * (toward - s.toward).length() + 1e-12 <= s.depth
+        });
+        let (side, top) = match found {
+            Some(k) => {
                 let s = &self.kept[k];
-                let vertices = &s.vertices[..s.len];
-                let top = vertices
+                let side = &s.vertices[..s.len];
+                let top = side
                     .iter()
                     .map(|&v| points[v as usize].dot(toward))
                     .fold(f64::NEG_INFINITY, f64::max);
-                return Some((vertices, top - slack));
+                (side, top)
+            }
+            None => {
+                let k = match self.kept.iter().position(|s| s.key == key) {
+                    Some(k) => k,
+                    None => {
+                        let k = self.next;
+                        self.next = (k + 1) % SIDES;
+                        k
+                    }
+                };
+                let s = &mut self.kept[k];
+                s.key = None;
+                // Deeper when it fits; else as deep as asked (kept for this direction only).
+                let (depth, (len, top)) = [slack + SIDE_MARGIN, slack].into_iter().find_map(|depth| {
+                    hull.facing(toward, depth, from, &mut s.vertices)
+                        .map(|r| (depth, r))
+                })?;
+                (s.key, s.toward, s.depth, s.len) = (key, toward, depth, len);
+                (&s.vertices[..len], top)
+            }
+        };
+        let mut n = 0;
+        for &v in side {
+            if points[v as usize].dot(toward) >= top - slack {
+                self.picked[n] = v;
+                n += 1;
             }
         }
-        let k = found.unwrap_or_else(|| {
-            let k = self.next;
-            self.next = (k + 1) % SIDES;
-            k
-        });
-        let s = &mut self.kept[k];
-        s.key = None;
-        // Deeper when it fits; else exactly as deep as asked (kept only for this direction).
-        let (depth, (len, top)) = [slack + SIDE_MARGIN, slack].into_iter().find_map(|depth| {
-            hull.facing(toward, depth, from, &mut s.vertices)
-                .map(|r| (depth, r))
-        })?;
-        *s = Side {
-            key,
-            toward,
-            depth,
-            len,
-            ..*s
-        };
-        Some((&s.vertices[..len], top - slack))
+        Some(&self.picked[..n])
     }
 }
 
@@ -174,14 +185,10 @@ mod tests {
                 .iter()
                 .find(|s| s.key == Some((hull.id(), pair)))
                 .map(|s| (s.toward, s.depth));
-            let Some((vertices, floor)) = sides.facing(&hull, pair, toward, slack, None) else {
+            let Some(side) = sides.facing(&hull, pair, toward, slack, None) else {
                 panic!("call {i}: a side of this hull fits");
             };
-            let mut picked: Vec<u32> = vertices
-                .iter()
-                .copied()
-                .filter(|&v| hull.points()[v as usize].dot(toward) >= floor)
-                .collect();
+            let mut picked = side.to_vec();
             picked.sort_unstable();
             let top = hull
                 .points()
