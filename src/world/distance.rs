@@ -557,7 +557,7 @@ impl Distances {
                 let p = to_parry(f);
                 // The box of the box (a hull's own would scan every vertex): looser, which
                 // only lets more pairs through to the exact query.
-                let b = c.local_aabb.transform_by(&p);
+                let b = c.placed_aabb(f);
                 all = Some(all.map_or(b, |a| a.merged(&b)));
                 self.boxes.push(b);
                 self.poses.push(p);

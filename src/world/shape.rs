@@ -313,6 +313,19 @@ impl Collider {
         }
     }
 
+    /// The shape's bounding box in the frame `frame` is given in (the shape's pose there):
+    /// parry's `Aabb::transform_by`, from the pose's rotation matrix instead of a quaternion
+    /// (a mesh robot's tick placed a box per collider; the conversion was most of it).
+    pub(crate) fn placed_aabb(&self, frame: &Pose) -> Aabb {
+        let (r, t) = (&frame.rotation, &frame.translation.vector);
+        let centre = r * from_parry(self.local_aabb.center()) + t;
+        let half = r.matrix().abs() * from_parry(self.local_aabb.half_extents());
+        Aabb::new(
+            to_parry_vector(&(centre - half)),
+            to_parry_vector(&(centre + half)),
+        )
+    }
+
     /// The radius of a ball about the link frame's origin that holds the shape.
     pub fn reach(&self) -> f64 {
         let aabb = self.local_aabb;
@@ -615,5 +628,60 @@ impl Obstacle {
     /// Whether this obstacle is an infinite half-space.
     pub fn is_plane(&self) -> bool {
         matches!(self.kind, Geometry::Plane)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    use parry3d_f64::shape::SharedShape;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+
+    /// The placed box is parry's (`Aabb::transform_by` at the same pose) to rounding, for a
+    /// box, a capsule and a hull at random poses.
+    #[test]
+    fn a_placed_box_is_parrys() {
+        let mut rng = StdRng::seed_from_u64(11);
+        let mut unit = |rng: &mut StdRng| {
+            Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+        };
+        let points: Vec<PVec> = (0..200)
+            .map(|_| to_parry_vector(&unit(&mut rng).normalize()))
+            .collect();
+        let shapes = [
+            SharedShape::cuboid(0.1, 0.02, 0.3),
+            SharedShape::capsule_z(0.2, 0.05),
+            SharedShape::convex_hull(&points).unwrap(),
+        ];
+        for shape in shapes {
+            let local = Pose::from_parts(
+                Translation3::from(unit(&mut rng) * 0.1),
+                UnitQuaternion::from_scaled_axis(unit(&mut rng)).to_rotation_matrix(),
+            );
+            let c = Collider::new(LinkId(0), local, shape);
+            for _ in 0..100 {
+                let frame = Pose::from_parts(
+                    Translation3::from(unit(&mut rng)),
+                    UnitQuaternion::from_scaled_axis(unit(&mut rng) * 3.0).to_rotation_matrix(),
+                );
+                let ours = c.placed_aabb(&frame);
+                let parrys = c.local_aabb.transform_by(&to_parry(&frame));
+                assert!(
+                    (ours.mins - parrys.mins).abs().max_element() < 1e-12,
+                    "{ours:?} {parrys:?}"
+                );
+                assert!(
+                    (ours.maxs - parrys.maxs).abs().max_element() < 1e-12,
+                    "{ours:?} {parrys:?}"
+                );
+            }
+        }
     }
 }
