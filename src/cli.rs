@@ -528,6 +528,9 @@ fn print_summary(s: &Summary) {
                 a.t
             ),
         }
+        if let Some(c) = a.from_run_posture {
+            println!("  from the run's own  posture, the self-motion reaches {c:.4} m (reach oracle, local)");
+        }
     }
     println!(
         "  time in status      regular {:.3} s, damped {:.3} s, singular {:.3} s",

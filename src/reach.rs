@@ -100,6 +100,11 @@ pub struct Reach {
     pub joint_distance: f64,
     /// How many starts reached the target.
     pub on_target: usize,
+    /// The clearance the ascent reached from the posture given (brought onto the target
+    /// first): what the self-motion finds near where the robot is, on its own branch of the
+    /// manifold (a local search: a lower bound of what is reachable from there). `None` when
+    /// that posture did not reach the target or brought the robot's links together.
+    pub from_given: Option<f64>,
 }
 
 /// The best clearance over the self-motion manifold of `robot` for the tip on `target`
@@ -126,6 +131,7 @@ pub fn best_clearance(
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let mut best: Option<Reach> = None;
     let mut on_target = 0;
+    let mut from_given = None;
     let mut q = vec![0.0; n];
     let mut ascent = Ascent::new(n);
     for start in 0..=options.starts {
@@ -146,6 +152,9 @@ pub fn best_clearance(
             continue;
         }
         let clearance = ascent.run(robot, shapes, &mut sm, (target, now), &mut q, options)?;
+        if start == 0 {
+            from_given = Some(clearance);
+        }
         if best.as_ref().is_none_or(|b| clearance > b.clearance) {
             let joint_distance = q
                 .iter()
@@ -158,13 +167,18 @@ pub fn best_clearance(
                 posture: q.clone(),
                 joint_distance,
                 on_target: 0,
+                from_given: None,
             });
         }
         if best.as_ref().is_some_and(|b| b.clearance >= options.stop_at) {
             break;
         }
     }
-    Ok(best.map(|b| Reach { on_target, ..b }))
+    Ok(best.map(|b| Reach {
+        on_target,
+        from_given,
+        ..b
+    }))
 }
 
 fn check(o: &ReachOptions) -> Result<(), ReachError> {

@@ -199,7 +199,8 @@ impl Observer for Watch {
 /// clearances.
 #[derive(Default)]
 struct Tally {
-    table: BTreeMap<(&'static str, &'static str, &'static str), (usize, usize)>,
+    /// (runs, avoidable, avoidable from the run's own posture) by (robot, kind, status).
+    table: BTreeMap<(&'static str, &'static str, &'static str), (usize, usize, usize)>,
     named: Vec<String>,
     failures: Vec<String>,
     fixed_collisions: Vec<String>,
@@ -241,8 +242,13 @@ impl Tally {
             .entry((arm, kind, summary.status.as_str()))
             .or_default();
         entry.0 += 1;
-        if summary.avoidability.as_ref().is_some_and(|a| a.avoidable) {
+        if let Some(a) = summary.avoidability.as_ref().filter(|a| a.avoidable) {
             entry.1 += 1;
+            if a.from_run_posture
+                .is_some_and(|c| c >= s.params.avoidance.safety_distance)
+            {
+                entry.2 += 1;
+            }
         }
         if summary.status != RunStatus::Completed && !moving {
             self.named.push(format!("{} {}", s.name, summary.status.as_str()));
@@ -271,17 +277,20 @@ impl Tally {
     /// Prints the table and the lists, and asserts the rule held in every run.
     fn report(mut self) {
         println!("status by robot over {} scenes:", self.runs);
-        let (mut violations, mut avoidable_total) = (0, 0);
-        for ((arm, kind, status), (n, avoidable)) in &self.table {
+        let (mut violations, mut avoidable_total, mut local_total) = (0, 0, 0);
+        for ((arm, kind, status), (n, avoidable, local)) in &self.table {
             println!(
-                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle)"
+                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture)"
             );
             if ["collision", "safety_violated", "task_relaxed"].contains(status) {
                 violations += n;
                 avoidable_total += avoidable;
+                local_total += local;
             }
         }
-        println!("violations the oracle calls avoidable: {avoidable_total} of {violations}");
+        println!(
+            "violations the oracle calls avoidable: {avoidable_total} of {violations}; {local_total} of them from the run's own posture (its branch of the self-motion)"
+        );
         println!("fixed-obstacle scenes not completed: {:?}", self.named);
         // Among fixed obstacles a collision is the controller's own doing; each is named.
         println!(

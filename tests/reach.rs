@@ -118,6 +118,34 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
         "oracle {} vs brute force {brute}",
         reach.clearance
     );
+    // From the posture given, the ascent stays on its branch: no lower than where it began,
+    // no higher than that branch's best (traced), nor than the best of all.
+    let own = reach.from_given.expect("the posture given is on the target");
+    let start_clearance = sm
+        .clearance(
+            robot,
+            &scene.geometry,
+            &q,
+            Ahead {
+                obstacles: &obstacles,
+                seconds: 0.0,
+            },
+            1.0,
+        )
+        .unwrap();
+    let branch = trace(&scene, &mut sm, &target, &q, 2e-3, 20_000);
+    eprintln!(
+        "from the posture given {own:.6} m: began at {start_clearance:.6}, its branch's best {branch:.6}"
+    );
+    assert!(
+        own >= start_clearance - 1e-12,
+        "{own} below the start's {start_clearance}"
+    );
+    assert!(
+        own <= branch + 1e-3 && own <= reach.clearance + 1e-12,
+        "{own} vs {branch}, {}",
+        reach.clearance
+    );
     // The posture returned is on the target, within the limits, and has that clearance.
     assert!(sm.task_error(robot, &reach.posture, &target).within(1e-6));
     assert!(

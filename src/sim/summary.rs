@@ -117,6 +117,13 @@ pub struct Avoidability {
     pub best_clearance: Option<f64>,
     /// How far that posture is from the run's posture at `t` (joint-space norm).
     pub joint_distance: Option<f64>,
+    /// The clearance the oracle's ascent reaches from the run's own posture at `t` (brought
+    /// onto the target): at least the safety distance means a clear posture lies on the
+    /// run's own branch of the self-motion, near where the robot was; below it, the clear
+    /// posture found is elsewhere (another start: often another inverse-kinematics branch,
+    /// which the self-motion cannot reach with the tip held). A local search, so a lower
+    /// bound. `None`: that posture did not reach the target, or no answer.
+    pub from_run_posture: Option<f64>,
 }
 
 /// Seconds spent in each solver status.
@@ -473,6 +480,7 @@ fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Opt
         avoidable: reach.as_ref().is_some_and(|r| r.clearance >= safety),
         best_clearance: reach.as_ref().map(|r| r.clearance),
         joint_distance: reach.as_ref().map(|r| r.joint_distance),
+        from_run_posture: reach.as_ref().and_then(|r| r.from_given),
     })
 }
 
