@@ -645,7 +645,7 @@ mod tests {
     #[test]
     fn a_placed_box_is_parrys() {
         let mut rng = StdRng::seed_from_u64(11);
-        let mut unit = |rng: &mut StdRng| {
+        let unit = |rng: &mut StdRng| {
             Vector3::new(
                 rng.random_range(-1.0..1.0),
                 rng.random_range(-1.0..1.0),
