@@ -137,13 +137,14 @@ impl Escape {
         })
     }
 
-    /// At the step (time `t`, posture `q`): searches again when due, else keeps the direction.
+    /// At the step (time `t`, posture `q`, whose smallest moving-link distance the step
+    /// measured is `now`): searches again when due, else keeps the direction.
     pub fn update(
         &mut self,
         t: f64,
         robot: &Robot,
         shapes: &RobotGeometry,
-        q: &[f64],
+        (q, now): (&[f64], f64),
         obstacles: &[Obstacle],
         a: &Avoidance,
     ) -> Result<(), ControlError> {
@@ -181,7 +182,12 @@ impl Escape {
                 obstacles,
                 seconds: dt * i as f64,
             };
-            let c = self.sm.clearance(robot, shapes, q, then, cutoff)?;
+            // With every obstacle still, staying is the step's own clearance.
+            let c = if moving {
+                self.sm.clearance(robot, shapes, q, then, cutoff)?
+            } else {
+                now.min(cutoff)
+            };
             stay = stay.min(c);
             if c < a.safety_distance {
                 below |= 1 << i;
