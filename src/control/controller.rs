@@ -297,13 +297,7 @@ impl Controller {
         if self.params.method == Method::Annihilator && self.selector.redundancy() > 0 {
             let a = &self.params.avoidance;
             // The step's smallest moving-link distance (the escape's staying, obstacles still).
-            let now = self
-                .report
-                .pairs
-                .iter()
-                .filter(|p| self.robot.link(p.link).body > 0)
-                .map(|p| p.distance)
-                .fold(f64::INFINITY, f64::min);
+            let now = self.report.nearest_moving(&self.robot);
             self.escape
                 .update(t, &self.robot, &self.shapes, (q, now), obstacles, a)?;
             if self.escape.active() {

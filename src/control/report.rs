@@ -323,6 +323,18 @@ pub struct Report {
     pub escape: Option<EscapeReport>,
 }
 
+impl Report {
+    /// The smallest distance between a moving link (its body not the base's) and an
+    /// obstacle among the measured pairs; infinite when none was measured.
+    pub fn nearest_moving(&self, robot: &Robot) -> f64 {
+        self.pairs
+            .iter()
+            .filter(|p| robot.link(p.link).body > 0)
+            .map(|p| p.distance)
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
 /// The escape a step takes (DESIGN §4, "Escape"): what its last search predicted.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct EscapeReport {

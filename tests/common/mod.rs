@@ -141,13 +141,7 @@ pub struct Clearances(pub Vec<(f64, f64)>, pub Vec<(f64, f64)>);
 
 impl assur::sim::Observer for Clearances {
     fn step(&mut self, scene: &assur::sim::Scene, v: &assur::sim::StepView<'_>) {
-        let d = v
-            .report
-            .pairs
-            .iter()
-            .filter(|p| scene.robot.link(p.link).body > 0)
-            .map(|p| p.distance)
-            .fold(f64::INFINITY, f64::min);
+        let d = v.report.nearest_moving(&scene.robot);
         self.0.push((v.t, d));
         let s = v
             .report
