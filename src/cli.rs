@@ -529,7 +529,9 @@ fn print_summary(s: &Summary) {
             ),
         }
         if let Some(c) = a.from_run_posture {
-            println!("  from the run's own  posture, the self-motion reaches {c:.4} m (reach oracle, local)");
+            println!(
+                "  from own posture    the self-motion reaches {c:.4} m from the run's posture at that instant (reach oracle, local)"
+            );
         }
     }
     println!(

@@ -517,7 +517,8 @@ fn authority_selection_keeps_the_extended_jacobian_regular() {
 /// ball coming at its elbow toward the shoulder–wrist axis and along it. The minimum-norm
 /// baseline goes inside the ball; the default method with the escape completes (clearance ≥
 /// d_s − 1 mm, pose within 1e-3 m); without the escape it does not, and the reachability
-/// oracle calls that violation avoidable.
+/// oracle calls that violation avoidable, from the run's own posture (its branch of the
+/// self-motion, where the escape goes).
 #[test]
 fn the_escape_keeps_task_and_clearance_where_first_order_authority_fails() {
     for file in [
@@ -549,6 +550,11 @@ fn the_escape_keeps_task_and_clearance_where_first_order_authority_fails() {
         );
         let verdict = without.avoidability.as_ref().expect("a violation is judged");
         assert!(verdict.avoidable, "{file}: {verdict:?}");
+        // And on the run's own branch of the self-motion: where the escape can go.
+        assert!(
+            verdict.from_run_posture.is_some_and(|c| c >= d_s),
+            "{file}: {verdict:?}"
+        );
         s.params.method = Method::Pseudoinverse;
         let baseline = sim::run(&s, None).unwrap();
         assert!(
@@ -646,4 +652,35 @@ fn the_panda_on_a_rail_passes_two_balls_with_the_pose_held() {
         "{:?}",
         baseline.min_clearance
     );
+}
+
+/// `assur run` gives the oracle's verdict from the run's own posture beside the best found
+/// anywhere: the P6R with two obstacles and one degree of redundancy gives its task up
+/// (`task_relaxed`); a clear posture exists elsewhere on the target, but the ascent from
+/// where the robot was stays below the safety distance. The text and `--json` say the same.
+#[test]
+fn assur_run_prints_the_verdict_from_the_runs_own_posture() {
+    let file = "scenes/p6r_two_obstacles_one_dof.toml";
+    let out = common::assur(&["run", file, "--quiet", "--json", "-"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let verdict = &json["avoidability"];
+    let safety = scene::load(crate_path(file))
+        .unwrap()
+        .params
+        .avoidance
+        .safety_distance;
+    let (best, own) = (
+        verdict["best_clearance"].as_f64().unwrap(),
+        verdict["from_run_posture"].as_f64().unwrap(),
+    );
+    assert_eq!(verdict["avoidable"], serde_json::Value::Bool(true), "{verdict}");
+    assert!(best >= safety && own < safety && own <= best, "{verdict}");
+    let text = common::assur(&["run", file]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("from own posture"))
+        .unwrap_or_else(|| panic!("no line from the run's own posture in:\n{text}"));
+    assert!(line.contains(&format!("{own:.4} m")), "{line}");
 }

@@ -3,7 +3,7 @@
 //! The witnesses of a hull link near an obstacle (DESIGN §4: a link side-on to a face) are
 //! the far ends of its facing side: the vertices within a slack of its support plane toward
 //! the obstacle. A finely tessellated link (the Kinova's COLLADA meshes) has some fifty of
-//! them within 2 mm, and walking them over the hull's edges every tick cost a tenth of the
+//! them within 2 mm, and walking them over the hull's edges every tick cost about 15 % of the
 //! tick. The direction toward the obstacle turns little between ticks, so [`Sides`] walks a
 //! side [`SIDE_MARGIN`] deeper than asked and keeps it: while every vertex that can face the
 //! obstacle now was within the kept depth (a bound from how far the direction turned), the
