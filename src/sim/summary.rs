@@ -119,10 +119,12 @@ pub struct Avoidability {
     pub joint_distance: Option<f64>,
     /// The clearance the oracle's ascent reaches from the run's own posture at `t` (brought
     /// onto the target): at least the safety distance means a clear posture lies on the
-    /// run's own branch of the self-motion, near where the robot was; below it, the clear
-    /// posture found is elsewhere (another start: often another inverse-kinematics branch,
-    /// which the self-motion cannot reach with the tip held). A local search, so a lower
-    /// bound. `None`: that posture did not reach the target, or no answer.
+    /// run's own branch of the self-motion, reached from where the robot was by steps along
+    /// it, each projected back onto the target (the steps grow after each gain, so crossing
+    /// to another branch is not ruled out); below it, the clear posture found is elsewhere
+    /// (another start: often another inverse-kinematics branch, which the self-motion
+    /// cannot reach with the tip held). A local search, so a lower bound. `None`: that
+    /// posture did not reach the target, or no answer.
     pub from_run_posture: Option<f64>,
 }
 
