@@ -196,6 +196,34 @@ impl Simplex {
         self.len > 0
     }
 
+    /// [`Simplex::start`] for a point's projection onto a shape (shape 2 parry's
+    /// `ConstantOrigin` at `point`, as [`Simplex::keep_point`] kept it): each support point
+    /// placed at `point` with no transform (a translation moves the origin there exactly).
+    fn start_point(&self, point: PVec, simplex: &mut query::gjk::VoronoiSimplex) -> bool {
+        for (i, &(a, _)) in self.points[..self.len].iter().enumerate() {
+            let p = query::gjk::CsoPoint::new(a, point);
+            if i == 0 {
+                simplex.reset(p);
+            } else {
+                simplex.add_point(p);
+            }
+        }
+        self.len > 0
+    }
+
+    /// [`Simplex::keep`] for a point's projection (shape 2 the origin: nothing to keep of
+    /// it).
+    fn keep_point(simplex: &query::gjk::VoronoiSimplex) -> Self {
+        let mut s = Simplex {
+            len: (simplex.dimension() + 1).min(4),
+            ..Simplex::default()
+        };
+        for i in 0..s.len {
+            s.points[i] = (simplex.point(i).orig1, PVec::ZERO);
+        }
+        s
+    }
+
     /// The points of `simplex`, ended at `pos12`.
     fn keep(simplex: &query::gjk::VoronoiSimplex, pos12: &PPose) -> Self {
         let mut s = Simplex {
@@ -331,7 +359,7 @@ fn ball_hull(
         let to_centre = PPose::from_translation(-centre);
         let at = to_centre.inverse();
         let simplex = &mut query::gjk::VoronoiSimplex::new();
-        if !last.start(&at, simplex) {
+        if !last.start_point(centre, simplex) {
             simplex.reset(query::gjk::CsoPoint::from_shapes(
                 &at,
                 hull,
@@ -341,7 +369,7 @@ fn ball_hull(
         }
         let p = query::gjk::project_origin(&to_centre, hull, simplex);
         *last = match p {
-            Some(_) => Simplex::keep(simplex, &at),
+            Some(_) => Simplex::keep_point(simplex),
             None => Simplex::default(),
         };
         p.map(|p| query::PointProjection::new(false, p))
