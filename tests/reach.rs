@@ -98,20 +98,14 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
         brute = brute.max(trace(&scene, &mut sm, &target, &x, 2e-3, 20_000));
     }
     assert!(branches >= 5, "only {branches} starts reached the target");
+    let now = Ahead {
+        obstacles: &obstacles,
+        seconds: 0.0,
+    };
+    let start_clearance = sm.clearance(robot, &scene.geometry, &q, now, 1.0).unwrap();
     eprintln!(
-        "oracle {:.6} m, brute force {brute:.6} m over {branches} traced starts; the start's clearance {:.6} m",
+        "oracle {:.6} m, brute force {brute:.6} m over {branches} traced starts; the start's clearance {start_clearance:.6} m",
         reach.clearance,
-        sm.clearance(
-            robot,
-            &scene.geometry,
-            &q,
-            Ahead {
-                obstacles: &obstacles,
-                seconds: 0.0
-            },
-            1.0
-        )
-        .unwrap()
     );
     assert!(
         (reach.clearance - brute).abs() <= 1e-3,
@@ -121,18 +115,6 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
     // From the posture given, the ascent stays on its branch: no lower than where it began,
     // no higher than that branch's best (traced), nor than the best of all.
     let own = reach.from_given.expect("the posture given is on the target");
-    let start_clearance = sm
-        .clearance(
-            robot,
-            &scene.geometry,
-            &q,
-            Ahead {
-                obstacles: &obstacles,
-                seconds: 0.0,
-            },
-            1.0,
-        )
-        .unwrap();
     let branch = trace(&scene, &mut sm, &target, &q, 2e-3, 20_000);
     eprintln!(
         "from the posture given {own:.6} m: began at {start_clearance:.6}, its branch's best {branch:.6}"

@@ -185,23 +185,20 @@ impl Simplex {
     /// `simplex` started from these points at `pos12` (shape 2's pose in shape 1's frame);
     /// `false` when there are none.
     fn start(&self, pos12: &PPose, simplex: &mut query::gjk::VoronoiSimplex) -> bool {
-        for (i, &(a, b)) in self.points[..self.len].iter().enumerate() {
-            let p = query::gjk::CsoPoint::new(a, pos12.transform_point(b));
-            if i == 0 {
-                simplex.reset(p);
-            } else {
-                simplex.add_point(p);
-            }
-        }
-        self.len > 0
+        self.start_placed(|b| pos12.transform_point(b), simplex)
     }
 
     /// [`Simplex::start`] for a point's projection onto a shape (shape 2 parry's
     /// `ConstantOrigin` at `point`, as [`Simplex::keep_point`] kept it): each support point
     /// placed at `point` with no transform (a translation moves the origin there exactly).
     fn start_point(&self, point: PVec, simplex: &mut query::gjk::VoronoiSimplex) -> bool {
-        for (i, &(a, _)) in self.points[..self.len].iter().enumerate() {
-            let p = query::gjk::CsoPoint::new(a, point);
+        self.start_placed(|_| point, simplex)
+    }
+
+    /// `simplex` started from these points, shape 2's placed by `place`.
+    fn start_placed(&self, place: impl Fn(PVec) -> PVec, simplex: &mut query::gjk::VoronoiSimplex) -> bool {
+        for (i, &(a, b)) in self.points[..self.len].iter().enumerate() {
+            let p = query::gjk::CsoPoint::new(a, place(b));
             if i == 0 {
                 simplex.reset(p);
             } else {
@@ -211,28 +208,26 @@ impl Simplex {
         self.len > 0
     }
 
+    /// The points of `simplex`, ended at `pos12`.
+    fn keep(simplex: &query::gjk::VoronoiSimplex, pos12: &PPose) -> Self {
+        Self::keep_placed(simplex, |b| pos12.inverse_transform_point(b))
+    }
+
     /// [`Simplex::keep`] for a point's projection (shape 2 the origin: nothing to keep of
     /// it).
     fn keep_point(simplex: &query::gjk::VoronoiSimplex) -> Self {
-        let mut s = Simplex {
-            len: (simplex.dimension() + 1).min(4),
-            ..Simplex::default()
-        };
-        for i in 0..s.len {
-            s.points[i] = (simplex.point(i).orig1, PVec::ZERO);
-        }
-        s
+        Self::keep_placed(simplex, |_| PVec::ZERO)
     }
 
-    /// The points of `simplex`, ended at `pos12`.
-    fn keep(simplex: &query::gjk::VoronoiSimplex, pos12: &PPose) -> Self {
+    /// The points of `simplex`, shape 2's brought to its own frame by `unplace`.
+    fn keep_placed(simplex: &query::gjk::VoronoiSimplex, unplace: impl Fn(PVec) -> PVec) -> Self {
         let mut s = Simplex {
             len: (simplex.dimension() + 1).min(4),
             ..Simplex::default()
         };
         for i in 0..s.len {
             let p = simplex.point(i);
-            s.points[i] = (p.orig1, pos12.inverse_transform_point(p.orig2));
+            s.points[i] = (p.orig1, unplace(p.orig2));
         }
         s
     }

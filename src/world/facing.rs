@@ -89,12 +89,13 @@ impl Sides {
     ) -> Option<&[u32]> {
         let key = Some((hull.id(), pair));
         let points = hull.points();
-        let found = self.kept.iter().position(|s| s.key == key).filter(|&k| {
+        let slot = self.kept.iter().position(|s| s.key == key);
+        let holds = slot.filter(|&k| {
             // 1e-12 m: room for rounding in the heights.
             let s = &self.kept[k];
             slack + 2.0 * hull.radius() * (toward - s.toward).length() + 1e-12 <= s.depth
         });
-        let (side, top) = match found {
+        let (side, top) = match holds {
             Some(k) => {
                 let s = &self.kept[k];
                 let side = &s.vertices[..s.len];
@@ -105,14 +106,11 @@ impl Sides {
                 (side, top)
             }
             None => {
-                let k = match self.kept.iter().position(|s| s.key == key) {
-                    Some(k) => k,
-                    None => {
-                        let k = self.next;
-                        self.next = (k + 1) % SIDES;
-                        k
-                    }
-                };
+                let k = slot.unwrap_or_else(|| {
+                    let k = self.next;
+                    self.next = (k + 1) % SIDES;
+                    k
+                });
                 let s = &mut self.kept[k];
                 s.key = None;
                 // Deeper when it fits; else as deep as asked (kept for this direction only).
