@@ -202,6 +202,9 @@ struct Tally {
     /// (runs, avoidable, avoidable from the run's own posture) by (robot, kind, status).
     table: BTreeMap<(&'static str, &'static str, &'static str), (usize, usize, usize)>,
     named: Vec<String>,
+    /// The violations the oracle calls avoidable: scene, status, instant, best clearance,
+    /// joint distance, clearance from the run's own posture.
+    avoidable: Vec<String>,
     failures: Vec<String>,
     fixed_collisions: Vec<String>,
     worst: Vec<(f64, String, &'static str)>,
@@ -244,6 +247,15 @@ impl Tally {
         entry.0 += 1;
         if let Some(a) = summary.avoidability.as_ref().filter(|a| a.avoidable) {
             entry.1 += 1;
+            self.avoidable.push(format!(
+                "{} {} at {:.3} s: best {:.4} m at {:.2} rad, own posture {}",
+                s.name,
+                summary.status.as_str(),
+                a.t,
+                a.best_clearance.unwrap_or(f64::NAN),
+                a.joint_distance.unwrap_or(f64::NAN),
+                a.from_run_posture.map_or("-".into(), |c| format!("{c:.4} m"))
+            ));
             if a.from_run_posture
                 .is_some_and(|c| c >= s.params.avoidance.safety_distance)
             {
@@ -291,6 +303,9 @@ impl Tally {
         println!(
             "violations the oracle calls avoidable: {avoidable_total} of {violations}; {local_total} of them from the run's own posture (its branch of the self-motion)"
         );
+        for line in &self.avoidable {
+            println!("  avoidable: {line}");
+        }
         println!("fixed-obstacle scenes not completed: {:?}", self.named);
         // Among fixed obstacles a collision is the controller's own doing; each is named.
         println!(

@@ -514,17 +514,20 @@ fn authority_selection_keeps_the_extended_jacobian_regular() {
 
 /// The look-ahead escape (issue 24, DESIGN §4) on the situations where first-order authority
 /// sees no way: the P6R under a falling ball (`examples/embed_loop.rs`), the Panda with a
-/// ball coming at its elbow toward the shoulder–wrist axis and along it. The minimum-norm
-/// baseline goes inside the ball; the default method with the escape completes (clearance ≥
-/// d_s − 1 mm, pose within 1e-3 m); without the escape it does not, and the reachability
-/// oracle calls that violation avoidable, from the run's own posture (its branch of the
-/// self-motion, where the escape goes).
+/// ball coming at its elbow toward the shoulder–wrist axis and along it, and the P6R with a
+/// ball coming at its upper arm, where the clearing direction's last substep leaves the
+/// self-motion (the path stops there and is still scored). The minimum-norm baseline goes
+/// inside the ball; the default method with the escape completes (clearance ≥ d_s − 1 mm,
+/// pose within 1e-3 m); without the escape it does not, and the reachability oracle calls
+/// that violation avoidable, from the run's own posture (its branch of the self-motion,
+/// where the escape goes).
 #[test]
 fn the_escape_keeps_task_and_clearance_where_first_order_authority_fails() {
     for file in [
         "scenes/p6r_falling_ball.toml",
         "scenes/panda_elbow_toward.toml",
         "scenes/panda_elbow_along.toml",
+        "scenes/p6r_ball_toward_arm.toml",
     ] {
         let mut s = scene::load(crate_path(file)).unwrap();
         assert!(s.params.avoidance.escape.enabled, "{file}");

@@ -11,9 +11,11 @@
 //!             escape goes on while stay < d_i
 //! search      for each unit null vector b_i of the task rows at q, both signs: `substeps`
 //!             steps of step/substeps along ±b_i, each projected back onto the tip pose at q
-//!             (Newton); the path's score is its smallest clearance, each substep's posture
-//!             with the obstacles at its t_i (the escape's speed is not read: a faster
-//!             escape gets there sooner); the direction already taken gets 3 margins more
+//!             (Newton); a path that leaves the self-motion (a joint limit, a singular
+//!             posture) stops at its last projected substep and stays there; the path's
+//!             score is its smallest clearance, each substep's posture with the obstacles
+//!             at its t_i (the escape's speed is not read: a faster escape gets there
+//!             sooner); the direction already taken gets 3 margins more
 //! choose      the best path, if it beats staying by `margin` × (d_i − d_s): the direction
 //!             d = unit(q_end − q)
 //! ```
@@ -53,6 +55,8 @@ const HEADROOM: f64 = 0.9;
 pub(crate) struct Escape {
     sm: SelfMotion,
     trial: Vec<f64>,
+    /// The last substep of a path that was on the self-motion.
+    good: Vec<f64>,
     best: Vec<f64>,
     row: Vec<f64>,
     /// The unit joint-space direction of the escape, when `active`.
@@ -91,6 +95,7 @@ impl Escape {
         Escape {
             sm: SelfMotion::new(robot, shapes, mask, 64),
             trial: vec![0.0; n],
+            good: vec![0.0; n],
             best: vec![0.0; n],
             row: vec![0.0; n],
             direction: vec![0.0; n],
@@ -256,23 +261,34 @@ impl Escape {
             let sign = if c % 2 == 0 { h } else { -h };
             self.trial.copy_from_slice(&self.origin);
             let mut score = f64::INFINITY;
+            // The substeps projected onto the tip pose; a path that leaves the self-motion
+            // (a joint limit, a singular posture) stops at its last projected substep and
+            // stays there for the rest of the horizon.
+            let mut reached = 0;
             for i in 1..=e.substeps {
-                let b = self.sm.direction(c / 2);
-                self.trial.iter_mut().zip(b).for_each(|(x, b)| *x += sign * b);
-                // The basis stays that of the search's posture: the projection does not touch
-                // it.
-                if !self
-                    .sm
-                    .project(robot, &search.tip, &mut self.trial, NEWTON, ON_MANIFOLD)
-                    .within(ON_MANIFOLD)
-                {
-                    score = f64::NEG_INFINITY;
-                    break;
-                }
                 let then = Ahead {
                     obstacles,
                     seconds: dt * i as f64,
                 };
+                if reached + 1 == i {
+                    self.good.copy_from_slice(&self.trial);
+                    let b = self.sm.direction(c / 2);
+                    self.trial.iter_mut().zip(b).for_each(|(x, b)| *x += sign * b);
+                    // The basis stays that of the search's posture: the projection does
+                    // not touch it.
+                    let on = self
+                        .sm
+                        .project(robot, &search.tip, &mut self.trial, NEWTON, ON_MANIFOLD)
+                        .within(ON_MANIFOLD);
+                    if on {
+                        reached = i;
+                    } else if reached == 0 {
+                        score = f64::NEG_INFINITY;
+                        break;
+                    } else {
+                        self.trial.copy_from_slice(&self.good);
+                    }
+                }
                 score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?);
             }
             // Keeping on the way already taken is preferred (no reversal on a near tie).
