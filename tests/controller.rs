@@ -233,13 +233,16 @@ fn the_seed_chain_length_is_that_of_the_shipped_p6r() {
 /// monitor has σ_max and σ_max/σ_min; off (the default), the steps' rates, det and σ_min are
 /// the same bit for bit, and σ_max is absent wherever the monitor estimated (the SVD's
 /// fallback brings it either way). Over a held pose with a ball approaching the elbow, so that
-/// chains come and go.
+/// chains come and go (the look-ahead escape off: it swings the elbow away before a chain is
+/// needed).
 #[test]
 fn the_condition_number_is_reported_when_asked() {
-    let mut plain = build(Params::default()).unwrap();
+    let mut first_order = Params::default();
+    first_order.avoidance.escape.enabled = false;
+    let mut plain = build(first_order.clone()).unwrap();
     let mut asked = build(Params {
         condition: true,
-        ..Params::default()
+        ..first_order
     })
     .unwrap();
     let robot = plain.robot().clone();

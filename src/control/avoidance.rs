@@ -160,15 +160,15 @@ pub struct Avoidance {
 pub struct Escape {
     /// Whether the escape runs (the annihilator method only).
     pub enabled: bool,
-    /// How far ahead the obstacles are seen (s): each path's last substep is judged with the
-    /// obstacles moved this far along their twists, the others in proportion.
+    /// How far ahead the obstacles are seen (s): staying put is judged at `substeps` times
+    /// up to this, and a path's end is held to it.
     pub horizon: f64,
     /// How far each direction is tried (rad along the unit joint-space direction).
     pub step: f64,
     /// In how many projected steps.
     pub substeps: usize,
     /// The escape's speed along its direction (rad/s), scaled down to the headroom the
-    /// task leaves under the velocity limits.
+    /// task leaves under the velocity limits; the search walks its paths at this speed.
     pub speed: f64,
     /// How often the search runs (s); its direction is kept in between.
     pub refresh: f64,
@@ -184,7 +184,7 @@ impl Default for Escape {
             horizon: 2.0,
             step: 1.6,
             substeps: 8,
-            speed: 1.0,
+            speed: 2.0,
             refresh: 0.02,
             margin: 0.1,
         }

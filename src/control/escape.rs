@@ -12,10 +12,11 @@
 //! search      for each unit null vector b_i of the task rows at q, both signs: `substeps`
 //!             steps of step/substeps along ±b_i, each projected back onto the tip pose at q
 //!             (Newton); a path that leaves the self-motion (a joint limit, a singular
-//!             posture) stops at its last projected substep and stays there; the path's
-//!             score is its smallest clearance, each substep's posture with the obstacles
-//!             at its t_i (the escape's speed is not read: a faster escape gets there
-//!             sooner); the direction already taken gets 3 margins more
+//!             posture) stops at its last projected substep and stays there; the path is
+//!             walked at the escape's speed (substep i at i · step / (speed · substeps),
+//!             at most T) and its end held to T; the path's score is its smallest
+//!             clearance, each posture with the obstacles at its time; the direction
+//!             already taken gets 3 margins more
 //! choose      the best path, if it beats staying by `margin` × (d_i − d_s): the direction
 //!             d = unit(q_end − q)
 //! ```
@@ -28,9 +29,9 @@
 //! chains and the guards: in the prioritised solve it is part of the rates the regularisation
 //! stays near. A tick whose task yields while escaping stops the escape until the next search.
 //! Fixed work: at most `2 r · substeps` projections (4 Newton iterations each) and
-//! `(2 r + 1) · substeps` distance evaluations a refresh, none allocating, spread over the
-//! ticks: the staying prediction and the first path at the refresh, one path a tick after
-//! (the last direction kept until the search ends).
+//! `(2 r + 1) · substeps + 2 r` distance evaluations a refresh, none allocating, spread over
+//! the ticks: the staying prediction and the first path at the refresh, one path a tick
+//! after (the last direction kept until the search ends).
 
 use crate::control::ControlError;
 use crate::control::avoidance::{Avoidance, FULL_AUTHORITY};
@@ -255,7 +256,11 @@ impl Escape {
         };
         let e = &a.escape;
         let margin = e.margin * (a.influence_distance - a.safety_distance);
-        let (h, dt) = (e.step / e.substeps as f64, e.horizon / e.substeps as f64);
+        let h = e.step / e.substeps as f64;
+        // The path is walked at the escape's speed (the time it takes), and its end is held
+        // for the rest of the horizon.
+        let pace = e.step / e.speed;
+        let dt = pace / e.substeps as f64;
         let c = search.next;
         if c < search.paths {
             let sign = if c % 2 == 0 { h } else { -h };
@@ -268,7 +273,7 @@ impl Escape {
             for i in 1..=e.substeps {
                 let then = Ahead {
                     obstacles,
-                    seconds: dt * i as f64,
+                    seconds: (dt * i as f64).min(e.horizon),
                 };
                 if reached + 1 == i {
                     self.good.copy_from_slice(&self.trial);
@@ -289,6 +294,13 @@ impl Escape {
                         self.trial.copy_from_slice(&self.good);
                     }
                 }
+                score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?);
+            }
+            if pace < e.horizon && score.is_finite() {
+                let then = Ahead {
+                    obstacles,
+                    seconds: e.horizon,
+                };
                 score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?);
             }
             // Keeping on the way already taken is preferred (no reversal on a near tie).
