@@ -298,8 +298,15 @@ impl Controller {
             let a = &self.params.avoidance;
             // The step's smallest moving-link distance (the escape's staying, obstacles still).
             let now = self.report.nearest_moving(&self.robot);
-            self.escape
-                .update(t, &self.robot, &self.shapes, (q, now), obstacles, a)?;
+            self.escape.update(
+                t,
+                &self.robot,
+                &self.shapes,
+                (q, now),
+                &target.rates,
+                obstacles,
+                a,
+            )?;
             if self.escape.active() {
                 let ws = &mut self.ws;
                 self.escape

@@ -10,9 +10,10 @@
 //! trigger     stay < d_s for a pair with less than full authority (< 0.1); under way, the
 //!             escape goes on while stay < d_i
 //! search      for each unit null vector b_i of the task rows at q, both signs: `substeps`
-//!             steps of step/substeps along ±b_i, each projected back onto the tip pose at q
-//!             (Newton); a path that leaves the self-motion (a joint limit, a singular
-//!             posture) stops at its last projected substep and stays there; the path is
+//!             steps of step/substeps along ±b_i, each projected back (Newton) onto the tip
+//!             pose at q moved along the target's feed-forward rates to the substep's time;
+//!             a path that leaves the self-motion (a joint limit, a singular posture) stops
+//!             at its last projected substep and stays there; the path is
 //!             walked at the escape's speed (substep i at i · step / (speed · substeps),
 //!             at most T) and its end held to T; the path's score is its smallest
 //!             clearance, each posture with the obstacles at its time; the direction
@@ -40,7 +41,9 @@ use crate::control::linalg::dot;
 use crate::control::report::EscapeReport;
 use crate::control::selfmotion::SelfMotion;
 use crate::kinematics::Robot;
+use crate::spatial::screw::Pose;
 use crate::world::{Ahead, Obstacle, RobotGeometry};
+use nalgebra::{Rotation3, Translation3, Vector3};
 
 /// Newton iterations per projected substep.
 const NEWTON: usize = 4;
@@ -50,6 +53,20 @@ const ON_MANIFOLD: f64 = 1e-5;
 const KEEP: f64 = 3.0;
 /// Share of a joint's velocity limit the escape may fill, with the free motion.
 const HEADROOM: f64 = 0.9;
+
+/// The tip pose `tau` seconds on from `tip`, moved along the target's feed-forward rates
+/// `[v; ω]` (base frame): where the task takes the tip while an escape path is walked.
+fn ahead(tip: &Pose, rates: &[f64; 6], tau: f64) -> Pose {
+    if rates.iter().all(|r| *r == 0.0) {
+        return *tip;
+    }
+    let v = Vector3::new(rates[0], rates[1], rates[2]);
+    let w = Vector3::new(rates[3], rates[4], rates[5]);
+    Pose::from_parts(
+        Translation3::from(tip.translation.vector + v * tau),
+        Rotation3::from_scaled_axis(w * tau) * tip.rotation,
+    )
+}
 
 /// The escape's state and buffers.
 #[derive(Clone, Debug)]
@@ -77,14 +94,16 @@ pub(crate) struct Escape {
     origin: Vec<f64>,
 }
 
-/// A search under way: the next path, how many, the tip pose the paths keep, the best score
+/// A search under way: the next path, how many, the tip pose the paths start from and the
+/// target's rates that move it, the best score
 /// so far (staying plus the margin to begin with) and whether a path beat it, and whether the
 /// escape was on when the search began.
 #[derive(Clone, Copy, Debug)]
 struct Search {
     next: usize,
     paths: usize,
-    tip: crate::spatial::screw::Pose,
+    tip: Pose,
+    rates: [f64; 6],
     best: f64,
     found: bool,
     was: bool,
@@ -144,13 +163,15 @@ impl Escape {
     }
 
     /// At the step (time `t`, posture `q`, whose smallest moving-link distance the step
-    /// measured is `now`): searches again when due, else keeps the direction.
+    /// measured is `now`, the target's feed-forward rates `rates`): searches again when due,
+    /// else keeps the direction.
     pub fn update(
         &mut self,
         t: f64,
         robot: &Robot,
         shapes: &RobotGeometry,
         (q, now): (&[f64], f64),
+        rates: &[f64; 6],
         obstacles: &[Obstacle],
         a: &Avoidance,
     ) -> Result<(), ControlError> {
@@ -236,6 +257,7 @@ impl Escape {
             next: 0,
             paths: 2 * r,
             tip: robot.tip_pose(self.sm.kinematics()),
+            rates: *rates,
             best: stay + e.margin * (a.influence_distance - a.safety_distance),
             found: false,
             was: self.was_active,
@@ -281,9 +303,10 @@ impl Escape {
                     self.trial.iter_mut().zip(b).for_each(|(x, b)| *x += sign * b);
                     // The basis stays that of the search's posture: the projection does
                     // not touch it.
+                    let tip = ahead(&search.tip, &search.rates, then.seconds);
                     let on = self
                         .sm
-                        .project(robot, &search.tip, &mut self.trial, NEWTON, ON_MANIFOLD)
+                        .project(robot, &tip, &mut self.trial, NEWTON, ON_MANIFOLD)
                         .within(ON_MANIFOLD);
                     if on {
                         reached = i;
