@@ -304,7 +304,7 @@ impl Controller {
                 &self.shapes,
                 (q, now),
                 &target.rates,
-                obstacles,
+                (obstacles, self.self_collision.candidates()),
                 a,
             )?;
             if self.escape.active() {

@@ -12,12 +12,13 @@
 //! search      for each unit null vector b_i of the task rows at q, both signs: `substeps`
 //!             steps of step/substeps along ±b_i, each projected back (Newton) onto the tip
 //!             pose at q moved along the target's feed-forward rates to the substep's time;
-//!             a path that leaves the self-motion (a joint limit, a singular posture) stops
-//!             at its last projected substep and stays there; the path is
-//!             walked at the escape's speed (substep i at i · step / (speed · substeps),
-//!             at most T) and its end held to T; the path's score is its smallest
-//!             clearance, each posture with the obstacles at its time; the direction
-//!             already taken gets 3 margins more
+//!             a path that leaves the self-motion (a joint limit, a singular posture) or
+//!             brings two of the robot's own links (the self-collision candidates) within
+//!             the self safety distance stops at its last substep before and stays there;
+//!             the path is walked at the escape's speed (substep i at
+//!             i · step / (speed · substeps), at most T) and its end held to T; the path's
+//!             score is its smallest clearance, each posture with the obstacles at its
+//!             time; the direction already taken gets 3 margins more
 //! choose      the best path, if it beats staying by `margin` × (d_i − d_s): the direction
 //!             d = unit(q_end − q)
 //! ```
@@ -163,8 +164,9 @@ impl Escape {
     }
 
     /// At the step (time `t`, posture `q`, whose smallest moving-link distance the step
-    /// measured is `now`, the target's feed-forward rates `rates`): searches again when due,
-    /// else keeps the direction.
+    /// measured is `now`, the target's feed-forward rates `rates`; the obstacles and the
+    /// robot's self-collision candidates, collider pairs): searches again when due, else keeps
+    /// the direction.
     pub fn update(
         &mut self,
         t: f64,
@@ -172,7 +174,7 @@ impl Escape {
         shapes: &RobotGeometry,
         (q, now): (&[f64], f64),
         rates: &[f64; 6],
-        obstacles: &[Obstacle],
+        (obstacles, self_pairs): (&[Obstacle], &[(usize, usize)]),
         a: &Avoidance,
     ) -> Result<(), ControlError> {
         let e = &a.escape;
@@ -189,7 +191,7 @@ impl Escape {
         }
         // A search under way takes its next path; between searches the direction is kept.
         if self.search.is_some() {
-            return self.advance(robot, shapes, obstacles, a);
+            return self.advance(robot, shapes, (obstacles, self_pairs), a);
         }
         if t < self.next && !restarted {
             return Ok(());
@@ -262,7 +264,7 @@ impl Escape {
             found: false,
             was: self.was_active,
         });
-        self.advance(robot, shapes, obstacles, a)
+        self.advance(robot, shapes, (obstacles, self_pairs), a)
     }
 
     /// One path of the search under way, and its end after the last.
@@ -270,7 +272,7 @@ impl Escape {
         &mut self,
         robot: &Robot,
         shapes: &RobotGeometry,
-        obstacles: &[Obstacle],
+        (obstacles, self_pairs): (&[Obstacle], &[(usize, usize)]),
         a: &Avoidance,
     ) -> Result<(), ControlError> {
         let Some(mut search) = self.search else {
@@ -308,14 +310,24 @@ impl Escape {
                         .sm
                         .project(robot, &tip, &mut self.trial, NEWTON, ON_MANIFOLD)
                         .within(ON_MANIFOLD);
+                    // On the self-motion, and the robot's own links kept apart (the self
+                    // guards would stop the escape there).
                     if on {
-                        reached = i;
-                    } else if reached == 0 {
+                        let c = self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?;
+                        if self
+                            .sm
+                            .self_clear(robot, shapes, self_pairs, a.self_safety_distance)?
+                        {
+                            reached = i;
+                            score = score.min(c);
+                            continue;
+                        }
+                    }
+                    if reached == 0 {
                         score = f64::NEG_INFINITY;
                         break;
-                    } else {
-                        self.trial.copy_from_slice(&self.good);
                     }
+                    self.trial.copy_from_slice(&self.good);
                 }
                 score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?);
             }
