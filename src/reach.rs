@@ -24,7 +24,7 @@ use crate::control::selfmotion::SelfMotion;
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{JointKind, Robot};
 use crate::spatial::screw::Pose;
-use crate::world::{Ahead, GeometryError, Obstacle, RobotGeometry, Warm};
+use crate::world::{Ahead, GeometryError, Obstacle, RobotGeometry};
 
 /// Why the oracle could not answer.
 #[derive(Debug, Error)]
@@ -232,11 +232,8 @@ pub fn self_pairs(
     distances.measure(robot, &k, shapes, &[], 0.0, &mut Vec::new())?;
     let floor = avoidance.self_safety_distance;
     let mut kept = Vec::with_capacity(candidates.len());
-    for (i, &pair) in candidates.iter().enumerate() {
-        let touching = distances
-            .self_contact(robot, shapes, i, pair, floor, &mut Warm::default())?
-            .is_some_and(|p| p.distance < floor);
-        if !touching {
+    for &pair in &candidates {
+        if distances.self_apart(robot, shapes, pair, floor)? {
             kept.push(pair);
         }
     }

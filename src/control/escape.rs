@@ -294,7 +294,16 @@ impl Escape {
             // (a joint limit, a singular posture) stops at its last projected substep and
             // stays there for the rest of the horizon.
             let mut reached = 0;
+            // A path whose score, with the keep bonus, can no longer beat the best so far
+            // is dropped at once (the score only falls along a path): the choice is the
+            // same, with fewer evaluations.
+            let bonus = if search.was { KEEP * margin } else { 0.0 };
+            let mut lost = false;
             for i in 1..=e.substeps {
+                if score + bonus <= search.best {
+                    lost = true;
+                    break;
+                }
                 let then = Ahead {
                     obstacles,
                     seconds: (dt * i as f64).min(e.horizon),
@@ -331,7 +340,7 @@ impl Escape {
                 }
                 score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?);
             }
-            if pace < e.horizon && score.is_finite() {
+            if pace < e.horizon && score.is_finite() && !lost {
                 let then = Ahead {
                     obstacles,
                     seconds: e.horizon,

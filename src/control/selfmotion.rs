@@ -21,7 +21,7 @@ use crate::davies::solver::Policy;
 use crate::davies::virtual_chain::TaskMask;
 use crate::kinematics::{Kinematics, Robot};
 use crate::spatial::screw::{self, Pose};
-use crate::world::{Ahead, Distances, GeometryError, Pair, RobotGeometry, Warm};
+use crate::world::{Ahead, Distances, GeometryError, Pair, RobotGeometry};
 
 /// The damping of the Newton steps near a singular posture (absolute: these are corrections,
 /// not rates a robot follows).
@@ -243,12 +243,8 @@ impl SelfMotion {
         pairs: &[(usize, usize)],
         floor: f64,
     ) -> Result<bool, GeometryError> {
-        for (i, &pair) in pairs.iter().enumerate() {
-            if let Some(p) =
-                self.distances
-                    .self_contact(robot, shapes, i, pair, floor, &mut Warm::default())?
-                && p.distance < floor
-            {
+        for &pair in pairs {
+            if !self.distances.self_apart(robot, shapes, pair, floor)? {
                 return Ok(false);
             }
         }

@@ -746,21 +746,49 @@ impl Distances {
         robot: &Robot,
         geometry: &RobotGeometry,
         candidate: usize,
-        (ca, cb): (usize, usize),
+        pair: (usize, usize),
         cutoff: f64,
+        warm: &mut Warm,
+    ) -> Result<Option<SelfPair>, GeometryError> {
+        self.self_query(robot, geometry, candidate, pair, cutoff + SELF_LOOKAHEAD, warm)
+    }
+
+    /// Whether the pair of colliders `(ca, cb)` is at least `floor` apart at the posture of
+    /// the last [`Distances::measure`]: [`Distances::self_contact`]'s query without its
+    /// look-ahead, so the capsules holding the colliders settle most pairs (a test of a
+    /// posture, not a contact to keep).
+    pub fn self_apart(
+        &self,
+        robot: &Robot,
+        geometry: &RobotGeometry,
+        pair: (usize, usize),
+        floor: f64,
+    ) -> Result<bool, GeometryError> {
+        let contact = self.self_query(robot, geometry, 0, pair, floor, &mut Warm::default())?;
+        Ok(contact.is_none_or(|p| p.distance >= floor))
+    }
+
+    /// The contact of a pair of colliders within `prediction`.
+    fn self_query(
+        &self,
+        robot: &Robot,
+        geometry: &RobotGeometry,
+        candidate: usize,
+        (ca, cb): (usize, usize),
+        prediction: f64,
         warm: &mut Warm,
     ) -> Result<Option<SelfPair>, GeometryError> {
         let (a, b) = (&geometry.colliders[ca], &geometry.colliders[cb]);
         let (pa, pb) = (to_parry(&self.frames[ca]), to_parry(&self.frames[cb]));
         // Farther apart than the query looks for the capsules holding them: the query would
         // find nothing.
-        if capsules_apart(a, &pa, b, &pb) > cutoff + SELF_LOOKAHEAD {
+        if capsules_apart(a, &pa, b, &pb) > prediction {
             return Ok(None);
         }
         let contact = contact(
             (&pb, b.shape.as_ref(), b.hull.as_deref()),
             (&pa, a.shape.as_ref(), a.hull.as_deref()),
-            cutoff + SELF_LOOKAHEAD,
+            prediction,
             warm,
         )
         .map_err(|_| GeometryError::Unsupported {
