@@ -302,8 +302,7 @@ impl Controller {
                 t,
                 &self.robot,
                 &self.shapes,
-                (q, now),
-                &target.rates,
+                (q, now, &target.rates),
                 (obstacles, self.self_collision.candidates()),
                 a,
             )?;

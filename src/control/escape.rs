@@ -172,8 +172,7 @@ impl Escape {
         t: f64,
         robot: &Robot,
         shapes: &RobotGeometry,
-        (q, now): (&[f64], f64),
-        rates: &[f64; 6],
+        (q, now, rates): (&[f64], f64, &[f64; 6]),
         (obstacles, self_pairs): (&[Obstacle], &[(usize, usize)]),
         a: &Avoidance,
     ) -> Result<(), ControlError> {
