@@ -123,9 +123,13 @@ pub struct Avoidance {
     pub attach: Attachment,
     /// Largest number of chains (default: the redundancy).
     pub max_chains: Option<usize>,
-    /// Largest number of chains on pairs with the same obstacle (default 1: the nearest
-    /// link; adjacent links near one obstacle give nearly equal rows and a badly
-    /// conditioned K N_sa).
+    /// Largest number of chains on pairs with the same obstacle (default 2, within
+    /// `max_chains`: a ball at an elbow can sink two links at once, and one chain on the
+    /// nearest left the other to a guard that got 0.001–0.02 of the rate it asked for;
+    /// adjacent links near one obstacle give nearly equal rows, which the authority
+    /// selection refuses, its authority counting the rows already chosen; under
+    /// `selection = "nearest"` they would make K N_sa badly conditioned: 1 there. The
+    /// default was 1 before 2026-12-22).
     pub chains_per_obstacle: usize,
     /// Pairs farther apart than this are not measured (m), at least `influence_distance`.
     pub report_distance: f64,
@@ -202,7 +206,7 @@ impl Default for Avoidance {
             track_distance: 0.1,
             attach: Attachment::Witness,
             max_chains: None,
-            chains_per_obstacle: 1,
+            chains_per_obstacle: 2,
             report_distance: 1.0,
             selection: Selection::Authority,
             guard_horizon: 0.02,

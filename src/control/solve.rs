@@ -195,14 +195,24 @@ pub(crate) fn evaluate(
     })
 }
 
+/// A rate within this share beyond its velocity limit is at the limit: the prioritised solve
+/// keeps the limits as constraints, to rounding (a rate 1 ulp over it was scaled by
+/// 0.9999999999999999 and reported as the limit binding).
+const AT_LIMIT: f64 = 1e-9;
+
 /// Velocity limits: the whole rate vector `out` scaled so the task direction is kept.
-/// Returns the joint that binds and the scale, if one does.
+/// Returns the joint that binds and the scale, if one does. A rate beyond its limit by no
+/// more than [`AT_LIMIT`] of it is set to the limit instead.
 fn velocity_limit(robot: &Robot, out: &mut [f64]) -> Option<(usize, f64)> {
     let mut velocity_scale = None;
     for (i, joint) in robot.joints.iter().enumerate() {
+        let limit = joint.limits.velocity;
+        if out[i].abs() > limit && out[i].abs() <= limit * (1.0 + AT_LIMIT) {
+            out[i] = limit.copysign(out[i]);
+        }
         // Only a rate beyond its limit is divided (`s < 1` exactly then).
-        if out[i].abs() > joint.limits.velocity {
-            let s = joint.limits.velocity / out[i].abs();
+        if out[i].abs() > limit {
+            let s = limit / out[i].abs();
             if s < 1.0 && velocity_scale.is_none_or(|(_, best)| s < best) {
                 velocity_scale = Some((i, s));
             }
