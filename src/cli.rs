@@ -533,6 +533,11 @@ fn print_summary(s: &Summary) {
                 "  from own posture    the self-motion reaches {c:.4} m from the run's posture at that instant (reach oracle, local)"
             );
         }
+        if let Some(c) = a.climb_from_run_posture {
+            println!(
+                "  by a climb          {c:.4} m through postures each as clear as the last, steps ≤ 0.05 rad (reach oracle, local)"
+            );
+        }
     }
     println!(
         "  time in status      regular {:.3} s, damped {:.3} s, singular {:.3} s",

@@ -11,6 +11,8 @@
 //!           along the projected gradient of the nearest pair, each projected back; the best
 //!           of those that raise the smallest distance is taken and α grows, else α halves
 //! result    the best posture over the starts: its clearance, its distance in joint space
+//! climb     from the posture given, the same ascent with steps of at most 0.05 rad: a
+//!           self-motion that never comes closer on the way (what a controller could follow)
 //! ```
 //!
 //! The smallest distance is a minimum over pairs, not smooth where the nearest pair changes;
@@ -105,7 +107,18 @@ pub struct Reach {
     /// manifold (a local search: a lower bound of what is reachable from there). `None` when
     /// that posture did not reach the target or brought the robot's links together.
     pub from_given: Option<f64>,
+    /// The clearance a climb from the posture given reaches: the ascent with steps of at most
+    /// [`CLIMB_STEP`], so it follows the self-motion through postures each at least as clear
+    /// as the one before (sampled every 0.05 rad at most) instead of jumping a dip (the
+    /// ascent's steps grow to 1.2 rad, and one projected back from that far may land on
+    /// another branch). At least the safety distance: a controller's self-motion could have
+    /// reached a clear posture from where the robot was without coming closer first. `None`
+    /// as for `from_given`.
+    pub climb_from_given: Option<f64>,
 }
+
+/// The largest step of the climb from the posture given (rad along a unit direction).
+pub const CLIMB_STEP: f64 = 0.05;
 
 /// The best clearance over the self-motion manifold of `robot` for the tip on `target`
 /// (the components of `mask`), among `obstacles` as they are, starting from `from` and from
@@ -132,6 +145,7 @@ pub fn best_clearance(
     let mut best: Option<Reach> = None;
     let mut on_target = 0;
     let mut from_given = None;
+    let mut climb_from_given = None;
     let mut q = vec![0.0; n];
     let mut ascent = Ascent::new(n);
     for start in 0..=options.starts {
@@ -151,7 +165,15 @@ pub fn best_clearance(
         if !sm.self_clear(robot, shapes, &options.self_pairs, options.self_safety)? {
             continue;
         }
-        let clearance = ascent.run(robot, shapes, &mut sm, (target, now), &mut q, options)?;
+        let place = (target, now);
+        if start == 0 {
+            let mut climb = q.clone();
+            let steps = (CLIMB_STEP.min(options.step), CLIMB_STEP.min(options.step));
+            climb_from_given =
+                Some(ascent.run((robot, shapes), &mut sm, place, &mut climb, options, steps)?);
+        }
+        let steps = (options.step, 4.0 * options.step);
+        let clearance = ascent.run((robot, shapes), &mut sm, place, &mut q, options, steps)?;
         if start == 0 {
             from_given = Some(clearance);
         }
@@ -168,6 +190,7 @@ pub fn best_clearance(
                 joint_distance,
                 on_target: 0,
                 from_given: None,
+                climb_from_given: None,
             });
         }
         if best.as_ref().is_some_and(|b| b.clearance >= options.stop_at) {
@@ -177,6 +200,7 @@ pub fn best_clearance(
     Ok(best.map(|b| Reach {
         on_target,
         from_given,
+        climb_from_given,
         ..b
     }))
 }
@@ -279,19 +303,20 @@ impl Ascent {
         }
     }
 
-    /// Ascends the smallest distance from `q` (on the target) over the self-motion; `q` is
-    /// left at the best posture, whose clearance is returned.
+    /// Ascends the smallest distance from `q` (on the target) over the self-motion, from a
+    /// step of `first` growing to at most `largest`; `q` is left at the best posture, whose
+    /// clearance is returned.
     fn run(
         &mut self,
-        robot: &Robot,
-        shapes: &RobotGeometry,
+        (robot, shapes): (&Robot, &RobotGeometry),
         sm: &mut SelfMotion,
         (target, now): (&Pose, Ahead<'_>),
         q: &mut [f64],
         o: &ReachOptions,
+        (first, largest): (f64, f64),
     ) -> Result<f64, ReachError> {
         let mut value = sm.clearance(robot, shapes, q, now, o.cutoff)?;
-        let mut alpha = o.step;
+        let mut alpha = first;
         for _ in 0..o.iterations {
             if alpha < o.min_step || value >= o.cutoff.min(o.stop_at) {
                 break;
@@ -331,7 +356,7 @@ impl Ascent {
             if found > value {
                 value = found;
                 q.copy_from_slice(&self.best);
-                alpha = (alpha * 1.5).min(o.step * 4.0);
+                alpha = (alpha * 1.5).min(largest);
             } else {
                 alpha *= 0.5;
             }

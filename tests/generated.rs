@@ -199,8 +199,9 @@ impl Observer for Watch {
 /// clearances.
 #[derive(Default)]
 struct Tally {
-    /// (runs, avoidable, avoidable from the run's own posture) by (robot, kind, status).
-    table: BTreeMap<(&'static str, &'static str, &'static str), (usize, usize, usize)>,
+    /// (runs, avoidable, avoidable from the run's own posture, of those by a climb) by
+    /// (robot, kind, status).
+    table: BTreeMap<(&'static str, &'static str, &'static str), (usize, usize, usize, usize)>,
     named: Vec<String>,
     /// The violations the oracle calls avoidable: scene, status, instant, best clearance,
     /// joint distance, clearance from the run's own posture.
@@ -248,18 +249,22 @@ impl Tally {
         if let Some(a) = summary.avoidability.as_ref().filter(|a| a.avoidable) {
             entry.1 += 1;
             self.avoidable.push(format!(
-                "{} {} at {:.3} s: best {:.4} m at {:.2} rad, own posture {}",
+                "{} {} at {:.3} s: best {:.4} m at {:.2} rad, own posture {}, climb {}",
                 s.name,
                 summary.status.as_str(),
                 a.t,
                 a.best_clearance.unwrap_or(f64::NAN),
                 a.joint_distance.unwrap_or(f64::NAN),
-                a.from_run_posture.map_or("-".into(), |c| format!("{c:.4} m"))
+                a.from_run_posture.map_or("-".into(), |c| format!("{c:.4} m")),
+                a.climb_from_run_posture
+                    .map_or("-".into(), |c| format!("{c:.4} m"))
             ));
-            if a.from_run_posture
-                .is_some_and(|c| c >= s.params.avoidance.safety_distance)
-            {
+            let clear = |c: Option<f64>| c.is_some_and(|c| c >= s.params.avoidance.safety_distance);
+            if clear(a.from_run_posture) {
                 entry.2 += 1;
+            }
+            if clear(a.climb_from_run_posture) {
+                entry.3 += 1;
             }
         }
         if summary.status != RunStatus::Completed && !moving {
@@ -289,19 +294,20 @@ impl Tally {
     /// Prints the table and the lists, and asserts the rule held in every run.
     fn report(mut self) {
         println!("status by robot over {} scenes:", self.runs);
-        let (mut violations, mut avoidable_total, mut local_total) = (0, 0, 0);
-        for ((arm, kind, status), (n, avoidable, local)) in &self.table {
+        let (mut violations, mut avoidable_total, mut local_total, mut climb_total) = (0, 0, 0, 0);
+        for ((arm, kind, status), (n, avoidable, local, climb)) in &self.table {
             println!(
-                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture)"
+                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture, {climb} by a climb)"
             );
             if ["collision", "safety_violated", "task_relaxed"].contains(status) {
                 violations += n;
                 avoidable_total += avoidable;
                 local_total += local;
+                climb_total += climb;
             }
         }
         println!(
-            "violations the oracle calls avoidable: {avoidable_total} of {violations}; {local_total} of them from the run's own posture (its branch of the self-motion)"
+            "violations the oracle calls avoidable: {avoidable_total} of {violations}; {local_total} of them from the run's own posture (its branch of the self-motion), {climb_total} by a climb from it (never closer on the way)"
         );
         for line in &self.avoidable {
             println!("  avoidable: {line}");

@@ -138,3 +138,102 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
             .all(|(v, j)| j.limits.contains(*v))
     );
 }
+
+/// Walks the one-dimensional manifold from `q` one way (`sign` along the unit null vector
+/// first) in arc steps of `h` while the clearance does not fall; returns the last clearance:
+/// the local maximum a climb that way reaches.
+fn climb_trace(
+    scene: &assur::sim::Scene,
+    sm: &mut SelfMotion,
+    target: &assur::spatial::screw::Pose,
+    q: &[f64],
+    (sign, h): (f64, f64),
+) -> f64 {
+    let robot = &scene.robot;
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let now = Ahead {
+        obstacles: &obstacles,
+        seconds: 0.0,
+    };
+    let mut x = q.to_vec();
+    let mut value = sm.clearance(robot, &scene.geometry, &x, now, 1.0).unwrap();
+    let mut previous: Option<Vec<f64>> = None;
+    for _ in 0..20_000 {
+        sm.basis(robot, &x);
+        let mut d = sm.direction(0).to_vec();
+        let flip = match &previous {
+            Some(p) => d.iter().zip(p).map(|(a, b)| a * b).sum::<f64>() < 0.0,
+            None => sign < 0.0,
+        };
+        if flip {
+            d.iter_mut().for_each(|v| *v = -*v);
+        }
+        let mut next: Vec<f64> = x.iter().zip(&d).map(|(x, d)| x + h * d).collect();
+        let inside = next.iter().zip(&robot.joints).all(|(v, j)| j.limits.contains(*v));
+        if !inside || !sm.project(robot, target, &mut next, 10, 1e-10).within(1e-9) {
+            break;
+        }
+        let v = sm.clearance(robot, &scene.geometry, &next, now, 1.0).unwrap();
+        if v < value {
+            break;
+        }
+        value = v;
+        previous = Some(d);
+        x = next;
+    }
+    value
+}
+
+/// The climb from the posture given (steps of at most 0.05 rad, each posture at least as
+/// clear as the last) against brute force on the P6R's one-dimensional manifold: it ends at
+/// the local maximum a dense walk reaches one way or the other without the clearance
+/// falling (to 1e-3 m), at several instants of the seed's line.
+#[test]
+fn the_climb_reaches_the_local_maximum_of_its_branch() {
+    let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let robot = &scene.robot;
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let mut sm = SelfMotion::new(robot, &scene.geometry, TaskMask::POSE, 1);
+    let mut nontrivial = 0;
+    for t in [0.0, 1.0, 2.0, 3.0] {
+        let target = scene.trajectory.sample(t).pose;
+        let mut q = scene.q0.clone();
+        assert!(sm.project(robot, &target, &mut q, 100, 1e-10).within(1e-10));
+        let reach = best_clearance(
+            robot,
+            &scene.geometry,
+            &obstacles,
+            &target,
+            TaskMask::POSE,
+            &q,
+            &ReachOptions::default(),
+        )
+        .unwrap()
+        .expect("the start is on the target");
+        let climb = reach
+            .climb_from_given
+            .expect("the posture given is on the target");
+        let ways = [1.0, -1.0].map(|sign| climb_trace(&scene, &mut sm, &target, &q, (sign, 2e-3)));
+        let now = Ahead {
+            obstacles: &obstacles,
+            seconds: 0.0,
+        };
+        let start = sm.clearance(robot, &scene.geometry, &q, now, 1.0).unwrap();
+        eprintln!(
+            "t = {t}: climb {climb:.6} m, dense walks {:.6} / {:.6} m, start {start:.6} m",
+            ways[0], ways[1]
+        );
+        assert!(
+            ways.iter().any(|w| (climb - w).abs() <= 1e-3),
+            "t = {t}: climb {climb} vs the walks {ways:?}"
+        );
+        assert!(climb <= reach.clearance + 1e-12);
+        if climb > start + 1e-3 {
+            nontrivial += 1;
+        }
+    }
+    assert!(
+        nontrivial >= 2,
+        "only {nontrivial} instants where the climb went anywhere"
+    );
+}

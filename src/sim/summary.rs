@@ -126,6 +126,15 @@ pub struct Avoidability {
     /// cannot reach with the tip held). A local search, so a lower bound. `None`: that
     /// posture did not reach the target, or no answer.
     pub from_run_posture: Option<f64>,
+    /// The clearance a climb from the run's own posture at `t` reaches: the same ascent with
+    /// steps of at most 0.05 rad ([`crate::reach::CLIMB_STEP`]), through postures each at
+    /// least as clear as the one before. At least the safety distance: even at that
+    /// instant the robot's self-motion could reach a clear posture from where it was
+    /// without coming closer first (the plainest misses of the controller's own); below it
+    /// while `from_run_posture` is above, the clear posture on its branch lies past a dip
+    /// at that instant (an earlier self-motion may still have got there: the escape's
+    /// scenes with the escape off are such runs). `None` as for `from_run_posture`.
+    pub climb_from_run_posture: Option<f64>,
 }
 
 /// Seconds spent in each solver status.
@@ -483,6 +492,7 @@ fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Opt
         best_clearance: reach.as_ref().map(|r| r.clearance),
         joint_distance: reach.as_ref().map(|r| r.joint_distance),
         from_run_posture: reach.as_ref().and_then(|r| r.from_given),
+        climb_from_run_posture: reach.as_ref().and_then(|r| r.climb_from_given),
     })
 }
 
