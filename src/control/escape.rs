@@ -30,10 +30,11 @@
 //! the chains leave free, so the escape ranks above the rest posture and below the task, the
 //! chains and the guards: in the prioritised solve it is part of the rates the regularisation
 //! stays near. A tick whose task yields while escaping stops the escape until the next search.
-//! Fixed work: at most `2 r · substeps` projections (4 Newton iterations each) and
-//! `(2 r + 1) · substeps + 2 r` distance evaluations a refresh, none allocating, spread over
-//! the ticks: the staying prediction and the first path at the refresh, one path a tick
-//! after (the last direction kept until the search ends).
+//! Fixed work: at most `2 r · substeps` projections (4 Newton iterations each),
+//! `(2 r + 1) · substeps + 2 r` distance evaluations and `2 r · substeps` tests of the
+//! self-collision candidates a refresh (fewer: a path that can no longer win is dropped),
+//! none allocating, spread over the ticks: the staying prediction and the first path at the
+//! refresh, one path a tick after (the last direction kept until the search ends).
 
 use crate::control::ControlError;
 use crate::control::avoidance::{Avoidance, FULL_AUTHORITY};
