@@ -199,9 +199,8 @@ impl Observer for Watch {
 /// clearances.
 #[derive(Default)]
 struct Tally {
-    /// (runs, avoidable, avoidable from the run's own posture, of those by a climb) by
-    /// (robot, kind, status).
-    table: BTreeMap<(&'static str, &'static str, &'static str), (usize, usize, usize, usize)>,
+    /// The counts by (robot, kind, status).
+    table: BTreeMap<(&'static str, &'static str, &'static str), Counts>,
     named: Vec<String>,
     /// The violations the oracle calls avoidable: scene, status, instant, best clearance,
     /// joint distance, clearance from the run's own posture.
@@ -210,6 +209,16 @@ struct Tally {
     fixed_collisions: Vec<String>,
     worst: Vec<(f64, String, &'static str)>,
     runs: usize,
+}
+
+/// Runs of one (robot, kind, status): how many, how many the oracle calls avoidable, of
+/// those how many from the run's own posture and how many by a climb from it.
+#[derive(Default)]
+struct Counts {
+    runs: usize,
+    avoidable: usize,
+    local: usize,
+    climb: usize,
 }
 
 impl Tally {
@@ -245,9 +254,9 @@ impl Tally {
             .table
             .entry((arm, kind, summary.status.as_str()))
             .or_default();
-        entry.0 += 1;
+        entry.runs += 1;
         if let Some(a) = summary.avoidability.as_ref().filter(|a| a.avoidable) {
-            entry.1 += 1;
+            entry.avoidable += 1;
             self.avoidable.push(format!(
                 "{} {} at {:.3} s: best {:.4} m at {:.2} rad, own posture {}, climb {}",
                 s.name,
@@ -261,10 +270,10 @@ impl Tally {
             ));
             let clear = |c: Option<f64>| c.is_some_and(|c| c >= s.params.avoidance.safety_distance);
             if clear(a.from_run_posture) {
-                entry.2 += 1;
+                entry.local += 1;
             }
             if clear(a.climb_from_run_posture) {
-                entry.3 += 1;
+                entry.climb += 1;
             }
         }
         if summary.status != RunStatus::Completed && !moving {
@@ -295,7 +304,13 @@ impl Tally {
     fn report(mut self) {
         println!("status by robot over {} scenes:", self.runs);
         let (mut violations, mut avoidable_total, mut local_total, mut climb_total) = (0, 0, 0, 0);
-        for ((arm, kind, status), (n, avoidable, local, climb)) in &self.table {
+        for ((arm, kind, status), c) in &self.table {
+            let Counts {
+                runs: n,
+                avoidable,
+                local,
+                climb,
+            } = c;
             println!(
                 "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture, {climb} by a climb)"
             );
