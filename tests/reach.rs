@@ -10,9 +10,50 @@ use assur::reach::{ReachOptions, best_clearance};
 use assur::world::Ahead;
 use common::{Rng, crate_path};
 
-/// Walks the one-dimensional manifold through `q` both ways in arc steps of `h` (rad, along
-/// the unit null vector, each projected back), until a joint limit or `max` steps; returns
-/// the best clearance seen.
+/// Walks the one-dimensional manifold from `q` one way (`sign` along the unit null vector
+/// first) in arc steps of `h` (rad, each projected back), handing each posture's clearance
+/// to `visit` until it returns false, a joint limit, or `max` steps.
+fn walk(
+    scene: &assur::sim::Scene,
+    sm: &mut SelfMotion,
+    (target, q): (&assur::spatial::screw::Pose, &[f64]),
+    (sign, h, max): (f64, f64, usize),
+    mut visit: impl FnMut(f64) -> bool,
+) {
+    let robot = &scene.robot;
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let now = Ahead {
+        obstacles: &obstacles,
+        seconds: 0.0,
+    };
+    let mut x = q.to_vec();
+    let mut previous: Option<Vec<f64>> = None;
+    for _ in 0..max {
+        if !visit(sm.clearance(robot, &scene.geometry, &x, now, 1.0).unwrap()) {
+            return;
+        }
+        assert_eq!(sm.basis(robot, &x), 1);
+        let mut d = sm.direction(0).to_vec();
+        // Keep walking the same way.
+        let flip = match &previous {
+            Some(p) => d.iter().zip(p).map(|(a, b)| a * b).sum::<f64>() < 0.0,
+            None => sign < 0.0,
+        };
+        if flip {
+            d.iter_mut().for_each(|v| *v = -*v);
+        }
+        let mut next: Vec<f64> = x.iter().zip(&d).map(|(x, d)| x + h * d).collect();
+        let inside = next.iter().zip(&robot.joints).all(|(v, j)| j.limits.contains(*v));
+        if !inside || !sm.project(robot, target, &mut next, 10, 1e-10).within(1e-9) {
+            return;
+        }
+        previous = Some(d);
+        x = next;
+    }
+}
+
+/// The best clearance seen walking the manifold through `q` both ways in arc steps of `h`,
+/// up to `max` steps each way.
 fn trace(
     scene: &assur::sim::Scene,
     sm: &mut SelfMotion,
@@ -21,49 +62,26 @@ fn trace(
     h: f64,
     max: usize,
 ) -> f64 {
-    let robot = &scene.robot;
-    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
-    let now = Ahead {
-        obstacles: &obstacles,
-        seconds: 0.0,
-    };
     let mut best = f64::NEG_INFINITY;
     for sign in [1.0, -1.0] {
-        let mut x = q.to_vec();
-        let mut previous: Option<Vec<f64>> = None;
-        for _ in 0..max {
-            let c = sm.clearance(robot, &scene.geometry, &x, now, 1.0).unwrap();
+        walk(scene, sm, (target, q), (sign, h, max), |c| {
             best = best.max(c);
-            assert_eq!(sm.basis(robot, &x), 1);
-            let mut d = sm.direction(0).to_vec();
-            // Keep walking the same way.
-            let flip = match &previous {
-                Some(p) => d.iter().zip(p).map(|(a, b)| a * b).sum::<f64>() < 0.0,
-                None => sign < 0.0,
-            };
-            if flip {
-                d.iter_mut().for_each(|v| *v = -*v);
-            }
-            let mut next: Vec<f64> = x.iter().zip(&d).map(|(x, d)| x + h * d).collect();
-            let inside = next.iter().zip(&robot.joints).all(|(v, j)| j.limits.contains(*v));
-            if !inside || !sm.project(robot, target, &mut next, 10, 1e-10).within(1e-9) {
-                break;
-            }
-            previous = Some(d);
-            x = next;
-        }
+            true
+        });
     }
     best
 }
 
-#[test]
-fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
-    let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+/// The target of the scene's line at `t`, the scene's start brought onto it, its clearance,
+/// and the oracle's answer from there (default options).
+fn oracle_at(
+    scene: &assur::sim::Scene,
+    sm: &mut SelfMotion,
+    t: f64,
+) -> (assur::spatial::screw::Pose, Vec<f64>, f64, assur::reach::Reach) {
     let robot = &scene.robot;
     let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
-    // The end of the seed's line: the elbow pushed toward the plane.
-    let target = scene.trajectory.sample(3.0).pose;
-    let mut sm = SelfMotion::new(robot, &scene.geometry, TaskMask::POSE, 1);
+    let target = scene.trajectory.sample(t).pose;
     let mut q = scene.q0.clone();
     assert!(sm.project(robot, &target, &mut q, 100, 1e-10).within(1e-10));
     let reach = best_clearance(
@@ -77,6 +95,21 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
     )
     .unwrap()
     .expect("the start is on the target");
+    let now = Ahead {
+        obstacles: &obstacles,
+        seconds: 0.0,
+    };
+    let start = sm.clearance(robot, &scene.geometry, &q, now, 1.0).unwrap();
+    (target, q, start, reach)
+}
+
+#[test]
+fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
+    let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let robot = &scene.robot;
+    let mut sm = SelfMotion::new(robot, &scene.geometry, TaskMask::POSE, 1);
+    // The end of the seed's line: the elbow pushed toward the plane.
+    let (target, q, start_clearance, reach) = oracle_at(&scene, &mut sm, 3.0);
     // Brute force: every branch reached from 48 starts in the limits, each traced densely.
     let mut rng = Rng::new(7);
     let mut brute = f64::NEG_INFINITY;
@@ -98,11 +131,6 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
         brute = brute.max(trace(&scene, &mut sm, &target, &x, 2e-3, 20_000));
     }
     assert!(branches >= 5, "only {branches} starts reached the target");
-    let now = Ahead {
-        obstacles: &obstacles,
-        seconds: 0.0,
-    };
-    let start_clearance = sm.clearance(robot, &scene.geometry, &q, now, 1.0).unwrap();
     eprintln!(
         "oracle {:.6} m, brute force {brute:.6} m over {branches} traced starts; the start's clearance {start_clearance:.6} m",
         reach.clearance,
@@ -139,9 +167,8 @@ fn the_oracle_finds_the_best_clearance_of_the_p6r_manifold() {
     );
 }
 
-/// Walks the one-dimensional manifold from `q` one way (`sign` along the unit null vector
-/// first) in arc steps of `h` while the clearance does not fall; returns the last clearance:
-/// the local maximum a climb that way reaches.
+/// The last clearance walking the manifold from `q` one way (`sign` first) in arc steps of
+/// `h` while the clearance does not fall: the local maximum a climb that way reaches.
 fn climb_trace(
     scene: &assur::sim::Scene,
     sm: &mut SelfMotion,
@@ -149,38 +176,14 @@ fn climb_trace(
     q: &[f64],
     (sign, h): (f64, f64),
 ) -> f64 {
-    let robot = &scene.robot;
-    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
-    let now = Ahead {
-        obstacles: &obstacles,
-        seconds: 0.0,
-    };
-    let mut x = q.to_vec();
-    let mut value = sm.clearance(robot, &scene.geometry, &x, now, 1.0).unwrap();
-    let mut previous: Option<Vec<f64>> = None;
-    for _ in 0..20_000 {
-        sm.basis(robot, &x);
-        let mut d = sm.direction(0).to_vec();
-        let flip = match &previous {
-            Some(p) => d.iter().zip(p).map(|(a, b)| a * b).sum::<f64>() < 0.0,
-            None => sign < 0.0,
-        };
-        if flip {
-            d.iter_mut().for_each(|v| *v = -*v);
+    let mut value = f64::NEG_INFINITY;
+    walk(scene, sm, (target, q), (sign, h, 20_000), |c| {
+        let up = c >= value;
+        if up {
+            value = c;
         }
-        let mut next: Vec<f64> = x.iter().zip(&d).map(|(x, d)| x + h * d).collect();
-        let inside = next.iter().zip(&robot.joints).all(|(v, j)| j.limits.contains(*v));
-        if !inside || !sm.project(robot, target, &mut next, 10, 1e-10).within(1e-9) {
-            break;
-        }
-        let v = sm.clearance(robot, &scene.geometry, &next, now, 1.0).unwrap();
-        if v < value {
-            break;
-        }
-        value = v;
-        previous = Some(d);
-        x = next;
-    }
+        up
+    });
     value
 }
 
@@ -192,33 +195,14 @@ fn climb_trace(
 fn the_climb_reaches_the_local_maximum_of_its_branch() {
     let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
     let robot = &scene.robot;
-    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
     let mut sm = SelfMotion::new(robot, &scene.geometry, TaskMask::POSE, 1);
     let mut nontrivial = 0;
     for t in [0.0, 1.0, 2.0, 3.0] {
-        let target = scene.trajectory.sample(t).pose;
-        let mut q = scene.q0.clone();
-        assert!(sm.project(robot, &target, &mut q, 100, 1e-10).within(1e-10));
-        let reach = best_clearance(
-            robot,
-            &scene.geometry,
-            &obstacles,
-            &target,
-            TaskMask::POSE,
-            &q,
-            &ReachOptions::default(),
-        )
-        .unwrap()
-        .expect("the start is on the target");
+        let (target, q, start, reach) = oracle_at(&scene, &mut sm, t);
         let climb = reach
             .climb_from_given
             .expect("the posture given is on the target");
         let ways = [1.0, -1.0].map(|sign| climb_trace(&scene, &mut sm, &target, &q, (sign, 2e-3)));
-        let now = Ahead {
-            obstacles: &obstacles,
-            seconds: 0.0,
-        };
-        let start = sm.clearance(robot, &scene.geometry, &q, now, 1.0).unwrap();
         eprintln!(
             "t = {t}: climb {climb:.6} m, dense walks {:.6} / {:.6} m, start {start:.6} m",
             ways[0], ways[1]
