@@ -97,9 +97,8 @@ pub(crate) struct Escape {
 }
 
 /// A search under way: the next path, how many, the tip pose the paths start from and the
-/// target's rates that move it, the best score
-/// so far (staying plus the margin to begin with) and whether a path beat it, and whether the
-/// escape was on when the search began.
+/// target's rates that move it, the best score so far (staying plus the margin to begin
+/// with) and whether a path beat it, and whether the escape was on when the search began.
 #[derive(Clone, Copy, Debug)]
 struct Search {
     next: usize,
