@@ -98,7 +98,8 @@ pub(crate) struct Escape {
 
 /// A search under way: the next path, how many, the tip pose the paths start from and the
 /// target's rates that move it, the best score so far (staying plus the margin to begin
-/// with) and whether a path beat it, and whether the escape was on when the search began.
+/// with) and whether a path beat it, whether the escape was on when the search began, and
+/// whether an obstacle moves.
 #[derive(Clone, Copy, Debug)]
 struct Search {
     next: usize,
@@ -108,6 +109,7 @@ struct Search {
     best: f64,
     found: bool,
     was: bool,
+    moving: bool,
 }
 
 impl Escape {
@@ -262,6 +264,7 @@ impl Escape {
             best: stay + e.margin * (a.influence_distance - a.safety_distance),
             found: false,
             was: self.was_active,
+            moving,
         });
         self.advance(robot, shapes, (obstacles, self_pairs), a)
     }
@@ -321,13 +324,13 @@ impl Escape {
                     // On the self-motion, and the robot's own links kept apart (the self
                     // guards would stop the escape there).
                     if on {
-                        let c = self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?;
+                        let clear = self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?;
                         if self
                             .sm
                             .self_clear(robot, shapes, self_pairs, a.self_safety_distance)?
                         {
                             reached = i;
-                            score = score.min(c);
+                            score = score.min(clear);
                             continue;
                         }
                     }
@@ -337,9 +340,14 @@ impl Escape {
                     }
                     self.trial.copy_from_slice(&self.good);
                 }
+                // Held where it stopped: with every obstacle still, its clearance is the one
+                // its last substep had, already in the score.
+                if !search.moving {
+                    break;
+                }
                 score = score.min(self.sm.clearance(robot, shapes, &self.trial, then, a.reach())?);
             }
-            if pace < e.horizon && score.is_finite() && !lost {
+            if pace < e.horizon && score.is_finite() && !lost && search.moving {
                 let then = Ahead {
                     obstacles,
                     seconds: e.horizon,
