@@ -166,32 +166,24 @@ pub fn best_clearance(
             continue;
         }
         let place = (target, now);
+        // From the posture given, the climb first (from the same start); its end is a
+        // candidate too (the ascent's longer steps may end lower).
+        let mut climb = None;
         if start == 0 {
-            let mut climb = q.clone();
+            let mut posture = q.clone();
             let steps = (CLIMB_STEP.min(options.step), CLIMB_STEP.min(options.step));
-            climb_from_given =
-                Some(ascent.run((robot, shapes), &mut sm, place, &mut climb, options, steps)?);
+            let c = ascent.run((robot, shapes), &mut sm, place, &mut posture, options, steps)?;
+            climb_from_given = Some(c);
+            climb = Some((c, posture));
         }
         let steps = (options.step, 4.0 * options.step);
         let clearance = ascent.run((robot, shapes), &mut sm, place, &mut q, options, steps)?;
         if start == 0 {
             from_given = Some(clearance);
         }
-        if best.as_ref().is_none_or(|b| clearance > b.clearance) {
-            let joint_distance = q
-                .iter()
-                .zip(from)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            best = Some(Reach {
-                clearance,
-                posture: q.clone(),
-                joint_distance,
-                on_target: 0,
-                from_given: None,
-                climb_from_given: None,
-            });
+        keep_better(&mut best, clearance, &q, from);
+        if let Some((c, posture)) = climb {
+            keep_better(&mut best, c, &posture, from);
         }
         if best.as_ref().is_some_and(|b| b.clearance >= options.stop_at) {
             break;
@@ -203,6 +195,29 @@ pub fn best_clearance(
         climb_from_given,
         ..b
     }))
+}
+
+/// `best` becomes the posture `posture` of clearance `clearance` if it is clearer (its joint
+/// distance from `from`; the counts and the answers from the posture given are filled in
+/// at the end).
+fn keep_better(best: &mut Option<Reach>, clearance: f64, posture: &[f64], from: &[f64]) {
+    if best.as_ref().is_some_and(|b| clearance <= b.clearance) {
+        return;
+    }
+    let joint_distance = posture
+        .iter()
+        .zip(from)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    *best = Some(Reach {
+        clearance,
+        posture: posture.to_vec(),
+        joint_distance,
+        on_target: 0,
+        from_given: None,
+        climb_from_given: None,
+    });
 }
 
 fn check(o: &ReachOptions) -> Result<(), ReachError> {
