@@ -203,7 +203,7 @@ struct Tally {
     table: BTreeMap<(&'static str, &'static str, &'static str), Counts>,
     named: Vec<String>,
     /// The violations the oracle calls avoidable: scene, status, instant, best clearance,
-    /// joint distance, clearance from the run's own posture.
+    /// joint distance, clearance from the run's own posture and by a climb from it.
     avoidable: Vec<String>,
     failures: Vec<String>,
     fixed_collisions: Vec<String>,

@@ -660,7 +660,8 @@ fn the_panda_on_a_rail_passes_two_balls_with_the_pose_held() {
 /// `assur run` gives the oracle's verdict from the run's own posture beside the best found
 /// anywhere: the P6R with two obstacles and one degree of redundancy gives its task up
 /// (`task_relaxed`); a clear posture exists elsewhere on the target, but the ascent from
-/// where the robot was stays below the safety distance. The text and `--json` say the same.
+/// where the robot was stays below the safety distance, and so does the climb from there.
+/// The text and `--json` say the same.
 #[test]
 fn assur_run_prints_the_verdict_from_the_runs_own_posture() {
     let file = "scenes/p6r_two_obstacles_one_dof.toml";
@@ -686,4 +687,13 @@ fn assur_run_prints_the_verdict_from_the_runs_own_posture() {
         .find(|l| l.trim_start().starts_with("from own posture"))
         .unwrap_or_else(|| panic!("no line from the run's own posture in:\n{text}"));
     assert!(line.contains(&format!("{own:.4} m")), "{line}");
+    // The climb from it: below the safety distance too, never clearer than the best, and
+    // printed as written.
+    let climb = verdict["climb_from_run_posture"].as_f64().unwrap();
+    assert!(climb <= best && climb < safety, "{verdict}");
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("by a climb"))
+        .unwrap_or_else(|| panic!("no line of the climb in:\n{text}"));
+    assert!(line.contains(&format!("{climb:.4} m")), "{line}");
 }
