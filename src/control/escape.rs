@@ -53,6 +53,14 @@ const NEWTON: usize = 4;
 const ON_MANIFOLD: f64 = 1e-5;
 /// The preference for the direction already taken, in margins.
 const KEEP: f64 = 3.0;
+/// How long staying follows the target's feed-forward rates (s): a straight extrapolation
+/// holds only that long (a circle's tangent leaves it; over the whole horizon, the escape ran
+/// on the seed's plane scene and a hundred turns of a circle drifted 0.13 rad).
+const FOLLOW: f64 = 0.25;
+/// Newton iterations of staying's projection: the tip moves centimetres in `FOLLOW`, and one
+/// step is right to second order (four cost 0.7 M more instructions on the seed scene's run
+/// and chose the same in both generated suites).
+const FOLLOW_NEWTON: usize = 1;
 /// Share of a joint's velocity limit the escape may fill, with the free motion.
 const HEADROOM: f64 = 0.9;
 
@@ -202,25 +210,59 @@ impl Escape {
         // The time each substep's posture is judged at.
         let dt = e.horizon / e.substeps as f64;
         // Staying put, scored as the paths are: the smallest clearance over the substeps'
-        // times, with the obstacles moved along their twists (once, when none moves).
+        // times, with the obstacles moved along their twists, and the posture following the
+        // tip pose moved along the target's feed-forward rates for `FOLLOW` seconds (its
+        // smallest motion: each substep projected from the last), as a path with no
+        // self-motion; once, at the step's own clearance, when no obstacle moves and the task
+        // holds the tip still. (Held where it was, a tracking task among still obstacles was
+        // never predicted closer: a link held at d_s by its chain while the task pressed it in
+        // never started an escape, and the task yielded.)
         let moving = obstacles.iter().any(|o| o.twist.iter().any(|v| *v != 0.0));
-        let times = if moving { e.substeps } else { 1 };
+        let tracking = rates.iter().any(|r| *r != 0.0);
+        // Among still obstacles, the substeps past `FOLLOW` would repeat the last one.
+        let times = if moving {
+            e.substeps
+        } else if tracking {
+            ((FOLLOW / dt).ceil() as usize).clamp(1, e.substeps)
+        } else {
+            1
+        };
+        let tip = if tracking {
+            Some(self.sm.tip_at(robot, q))
+        } else {
+            None
+        };
         let mut stay = f64::INFINITY;
-        let mut below = 0u32;
+        // The smallest authority among the pairs predicted below d_s (for a start), over the
+        // basis at q, built when the first such pair is found.
+        let mut authority: f64 = 1.0;
+        let mut rank = None;
+        self.trial.copy_from_slice(q);
         for i in 1..=times {
             let then = Ahead {
                 obstacles,
                 seconds: dt * i as f64,
             };
-            // With every obstacle still, staying is the step's own clearance.
-            let c = if moving {
+            let c = if let Some(tip) = &tip {
+                let target = ahead(tip, rates, then.seconds.min(FOLLOW));
+                // Short of the target (one step; a limit, a singular posture), the posture
+                // reached is still what staying without self-motion comes to.
+                self.sm
+                    .project(robot, &target, &mut self.trial, FOLLOW_NEWTON, ON_MANIFOLD);
+                self.sm.clearance(robot, shapes, &self.trial, then, cutoff)?
+            } else if moving {
                 self.sm.clearance(robot, shapes, q, then, cutoff)?
             } else {
                 now.min(cutoff)
             };
             stay = stay.min(c);
-            if c < a.safety_distance {
-                below |= 1 << i;
+            if c < a.safety_distance && !self.was_active {
+                let r = *rank.get_or_insert_with(|| self.sm.basis(robot, q));
+                // The substep's pairs again (the basis moved the kinematics to q), for the
+                // nearest one's row.
+                let at = if tracking { &self.trial } else { q };
+                self.sm.clearance(robot, shapes, at, then, cutoff)?;
+                authority = authority.min(self.authority(robot, r));
             }
         }
         self.stay = stay;
@@ -230,36 +272,26 @@ impl Escape {
             self.gain = 0.0;
             return Ok(());
         }
-        let r = self.sm.basis(robot, q);
         // An escape starts when staying is predicted to come below the safety distance, for a
         // pair a chain cannot move: the smallest authority among the pairs predicted below it
         // is less than full (where a chain has authority, its first-order law is the seed's,
         // and it suffices). Under way, it goes on until nothing is predicted within the
         // influence distance (a pair's authority changes as the escape moves; switching on it,
         // or on d_s, would chatter).
-        if !self.was_active {
-            let mut authority: f64 = 1.0;
-            for i in (1..=times).filter(|i| below & (1 << i) != 0) {
-                let then = Ahead {
-                    obstacles,
-                    seconds: dt * i as f64,
-                };
-                self.sm.clearance(robot, shapes, q, then, cutoff)?;
-                authority = authority.min(self.authority(robot, r));
-            }
-            if authority >= FULL_AUTHORITY {
-                self.active = false;
-                self.gain = 0.0;
-                return Ok(());
-            }
+        if !self.was_active && authority >= FULL_AUTHORITY {
+            self.active = false;
+            self.gain = 0.0;
+            return Ok(());
         }
         // The search, one path a tick from this one on (the paths start at this posture; the
         // last direction is kept until the search ends).
+        let r = self.sm.basis(robot, q);
+        let tip = robot.tip_pose(self.sm.kinematics());
         self.origin.copy_from_slice(q);
         self.search = Some(Search {
             next: 0,
             paths: 2 * r,
-            tip: robot.tip_pose(self.sm.kinematics()),
+            tip,
             rates: *rates,
             best: stay + e.margin * (a.influence_distance - a.safety_distance),
             found: false,

@@ -100,6 +100,12 @@ impl SelfMotion {
         robot.dof().saturating_sub(self.mask.count())
     }
 
+    /// The tip pose at `q`.
+    pub fn tip_at(&mut self, robot: &Robot, q: &[f64]) -> Pose {
+        robot.update_unchecked(q, &mut self.k);
+        robot.tip_pose(&self.k)
+    }
+
     /// The pose error of `q` from `target` (the components of the mask).
     pub fn task_error(&mut self, robot: &Robot, q: &[f64], target: &Pose) -> TaskError {
         robot.update_unchecked(q, &mut self.k);
