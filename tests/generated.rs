@@ -180,6 +180,32 @@ struct Watch(f64, bool);
 
 impl Observer for Watch {
     fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
+        // `ASSUR_TRACE="6R (position)#60"` prints that scene's steps: time, nearest moving
+        // link, task error, chains and their authorities, guards (binding), the escape.
+        if std::env::var("ASSUR_TRACE").is_ok_and(|n| n == scene.name) {
+            let near = v
+                .report
+                .pairs
+                .iter()
+                .filter(|p| scene.robot.link(p.link).body > 0)
+                .map(|p| p.distance)
+                .fold(f64::INFINITY, f64::min);
+            let authority: Vec<String> = v
+                .report
+                .chains
+                .iter()
+                .map(|c| c.authority.map_or("-".into(), |a| format!("{a:.3}")))
+                .collect();
+            println!(
+                "t {:.3} nearest {near:.4} position error {:.2e} chains [{}] guards {} ({} binding) escape {:?}",
+                v.t,
+                v.report.position_error,
+                authority.join(" "),
+                v.report.guards.len(),
+                v.report.guards.iter().filter(|g| g.binding).count(),
+                v.report.escape.map(|e| (e.stay, e.gain, e.scale))
+            );
+        }
         for p in v
             .report
             .pairs
