@@ -538,6 +538,16 @@ fn print_summary(s: &Summary) {
                 "  by a climb          {c:.4} m through postures each as clear as the last, steps ≤ 0.05 rad (reach oracle, local)"
             );
         }
+        match (a.kept_in_time, a.lost_in_time_at) {
+            (Some(false), Some(l)) => println!(
+                "  in time             unavoidable: from the start, within the velocity limits and the tip on target, no clear posture was within reach from t = {l:.3} s (reach oracle, in time)"
+            ),
+            (Some(true), _) => println!(
+                "  in time             a clear posture was within reach at t = {:.3} s from the start, within the velocity limits and the tip on target (reach oracle, in time)",
+                a.t
+            ),
+            _ => {}
+        }
     }
     println!(
         "  time in status      regular {:.3} s, damped {:.3} s, singular {:.3} s",

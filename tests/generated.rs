@@ -245,6 +245,8 @@ struct Counts {
     avoidable: usize,
     local: usize,
     climb: usize,
+    /// Of the avoidable ones, how many the verdict in time proves lost from the start.
+    lost_in_time: usize,
 }
 
 impl Tally {
@@ -284,7 +286,7 @@ impl Tally {
         if let Some(a) = summary.avoidability.as_ref().filter(|a| a.avoidable) {
             entry.avoidable += 1;
             self.avoidable.push(format!(
-                "{} {} at {:.3} s: best {:.4} m at {:.2} rad, own posture {}, climb {}",
+                "{} {} at {:.3} s: best {:.4} m at {:.2} rad, own posture {}, climb {}, in time {}",
                 s.name,
                 summary.status.as_str(),
                 a.t,
@@ -292,8 +294,16 @@ impl Tally {
                 a.joint_distance.unwrap_or(f64::NAN),
                 a.from_run_posture.map_or("-".into(), |c| format!("{c:.4} m")),
                 a.climb_from_run_posture
-                    .map_or("-".into(), |c| format!("{c:.4} m"))
+                    .map_or("-".into(), |c| format!("{c:.4} m")),
+                match (a.kept_in_time, a.lost_in_time_at) {
+                    (Some(false), Some(l)) => format!("lost at {l:.3} s"),
+                    (Some(true), _) => "kept".into(),
+                    _ => "-".into(),
+                }
             ));
+            if a.kept_in_time == Some(false) {
+                entry.lost_in_time += 1;
+            }
             let clear = |c: Option<f64>| c.is_some_and(|c| c >= s.params.avoidance.safety_distance);
             if clear(a.from_run_posture) {
                 entry.local += 1;
@@ -329,26 +339,30 @@ impl Tally {
     /// Prints the table and the lists, and asserts the rule held in every run.
     fn report(mut self) {
         println!("status by robot over {} scenes:", self.runs);
-        let (mut violations, mut avoidable_total, mut local_total, mut climb_total) = (0, 0, 0, 0);
+        let mut total = Counts::default();
+        let mut violations = 0;
         for ((arm, kind, status), c) in &self.table {
             let Counts {
                 runs: n,
                 avoidable,
                 local,
                 climb,
+                lost_in_time,
             } = c;
             println!(
-                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture, {climb} by a climb)"
+                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture, {climb} by a climb, {lost_in_time} lost in time)"
             );
             if ["collision", "safety_violated", "task_relaxed"].contains(status) {
                 violations += n;
-                avoidable_total += avoidable;
-                local_total += local;
-                climb_total += climb;
+                total.avoidable += avoidable;
+                total.local += local;
+                total.climb += climb;
+                total.lost_in_time += lost_in_time;
             }
         }
         println!(
-            "violations the oracle calls avoidable: {avoidable_total} of {violations}; {local_total} of them from the run's own posture (its branch of the self-motion), {climb_total} by a climb from it (never closer on the way)"
+            "violations the oracle calls avoidable: {} of {violations}; {} of them from the run's own posture (its branch of the self-motion), {} by a climb from it (never closer on the way); {} of them unavoidable in time from the start (one free direction: no motion within the velocity limits kept task and clearance)",
+            total.avoidable, total.local, total.climb, total.lost_in_time
         );
         for line in &self.avoidable {
             println!("  avoidable: {line}");

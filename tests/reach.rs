@@ -221,3 +221,220 @@ fn the_climb_reaches_the_local_maximum_of_its_branch() {
         "only {nontrivial} instants where the climb went anywhere"
     );
 }
+
+/// A world whose target is held at one pose and whose obstacles stand still: the verdict in
+/// time then reaches the whole clear arc of the self-motion through the start, given time.
+struct Still<'a>(&'a assur::sim::Scene, assur::spatial::screw::Pose);
+
+impl assur::reach::Timeline for Still<'_> {
+    fn obstacles_at(&self, _: f64, obstacles: &mut [assur::world::Obstacle]) {
+        for (o, s) in obstacles.iter_mut().zip(&self.0.obstacles) {
+            *o = s.obstacle.clone();
+        }
+    }
+
+    fn target_at(&self, _: f64) -> assur::spatial::screw::Pose {
+        self.1
+    }
+}
+
+/// The best clearance over the arc of the manifold through `q` that stays at least `floor`
+/// clear, by dense walks both ways (steps of 2e-3 rad).
+fn clear_arc_best(
+    scene: &assur::sim::Scene,
+    sm: &mut SelfMotion,
+    target: &assur::spatial::screw::Pose,
+    q: &[f64],
+    floor: f64,
+) -> f64 {
+    let mut best = f64::NEG_INFINITY;
+    for sign in [1.0, -1.0] {
+        walk(scene, sm, (target, q), (sign, 2e-3, 20_000), |c| {
+            best = best.max(c);
+            c >= floor
+        });
+    }
+    best
+}
+
+/// The verdict in time against brute force on the P6R and the seed's plane, the hand held
+/// at its start pose: with 4 s it reaches the best clearance of the clear arc through the
+/// start (a dense walk, to 2e-3 m: its samples are 0.02 rad apart); with the joints' speeds
+/// cut to a hundredth it gets less far in the same time, and never below the start.
+#[test]
+fn the_verdict_in_time_reaches_the_clear_arc_through_the_start_as_the_speeds_allow() {
+    use assur::reach::{InTimeOptions, in_time};
+    let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let robot = &scene.robot;
+    let mut sm = SelfMotion::new(robot, &scene.geometry, TaskMask::POSE, 1);
+    let (target, q, start, _) = oracle_at(&scene, &mut sm, 1.0);
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let d_s = scene.params.avoidance.safety_distance;
+    let options = InTimeOptions::default();
+    let world = Still(&scene, target);
+    let verdict = |robot: &assur::kinematics::Robot, t1: f64| {
+        in_time(
+            (robot, &scene.geometry),
+            TaskMask::POSE,
+            (&world, &obstacles),
+            (0.0, t1),
+            &q,
+            d_s,
+            &options,
+        )
+        .unwrap()
+        .expect("the start is on the target")
+    };
+    let full = verdict(robot, 4.0);
+    let dense = clear_arc_best(&scene, &mut sm, &target, &q, d_s - options.slack);
+    eprintln!(
+        "start {start:.6} m, in time {:?} ({} samples), dense walk of the clear arc {dense:.6} m",
+        full.clearance, full.samples
+    );
+    assert_eq!(full.lost_at, None);
+    let c = full.clearance.unwrap();
+    assert!((c - dense).abs() <= 2e-3, "in time {c} vs the dense walk {dense}");
+    assert!(
+        c > start + 0.01,
+        "the arc's best {c} is not above the start's {start}"
+    );
+    let mut slow = robot.clone();
+    slow.joints.iter_mut().for_each(|j| j.limits.velocity *= 0.01);
+    let cut = verdict(&slow, 4.0);
+    let cc = cut.clearance.unwrap();
+    eprintln!("speeds cut a hundredfold: {cc:.6} m ({} samples)", cut.samples);
+    assert!(
+        cc >= start - 1e-9 && cc < c - 1e-3,
+        "{cc} vs start {start}, full {c}"
+    );
+    assert!(cut.samples < full.samples);
+}
+
+/// A ball 0.25 m in radius that arrives at the hand's target at t = 1 s (from 2 m away, at
+/// 2 m/s) leaves no posture with the hand on target clear: the verdict in time loses the last
+/// one no later than the slice after it arrives, and the instant's oracle agrees there.
+#[test]
+fn a_ball_that_swallows_the_hand_is_lost_by_the_time_it_arrives() {
+    use assur::reach::{InTimeOptions, in_time};
+    use assur::world::{Geometry, Obstacle};
+    let mut scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let at = scene.trajectory.sample(1.0).pose.translation.vector;
+    let pose =
+        |c: nalgebra::Vector3<f64>| assur::spatial::screw::Pose::from_parts(c.into(), Default::default());
+    let far = at + nalgebra::Vector3::new(2.0, 0.0, 0.0);
+    let ball = Obstacle::new("ball", Geometry::Sphere { radius: 0.25 }, pose(far)).unwrap();
+    scene.obstacles = vec![assur::sim::ScriptedObstacle {
+        obstacle: ball,
+        keys: vec![(0.0, pose(far)), (1.0, pose(at))],
+    }];
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let d_s = scene.params.avoidance.safety_distance;
+    let options = InTimeOptions::default();
+    let verdict = in_time(
+        (&scene.robot, &scene.geometry),
+        TaskMask::POSE,
+        (&scene, &obstacles),
+        (0.0, 2.0),
+        &scene.q0,
+        d_s,
+        &options,
+    )
+    .unwrap()
+    .expect("the start is on the target");
+    eprintln!("{verdict:?}");
+    let lost = verdict.lost_at.expect("lost");
+    assert!(lost <= 1.0 + options.slice + 1e-9, "lost at {lost}");
+    // The ball still 1 m off (its surface 0.75 m from the hand) at 0.5 s: not yet.
+    assert!(lost > 0.5, "lost at {lost}");
+    let mut there = obstacles.clone();
+    assur::reach::Timeline::obstacles_at(&scene, lost, &mut there);
+    let target = scene.trajectory.sample(lost).pose;
+    let instant = best_clearance(
+        &scene.robot,
+        &scene.geometry,
+        &there,
+        &target,
+        TaskMask::POSE,
+        &scene.q0,
+        &ReachOptions::default(),
+    )
+    .unwrap()
+    .expect("postures on the target");
+    assert!(
+        instant.clearance < d_s,
+        "the instant's oracle found {} m",
+        instant.clearance
+    );
+}
+
+/// The verdict in time follows one free direction: a task that leaves more is refused by
+/// name, as is a span that runs backwards.
+#[test]
+fn the_verdict_in_time_refuses_what_it_cannot_follow() {
+    use assur::reach::{InTimeOptions, ReachError, in_time};
+    let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let options = InTimeOptions::default();
+    let call = |mask, span| {
+        in_time(
+            (&scene.robot, &scene.geometry),
+            mask,
+            (&scene, &obstacles),
+            span,
+            &scene.q0,
+            0.05,
+            &options,
+        )
+    };
+    match call(TaskMask::POSITION, (0.0, 1.0)) {
+        Err(ReachError::Option { key: "mask", reason }) => assert!(reason.contains("leaves 4"), "{reason}"),
+        other => panic!("{other:?}"),
+    }
+    match call(TaskMask::POSE, (1.0, 0.5)) {
+        Err(ReachError::Option { key: "t1", .. }) => {}
+        other => panic!("{other:?}"),
+    }
+}
+
+/// The verdict in time is never "lost" where a run kept both: on the named scenes where the
+/// default method completes (one free direction), the pseudo-inverse's violation is judged
+/// avoidable at its instant and kept in time — the default's own run, from the same start
+/// within the same limits, is a witness.
+#[test]
+fn the_verdict_in_time_keeps_what_the_default_method_kept() {
+    use assur::control::Method;
+    use assur::sim::RunStatus;
+    for name in [
+        "p6r_plane",
+        "p6r_box",
+        "p6r_two_obstacles",
+        "p6r_moving_plane",
+        "iiwa_boxes_spheres",
+    ] {
+        let mut s = assur::io::scene::load(crate_path(&format!("scenes/{name}.toml"))).unwrap();
+        assert_eq!(
+            s.robot.dof(),
+            s.params.mask.count() + 1,
+            "{name}: one free direction"
+        );
+        let default = assur::sim::run(&s, None).unwrap();
+        assert_eq!(default.status, RunStatus::Completed, "{name}");
+        s.params.method = Method::Pseudoinverse;
+        let baseline = assur::sim::run(&s, None).unwrap();
+        let a = baseline.avoidability.expect("the baseline violates");
+        eprintln!(
+            "{name}: pseudo-inverse {} at {:.3} s, avoidable {}, kept in time {:?}",
+            baseline.status.as_str(),
+            a.t,
+            a.avoidable,
+            a.kept_in_time
+        );
+        assert!(a.avoidable, "{name}");
+        assert_eq!(
+            a.kept_in_time,
+            Some(true),
+            "{name}: lost at {:?}",
+            a.lost_in_time_at
+        );
+    }
+}

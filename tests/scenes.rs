@@ -696,4 +696,14 @@ fn assur_run_prints_the_verdict_from_the_runs_own_posture() {
         .find(|l| l.trim_start().starts_with("by a climb"))
         .unwrap_or_else(|| panic!("no line of the climb in:\n{text}"));
     assert!(line.contains(&format!("{climb:.4} m")), "{line}");
+    // The verdict in time (one free direction): from the start, within the velocity limits,
+    // a clear posture was still within reach at that instant — the run's own posture was
+    // on a branch without one, yet another motion from the start had one.
+    assert_eq!(verdict["kept_in_time"], serde_json::json!(true), "{verdict}");
+    assert!(verdict["lost_in_time_at"].is_null(), "{verdict}");
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("in time"))
+        .unwrap_or_else(|| panic!("no line of the verdict in time in:\n{text}"));
+    assert!(line.contains("a clear posture was within reach"), "{line}");
 }

@@ -166,3 +166,16 @@ impl Scene {
         }
     }
 }
+
+/// The scene's scripted obstacles and trajectory, as the verdict in time follows them.
+impl crate::reach::Timeline for Scene {
+    fn obstacles_at(&self, t: f64, obstacles: &mut [Obstacle]) {
+        for (o, s) in obstacles.iter_mut().zip(&self.obstacles) {
+            s.update(t, o);
+        }
+    }
+
+    fn target_at(&self, t: f64) -> Pose {
+        self.trajectory.sample(t).pose
+    }
+}

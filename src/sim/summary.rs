@@ -135,6 +135,16 @@ pub struct Avoidability {
     /// at that instant (an earlier self-motion may still have got there: the escape's
     /// scenes with the escape off are such runs). `None` as for `from_run_posture`.
     pub climb_from_run_posture: Option<f64>,
+    /// The verdict in time ([`crate::reach::in_time`]), judged where the oracle found a
+    /// clear posture and the task leaves one free direction: from the scene's start posture,
+    /// with the tip on the target at every instant and every joint within its velocity
+    /// limit, `false` when no motion kept every moving link at the safety distance (less
+    /// 2 mm) up to `t` — the violation was unavoidable in time, up to the sampling (every
+    /// 0.02 s, 0.02 rad) — and `true` when a clear posture was still within reach at `t`.
+    /// `None`: not judged.
+    pub kept_in_time: Option<bool>,
+    /// When the verdict in time lost the last clear posture within reach (s).
+    pub lost_in_time_at: Option<f64>,
 }
 
 /// Seconds spent in each solver status.
@@ -486,9 +496,32 @@ fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Opt
         &options,
     )
     .ok()?;
+    let avoidable = reach.as_ref().is_some_and(|r| r.clearance >= safety);
+    let in_time = if avoidable && scene.robot.dof() == scene.params.mask.count() + 1 {
+        let options = crate::reach::InTimeOptions {
+            self_pairs: options.self_pairs.clone(),
+            self_safety: options.self_safety,
+            ..Default::default()
+        };
+        crate::reach::in_time(
+            (&scene.robot, &scene.geometry),
+            scene.params.mask,
+            (scene, obstacles),
+            (0.0, t),
+            &scene.q0,
+            safety,
+            &options,
+        )
+        .ok()
+        .flatten()
+    } else {
+        None
+    };
     Some(Avoidability {
         t,
-        avoidable: reach.as_ref().is_some_and(|r| r.clearance >= safety),
+        avoidable,
+        kept_in_time: in_time.as_ref().map(|v| v.lost_at.is_none()),
+        lost_in_time_at: in_time.as_ref().and_then(|v| v.lost_at),
         best_clearance: reach.as_ref().map(|r| r.clearance),
         joint_distance: reach.as_ref().map(|r| r.joint_distance),
         from_run_posture: reach.as_ref().and_then(|r| r.from_given),

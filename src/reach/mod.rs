@@ -18,6 +18,10 @@
 //! The smallest distance is a minimum over pairs, not smooth where the nearest pair changes;
 //! the ascent compares the candidates' values, so it needs no gradient there.
 
+mod in_time;
+
+pub use in_time::{InTime, InTimeOptions, Timeline, in_time};
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use thiserror::Error;

@@ -1,0 +1,357 @@
+//! The verdict in time, for one free direction (DESIGN §4, "Reachability oracle"): could the
+//! robot, from its posture at `t0`, with the tip on the moving target at every instant and
+//! every joint within its velocity limit, have kept every moving link at least the safety
+//! distance from the obstacles up to `t1`? The instant's oracle ([`super::best_clearance`])
+//! ignores the way there; this follows it.
+//!
+//! With redundancy 1 the self-motion at an instant is a curve, and what is reachable on it is
+//! a set of arcs. They are followed as samples, in slices of `slice` seconds:
+//!
+//! ```text
+//! follow    every sample projected (Newton) onto the target at the slice's time; one
+//!           that cannot be (a joint limit, a singular posture) or is nearer an obstacle
+//!           than d_s − slack, or brings two of the robot's own links together, is lost
+//! extend    from every sample, both ways along the curve, steps of `spacing` (each
+//!           projected back), as far as the velocity limits allow: each slice adds
+//!           min_i v_i · slice / |b_i| (b the unit null vector there) to the sample's
+//!           budget, a walk takes whole spacings of it and the samples it reaches keep
+//!           the rest; a walk stops at a step that is not clear or lands within half a
+//!           spacing of a sample
+//! verdict   no sample left: the clearance could not be kept (lost at that slice's time);
+//!           else the best clearance of the samples at t1
+//! ```
+//!
+//! Each choice errs toward "kept": the motion that follows the task is not charged to the
+//! velocity budget, a sample counts as clear down to `slack` under d_s, and the clearance
+//! is judged at the slices only. So a verdict of "lost" is a proof, up to the sampling of
+//! the curve (`spacing`), that no motion within the velocity limits kept both the task and
+//! the clearance from that start; "kept" is what the sampling could not rule out.
+
+use crate::control::selfmotion::SelfMotion;
+use crate::davies::virtual_chain::TaskMask;
+use crate::kinematics::Robot;
+use crate::spatial::screw::Pose;
+use crate::world::{Ahead, Obstacle, RobotGeometry};
+
+use super::ReachError;
+
+/// How finely the verdict in time samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InTimeOptions {
+    /// The time between slices (s).
+    pub slice: f64,
+    /// The joint-space spacing of samples along the curve (rad, or m for a prismatic joint).
+    pub spacing: f64,
+    /// How far under the safety distance a sample still counts as clear (m).
+    pub slack: f64,
+    /// Samples at most (more: no verdict).
+    pub max_samples: usize,
+    /// The robot's own collider pairs a sample must keep `self_safety` apart (see
+    /// [`super::self_pairs`]).
+    pub self_pairs: Vec<(usize, usize)>,
+    /// The distance those pairs must keep (m).
+    pub self_safety: f64,
+}
+
+impl Default for InTimeOptions {
+    fn default() -> Self {
+        InTimeOptions {
+            slice: 0.02,
+            spacing: 0.02,
+            slack: 0.002,
+            max_samples: 3000,
+            self_pairs: Vec::new(),
+            self_safety: 0.0,
+        }
+    }
+}
+
+/// The verdict in time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InTime {
+    /// The time no reachable posture was clear any more (`None`: some still was at `t1`).
+    pub lost_at: Option<f64>,
+    /// The best clearance of the reachable postures at `t1` (m; `None` when lost).
+    pub clearance: Option<f64>,
+    /// The most samples held at once.
+    pub samples: usize,
+}
+
+/// The world the verdict follows: the obstacles at a time (written into the slice given, one
+/// per obstacle) and the target pose at a time.
+pub trait Timeline {
+    /// The obstacles at `t`.
+    fn obstacles_at(&self, t: f64, obstacles: &mut [Obstacle]);
+    /// The target pose at `t`.
+    fn target_at(&self, t: f64) -> Pose;
+}
+
+/// Newton iterations of a projection.
+const NEWTON: usize = 8;
+/// A projected posture is on the target within this (m, rad).
+const ON_TARGET: f64 = 1e-6;
+/// Steps at most per walk and slice (with no velocity limit, the walk is not unbounded).
+const MAX_WALK: usize = 64;
+
+/// The verdict in time for `robot` (redundancy 1 under `mask`) from `q0` at `t0` to `t1`
+/// among `obstacles` (moved by `world`, which also gives the target), at `safety`. `None`
+/// when `q0` is not brought onto the target at `t0` or the samples outgrow
+/// `options.max_samples`; lost at `t0` when the start is on the target but not clear.
+pub fn in_time(
+    (robot, shapes): (&Robot, &RobotGeometry),
+    mask: TaskMask,
+    (world, obstacles): (&dyn Timeline, &[Obstacle]),
+    (t0, t1): (f64, f64),
+    q0: &[f64],
+    safety: f64,
+    options: &InTimeOptions,
+) -> Result<Option<InTime>, ReachError> {
+    robot.check_vector("from", q0)?;
+    check(options, t0, t1)?;
+    let n = robot.dof();
+    let sm = SelfMotion::new(robot, shapes, mask, obstacles.len());
+    let r = sm.redundancy(robot);
+    if r != 1 {
+        return Err(ReachError::Option {
+            key: "mask",
+            reason: format!("the verdict in time follows one free direction; this task leaves {r}"),
+        });
+    }
+    let mut world_now = obstacles.to_vec();
+    let mut walk = Walk {
+        sm,
+        samples: Vec::new(),
+        clear: Vec::new(),
+        credit: Vec::new(),
+        q: vec![0.0; n],
+        b: vec![0.0; n],
+        last: vec![0.0; n],
+        floor: safety - options.slack,
+    };
+    // The start, on the target at t0 (not clear there: lost at once).
+    world.obstacles_at(t0, &mut world_now);
+    walk.q.copy_from_slice(q0);
+    let target = world.target_at(t0);
+    if !walk
+        .sm
+        .project(robot, &target, &mut walk.q, NEWTON, ON_TARGET)
+        .within(ON_TARGET)
+    {
+        return Ok(None);
+    }
+    let Some(c) = walk.settle(robot, shapes, &target, &world_now, options)? else {
+        return Ok(Some(InTime {
+            lost_at: Some(t0),
+            clearance: None,
+            samples: 0,
+        }));
+    };
+    walk.samples.extend_from_slice(&walk.q);
+    walk.clear.push(c);
+    walk.credit.push(0.0);
+    let mut most = 1;
+    let slices = ((t1 - t0) / options.slice).ceil().max(1.0) as usize;
+    for k in 1..=slices {
+        let t = (t0 + k as f64 * options.slice).min(t1);
+        world.obstacles_at(t, &mut world_now);
+        let target = world.target_at(t);
+        walk.follow(robot, shapes, &target, &world_now, options)?;
+        if walk.clear.is_empty() {
+            return Ok(Some(InTime {
+                lost_at: Some(t),
+                clearance: None,
+                samples: most,
+            }));
+        }
+        if !walk.extend(robot, shapes, &target, &world_now, options)? {
+            return Ok(None);
+        }
+        most = most.max(walk.clear.len());
+    }
+    Ok(Some(InTime {
+        lost_at: None,
+        clearance: walk.clear.iter().copied().reduce(f64::max),
+        samples: most,
+    }))
+}
+
+/// The samples (postures, `n` each), their clearances and how far along the curve each may
+/// still go (the velocity budget not yet walked, less than a spacing after a walk), with the
+/// buffers of a walk.
+struct Walk {
+    sm: SelfMotion,
+    samples: Vec<f64>,
+    clear: Vec<f64>,
+    credit: Vec<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+    last: Vec<f64>,
+    floor: f64,
+}
+
+impl Walk {
+    /// Projects `self.q` onto `target` and measures it among `obstacles`: its clearance, or
+    /// `None` when it is off the target, not clear, or its own links come together.
+    fn settle(
+        &mut self,
+        robot: &Robot,
+        shapes: &RobotGeometry,
+        target: &Pose,
+        obstacles: &[Obstacle],
+        o: &InTimeOptions,
+    ) -> Result<Option<f64>, ReachError> {
+        if !self
+            .sm
+            .project(robot, target, &mut self.q, NEWTON, ON_TARGET)
+            .within(ON_TARGET)
+        {
+            return Ok(None);
+        }
+        let now = Ahead {
+            obstacles,
+            seconds: 0.0,
+        };
+        let c = self.sm.clearance(robot, shapes, &self.q, now, f64::INFINITY)?;
+        if c < self.floor || !self.sm.self_clear(robot, shapes, &o.self_pairs, o.self_safety)? {
+            return Ok(None);
+        }
+        Ok(Some(c))
+    }
+
+    /// Every sample onto the slice's target; the lost ones dropped.
+    fn follow(
+        &mut self,
+        robot: &Robot,
+        shapes: &RobotGeometry,
+        target: &Pose,
+        obstacles: &[Obstacle],
+        o: &InTimeOptions,
+    ) -> Result<(), ReachError> {
+        let n = robot.dof();
+        let mut kept = Vec::with_capacity(self.samples.len());
+        let (mut kept_clear, mut kept_credit) = (Vec::new(), Vec::new());
+        for i in 0..self.clear.len() {
+            self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
+            if let Some(c) = self.settle(robot, shapes, target, obstacles, o)? {
+                kept.extend_from_slice(&self.q);
+                kept_clear.push(c);
+                kept_credit.push(self.credit[i]);
+            }
+        }
+        self.samples = kept;
+        self.clear = kept_clear;
+        self.credit = kept_credit;
+        Ok(())
+    }
+
+    /// Walks from every sample both ways along the curve as far as a slice's velocity
+    /// budget; false when the samples outgrow the options' bound.
+    fn extend(
+        &mut self,
+        robot: &Robot,
+        shapes: &RobotGeometry,
+        target: &Pose,
+        obstacles: &[Obstacle],
+        o: &InTimeOptions,
+    ) -> Result<bool, ReachError> {
+        let n = robot.dof();
+        let origins = self.clear.len();
+        for i in 0..origins {
+            for sign in [1.0, -1.0] {
+                self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
+                // The budget along the unit null vector at the origin.
+                if self.sm.basis(robot, &self.q) != 1 {
+                    break;
+                }
+                self.b.copy_from_slice(self.sm.direction(0));
+                let budget = robot
+                    .joints
+                    .iter()
+                    .zip(&self.b)
+                    .filter(|(_, b)| b.abs() > 1e-12)
+                    .map(|(j, b)| j.limits.velocity * o.slice / b.abs())
+                    .fold(f64::INFINITY, f64::min);
+                // The slice's budget is added once (before the first way); a walk takes
+                // whole spacings of it, and what is left stays with the samples it reached.
+                if sign > 0.0 {
+                    self.credit[i] = (self.credit[i] + budget).min((MAX_WALK + 1) as f64 * o.spacing);
+                }
+                let steps = ((self.credit[i] / o.spacing).floor() as usize).min(MAX_WALK);
+                let left = self.credit[i] - steps as f64 * o.spacing;
+                if sign < 0.0 {
+                    self.credit[i] = left;
+                }
+                self.last.iter_mut().zip(&self.b).for_each(|(l, b)| *l = sign * b);
+                for step in 1..=steps {
+                    self.q
+                        .iter_mut()
+                        .zip(&self.last)
+                        .for_each(|(q, d)| *q += o.spacing * d);
+                    let Some(c) = self.settle(robot, shapes, target, obstacles, o)? else {
+                        break;
+                    };
+                    if self.covered(n, o.spacing / 2.0) {
+                        break;
+                    }
+                    self.samples.extend_from_slice(&self.q);
+                    self.clear.push(c);
+                    self.credit.push(left + (steps - step) as f64 * o.spacing);
+                    if self.clear.len() > o.max_samples {
+                        return Ok(false);
+                    }
+                    // The next step along the curve's tangent here, the same way on.
+                    if self.sm.basis(robot, &self.q) != 1 {
+                        break;
+                    }
+                    let along: f64 = self
+                        .sm
+                        .direction(0)
+                        .iter()
+                        .zip(&self.last)
+                        .map(|(a, b)| a * b)
+                        .sum();
+                    let along = along.signum();
+                    self.last
+                        .iter_mut()
+                        .zip(self.sm.direction(0))
+                        .for_each(|(l, b)| *l = along * b);
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    /// Whether `self.q` lies within `radius` of a sample (joint-space norm).
+    fn covered(&self, n: usize, radius: f64) -> bool {
+        let r2 = radius * radius;
+        self.samples
+            .chunks_exact(n)
+            .any(|s| s.iter().zip(&self.q).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() < r2)
+    }
+}
+
+fn check(o: &InTimeOptions, t0: f64, t1: f64) -> Result<(), ReachError> {
+    for (key, v) in [("slice", o.slice), ("spacing", o.spacing)] {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(ReachError::Option {
+                key,
+                reason: format!("must be positive and finite, got {v}"),
+            });
+        }
+    }
+    for (key, v) in [("slack", o.slack), ("self_safety", o.self_safety)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(ReachError::Option {
+                key,
+                reason: format!("must be finite and not negative, got {v}"),
+            });
+        }
+    }
+    if !(t0.is_finite() && t1.is_finite() && t1 >= t0) {
+        return Err(ReachError::Option {
+            key: "t1",
+            reason: format!("the span must be finite and forward, got {t0} to {t1}"),
+        });
+    }
+    Ok(())
+}
