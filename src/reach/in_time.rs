@@ -12,18 +12,20 @@
 //!           that cannot be (a joint limit, a singular posture) or is nearer an obstacle
 //!           than d_s − slack, or brings two of the robot's own links together, is lost
 //! extend    from every sample, both ways along the curve, steps of `spacing` (each
-//!           projected back), as far as the velocity limits allow: each slice adds
-//!           min_i v_i · slice / |b_i| (b the unit null vector there) to the sample's
-//!           budget, a walk takes whole spacings of it and the samples it reaches keep
-//!           the rest; a walk stops at a step that is not clear or lands within half a
-//!           spacing of a sample
+//!           projected back), as far as the velocity limits allow with the move onto the
+//!           target: `s` along the unit null vector b with |f + s b| ≤ v · slice for every
+//!           joint (f the sample's move onto the target; first order, the limits 5% wider),
+//!           plus what the last slice left under a spacing; a walk stops at a step that is
+//!           not clear or lands within half a spacing of a sample; a sample whose range
+//!           leaves out where it is (the task's own motion pushes it along the curve) is
+//!           dropped, and the samples its walk reached in the range kept
 //! verdict   no sample left: the clearance could not be kept (lost at that slice's time);
 //!           else the best clearance of the samples at t1
 //! ```
 //!
-//! Each choice errs toward "kept": the motion that follows the task is not charged to the
-//! velocity budget, a sample counts as clear down to `slack` under d_s, and the clearance
-//! is judged at the slices only. So a verdict of "lost" is a proof, up to the sampling of
+//! Each choice errs toward "kept": the range is first order and taken 5% wide, a sample
+//! counts as clear down to `slack` under d_s, the clearance is judged at the slices only,
+//! and a walk may pass a part of a spacing beyond its range. So a verdict of "lost" is a proof, up to the sampling of
 //! the curve (`spacing`), that no motion within the velocity limits kept both the task and
 //! the clearance from that start; "kept" is what the sampling could not rule out.
 
@@ -92,6 +94,9 @@ const NEWTON: usize = 8;
 const ON_TARGET: f64 = 1e-6;
 /// Steps at most per walk and slice (with no velocity limit, the walk is not unbounded).
 const MAX_WALK: usize = 64;
+/// How much wider than the velocity limits the range of a slice is taken (the first-order
+/// range along the tangent misses the curve's bend).
+const BEND: f64 = 1.05;
 
 /// The verdict in time for `robot` (redundancy 1 under `mask`) from `q0` at `t0` to `t1`
 /// among `obstacles` (moved by `world`, which also gives the target), at `safety`. `None`
@@ -123,6 +128,7 @@ pub fn in_time(
         samples: Vec::new(),
         clear: Vec::new(),
         credit: Vec::new(),
+        shift: Vec::new(),
         q: vec![0.0; n],
         b: vec![0.0; n],
         last: vec![0.0; n],
@@ -148,7 +154,7 @@ pub fn in_time(
     };
     walk.samples.extend_from_slice(&walk.q);
     walk.clear.push(c);
-    walk.credit.push(0.0);
+    walk.credit.push([0.0; 2]);
     let mut most = 1;
     let slices = ((t1 - t0) / options.slice).ceil().max(1.0) as usize;
     for k in 1..=slices {
@@ -182,7 +188,11 @@ struct Walk {
     sm: SelfMotion,
     samples: Vec<f64>,
     clear: Vec<f64>,
-    credit: Vec<f64>,
+    /// How far each sample may still go ahead of and behind itself along its walk's way
+    /// (the part of a spacing the last slice left, or the range of this one).
+    credit: Vec<[f64; 2]>,
+    /// Each sample's move onto the slice's target.
+    shift: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
     last: Vec<f64>,
@@ -218,7 +228,8 @@ impl Walk {
         Ok(Some(c))
     }
 
-    /// Every sample onto the slice's target; the lost ones dropped.
+    /// Every sample onto the slice's target (its move there kept in `shift`); the lost ones
+    /// dropped.
     fn follow(
         &mut self,
         robot: &Robot,
@@ -229,23 +240,28 @@ impl Walk {
     ) -> Result<(), ReachError> {
         let n = robot.dof();
         let mut kept = Vec::with_capacity(self.samples.len());
-        let (mut kept_clear, mut kept_credit) = (Vec::new(), Vec::new());
+        let (mut clear, mut credit) = (Vec::new(), Vec::new());
+        self.shift.clear();
         for i in 0..self.clear.len() {
             self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
             if let Some(c) = self.settle(robot, shapes, target, obstacles, o)? {
                 kept.extend_from_slice(&self.q);
-                kept_clear.push(c);
-                kept_credit.push(self.credit[i]);
+                let before = &self.samples[i * n..(i + 1) * n];
+                self.shift.extend(self.q.iter().zip(before).map(|(a, b)| a - b));
+                clear.push(c);
+                credit.push(self.credit[i]);
             }
         }
         self.samples = kept;
-        self.clear = kept_clear;
-        self.credit = kept_credit;
+        self.clear = clear;
+        self.credit = credit;
         Ok(())
     }
 
     /// Walks from every sample both ways along the curve as far as a slice's velocity
-    /// budget; false when the samples outgrow the options' bound.
+    /// budget allows with its move onto the target; a sample that cannot stay where that
+    /// move took it is dropped (after walking to where it can be). False when the samples
+    /// outgrow the options' bound.
     fn extend(
         &mut self,
         robot: &Robot,
@@ -255,49 +271,58 @@ impl Walk {
         o: &InTimeOptions,
     ) -> Result<bool, ReachError> {
         let n = robot.dof();
+        let h = o.spacing;
+        let cap = (MAX_WALK + 1) as f64 * h;
         let origins = self.clear.len();
-        for i in 0..origins {
-            for sign in [1.0, -1.0] {
+        let mut dead = vec![false; origins];
+        for (i, gone) in dead.iter_mut().enumerate() {
+            self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
+            if self.sm.basis(robot, &self.q) != 1 {
+                continue;
+            }
+            self.b.copy_from_slice(self.sm.direction(0));
+            let Some((lo, hi)) = range(robot, &self.shift[i * n..(i + 1) * n], &self.b, o.slice) else {
+                *gone = true;
+                continue;
+            };
+            // What is left from the last slice (under a spacing) and this slice's range.
+            let [up, down] = &mut self.credit[i];
+            *up = (*up + hi).min(cap);
+            *down = (*down - lo).min(cap);
+            let (up, down) = (*up, *down);
+            if up < -down - h / 2.0 {
+                *gone = true;
+                continue;
+            }
+            let mut walked = [0usize; 2];
+            for (way, (sign, reach, other)) in [(1.0, up, down), (-1.0, down, up)].into_iter().enumerate() {
+                let steps = ((reach.max(0.0) / h).floor() as usize).min(MAX_WALK);
+                walked[way] = steps;
                 self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
-                // The budget along the unit null vector at the origin.
-                if self.sm.basis(robot, &self.q) != 1 {
-                    break;
-                }
-                self.b.copy_from_slice(self.sm.direction(0));
-                let budget = robot
-                    .joints
-                    .iter()
-                    .zip(&self.b)
-                    .filter(|(_, b)| b.abs() > 1e-12)
-                    .map(|(j, b)| j.limits.velocity * o.slice / b.abs())
-                    .fold(f64::INFINITY, f64::min);
-                // The slice's budget is added once (before the first way); a walk takes
-                // whole spacings of it, and what is left stays with the samples it reached.
-                if sign > 0.0 {
-                    self.credit[i] = (self.credit[i] + budget).min((MAX_WALK + 1) as f64 * o.spacing);
-                }
-                let steps = ((self.credit[i] / o.spacing).floor() as usize).min(MAX_WALK);
-                let left = self.credit[i] - steps as f64 * o.spacing;
-                if sign < 0.0 {
-                    self.credit[i] = left;
-                }
                 self.last.iter_mut().zip(&self.b).for_each(|(l, b)| *l = sign * b);
                 for step in 1..=steps {
-                    self.q
-                        .iter_mut()
-                        .zip(&self.last)
-                        .for_each(|(q, d)| *q += o.spacing * d);
+                    self.q.iter_mut().zip(&self.last).for_each(|(q, d)| *q += h * d);
                     let Some(c) = self.settle(robot, shapes, target, obstacles, o)? else {
                         break;
                     };
-                    if self.covered(n, o.spacing / 2.0) {
-                        break;
-                    }
-                    self.samples.extend_from_slice(&self.q);
-                    self.clear.push(c);
-                    self.credit.push(left + (steps - step) as f64 * o.spacing);
-                    if self.clear.len() > o.max_samples {
-                        return Ok(false);
+                    let s = step as f64 * h;
+                    // Short of the range's far side (the move onto the target pushed the
+                    // other way): passed through, not kept.
+                    let within = s >= -other - h / 2.0;
+                    if within {
+                        if self.covered(n, h / 2.0) {
+                            break;
+                        }
+                        self.samples.extend_from_slice(&self.q);
+                        self.clear.push(c);
+                        self.credit.push(if sign > 0.0 {
+                            [up - s, down + s]
+                        } else {
+                            [up + s, down - s]
+                        });
+                        if self.clear.len() > o.max_samples {
+                            return Ok(false);
+                        }
                     }
                     // The next step along the curve's tangent here, the same way on.
                     if self.sm.basis(robot, &self.q) != 1 {
@@ -317,7 +342,28 @@ impl Walk {
                         .for_each(|(l, b)| *l = along * b);
                 }
             }
+            // The budget is the slice's: what a walk did not take is gone, but for a part
+            // of a spacing.
+            self.credit[i] = [up - walked[0] as f64 * h, down - walked[1] as f64 * h];
+            // Where the move onto the target left it is out of the range: it cannot stay.
+            if up < -h / 2.0 || down < -h / 2.0 {
+                *gone = true;
+            }
         }
+        // The dropped samples out (the new ones, past `origins`, all stay).
+        let mut k = 0;
+        for i in 0..self.clear.len() {
+            if dead.get(i) == Some(&true) {
+                continue;
+            }
+            self.samples.copy_within(i * n..(i + 1) * n, k * n);
+            self.clear[k] = self.clear[i];
+            self.credit[k] = self.credit[i];
+            k += 1;
+        }
+        self.samples.truncate(k * n);
+        self.clear.truncate(k);
+        self.credit.truncate(k);
         Ok(true)
     }
 
@@ -328,6 +374,29 @@ impl Walk {
             .chunks_exact(n)
             .any(|s| s.iter().zip(&self.q).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() < r2)
     }
+}
+
+/// The range `[lo, hi]` of `s` with the move `shift + s b` within every joint's velocity
+/// limit over `slice` (first order along the unit null vector `b`; the limits 5% wider for
+/// the curve's bend, so the range errs wide); `None` when it is empty.
+fn range(robot: &Robot, shift: &[f64], b: &[f64], slice: f64) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for ((j, f), b) in robot.joints.iter().zip(shift).zip(b) {
+        let v = j.limits.velocity * slice * BEND + 1e-12;
+        if !v.is_finite() {
+            continue;
+        }
+        if b.abs() <= 1e-12 {
+            if f.abs() > v {
+                return None;
+            }
+            continue;
+        }
+        let (a, c) = ((-v - f) / b, (v - f) / b);
+        lo = lo.max(a.min(c));
+        hi = hi.min(a.max(c));
+    }
+    (lo <= hi).then_some((lo, hi))
 }
 
 fn check(o: &InTimeOptions, t0: f64, t1: f64) -> Result<(), ReachError> {
