@@ -6,7 +6,10 @@
 //! The rule for every scene: every number finite; a run that says `completed` kept every
 //! moving link at the safety distance less 2 mm (measured here, step by step, not taken from
 //! the summary); a link that went inside an obstacle is reported as `collision`, never as
-//! anything milder. Every scene starts clear of the safety distance.
+//! anything milder; a violation the verdict in time calls lost at some time was given up by
+//! the run itself by then (task off by 1e-4 m or clearance under d_s − 2 mm, within a slice:
+//! the run is a motion from the same start within the same limits, a witness against a
+//! wrong verdict). Every scene starts clear of the safety distance.
 //! `cargo test --release --test generated -- --nocapture` prints the statuses by robot and
 //! by fixed or moving obstacles (by aim, in the aimed suite), how many violations the
 //! reachability oracle calls avoidable, and the collisions among fixed obstacles.
@@ -175,8 +178,10 @@ fn scene(arm: &Arm, geometry: &RobotGeometry, rng: &mut ChaCha8Rng, index: usize
     Some(s)
 }
 
-/// The smallest clearance of a moving link over the run, and whether every number was finite.
-struct Watch(f64, bool);
+/// The smallest clearance of a moving link over the run, whether every number was finite,
+/// and the first time the run gave up the task (off by more than 1e-4 m or 1e-3 rad) or
+/// the clearance (below the safety distance less the slack).
+struct Watch(f64, bool, Option<f64>);
 
 impl Observer for Watch {
     fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
@@ -213,6 +218,10 @@ impl Observer for Watch {
             .filter(|p| scene.robot.link(p.link).body > 0)
         {
             self.0 = self.0.min(p.distance);
+        }
+        let off = v.report.position_error > 1e-4 || v.report.orientation_error > 1e-3;
+        if self.2.is_none() && (off || self.0 < SAFETY - SLACK) {
+            self.2 = Some(v.t);
         }
         self.1 &= v.qdot.iter().chain(v.q).all(|x| x.is_finite())
             && v.report.position_error.is_finite()
@@ -253,7 +262,7 @@ impl Tally {
     /// Runs `s` (of `arm`, tallied under `kind` when given, else fixed or moving obstacles)
     /// and checks the rule of the module docs.
     fn run(&mut self, arm: &'static str, kind: Option<&'static str>, s: &Scene) {
-        let mut watch = Watch(f64::INFINITY, true);
+        let mut watch = Watch(f64::INFINITY, true, None);
         let summary = sim::run(s, Some(&mut watch)).unwrap();
         // `ASSUR_SCENE="6R (position)#15"` prints that scene's summary.
         if std::env::var("ASSUR_SCENE").is_ok_and(|n| n == s.name) {
@@ -303,6 +312,16 @@ impl Tally {
             ));
             if a.kept_in_time == Some(false) {
                 entry.lost_in_time += 1;
+                // The run is a motion from the same start within the same limits: if it
+                // kept task and clearance past the time the verdict says no motion could,
+                // the verdict is wrong.
+                let lost = a.lost_in_time_at.unwrap_or(f64::NAN);
+                if watch.2.is_none_or(|b| b > lost + 0.02 + s.dt + 1e-9) {
+                    self.failures.push(format!(
+                        "{}: lost in time at {lost:.3} s, yet the run kept task and clearance until {:?}",
+                        s.name, watch.2
+                    ));
+                }
             }
             let clear = |c: Option<f64>| c.is_some_and(|c| c >= s.params.avoidance.safety_distance);
             if clear(a.from_run_posture) {
