@@ -145,7 +145,14 @@ pub fn in_time(
     {
         return Ok(None);
     }
-    let Some(c) = walk.settle(robot, shapes, &target, &world_now, options)? else {
+    let Some(c) = walk.settle(&Slice {
+        robot,
+        shapes,
+        target: &target,
+        obstacles: &world_now,
+        options,
+    })?
+    else {
         return Ok(Some(InTime {
             lost_at: Some(t0),
             clearance: None,
@@ -161,7 +168,14 @@ pub fn in_time(
         let t = (t0 + k as f64 * options.slice).min(t1);
         world.obstacles_at(t, &mut world_now);
         let target = world.target_at(t);
-        walk.follow(robot, shapes, &target, &world_now, options)?;
+        let at = Slice {
+            robot,
+            shapes,
+            target: &target,
+            obstacles: &world_now,
+            options,
+        };
+        walk.follow(&at)?;
         if walk.clear.is_empty() {
             return Ok(Some(InTime {
                 lost_at: Some(t),
@@ -169,7 +183,7 @@ pub fn in_time(
                 samples: most,
             }));
         }
-        if !walk.extend(robot, shapes, &target, &world_now, options)? {
+        if !walk.extend(&at)? {
             return Ok(None);
         }
         most = most.max(walk.clear.len());
@@ -179,6 +193,16 @@ pub fn in_time(
         clearance: walk.clear.iter().copied().reduce(f64::max),
         samples: most,
     }))
+}
+
+/// What a slice judges against: the robot, the target and the obstacles at its time.
+#[derive(Clone, Copy)]
+struct Slice<'a> {
+    robot: &'a Robot,
+    shapes: &'a RobotGeometry,
+    target: &'a Pose,
+    obstacles: &'a [Obstacle],
+    options: &'a InTimeOptions,
 }
 
 /// The samples (postures, `n` each), their clearances and how far along the curve each may
@@ -202,14 +226,14 @@ struct Walk {
 impl Walk {
     /// Projects `self.q` onto `target` and measures it among `obstacles`: its clearance, or
     /// `None` when it is off the target, not clear, or its own links come together.
-    fn settle(
-        &mut self,
-        robot: &Robot,
-        shapes: &RobotGeometry,
-        target: &Pose,
-        obstacles: &[Obstacle],
-        o: &InTimeOptions,
-    ) -> Result<Option<f64>, ReachError> {
+    fn settle(&mut self, at: &Slice<'_>) -> Result<Option<f64>, ReachError> {
+        let Slice {
+            robot,
+            shapes,
+            target,
+            obstacles,
+            options: o,
+        } = *at;
         if !self
             .sm
             .project(robot, target, &mut self.q, NEWTON, ON_TARGET)
@@ -230,21 +254,14 @@ impl Walk {
 
     /// Every sample onto the slice's target (its move there kept in `shift`); the lost ones
     /// dropped.
-    fn follow(
-        &mut self,
-        robot: &Robot,
-        shapes: &RobotGeometry,
-        target: &Pose,
-        obstacles: &[Obstacle],
-        o: &InTimeOptions,
-    ) -> Result<(), ReachError> {
-        let n = robot.dof();
+    fn follow(&mut self, at: &Slice<'_>) -> Result<(), ReachError> {
+        let n = at.robot.dof();
         let mut kept = Vec::with_capacity(self.samples.len());
         let (mut clear, mut credit) = (Vec::new(), Vec::new());
         self.shift.clear();
         for i in 0..self.clear.len() {
             self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
-            if let Some(c) = self.settle(robot, shapes, target, obstacles, o)? {
+            if let Some(c) = self.settle(at)? {
                 kept.extend_from_slice(&self.q);
                 let before = &self.samples[i * n..(i + 1) * n];
                 self.shift.extend(self.q.iter().zip(before).map(|(a, b)| a - b));
@@ -262,14 +279,8 @@ impl Walk {
     /// budget allows with its move onto the target; a sample that cannot stay where that
     /// move took it is dropped (after walking to where it can be). False when the samples
     /// outgrow the options' bound.
-    fn extend(
-        &mut self,
-        robot: &Robot,
-        shapes: &RobotGeometry,
-        target: &Pose,
-        obstacles: &[Obstacle],
-        o: &InTimeOptions,
-    ) -> Result<bool, ReachError> {
+    fn extend(&mut self, at: &Slice<'_>) -> Result<bool, ReachError> {
+        let (robot, o) = (at.robot, at.options);
         let n = robot.dof();
         let h = o.spacing;
         let cap = (MAX_WALK + 1) as f64 * h;
@@ -302,7 +313,7 @@ impl Walk {
                 self.last.iter_mut().zip(&self.b).for_each(|(l, b)| *l = sign * b);
                 for step in 1..=steps {
                     self.q.iter_mut().zip(&self.last).for_each(|(q, d)| *q += h * d);
-                    let Some(c) = self.settle(robot, shapes, target, obstacles, o)? else {
+                    let Some(c) = self.settle(at)? else {
                         break;
                     };
                     let s = step as f64 * h;
