@@ -1,4 +1,4 @@
-//! The verdict in time, for one free direction (DESIGN §4, "Reachability oracle"): could the
+//! The verdict in time, for one free direction (DESIGN §4, "The verdict in time"): could the
 //! robot, from its posture at `t0`, with the tip on the moving target at every instant and
 //! every joint within its velocity limit, have kept every moving link at least the safety
 //! distance from the obstacles up to `t1`? The instant's oracle ([`super::best_clearance`])
@@ -25,9 +25,11 @@
 //!
 //! Each choice errs toward "kept": the range is first order and taken 5% wide, a sample
 //! counts as clear down to `slack` under d_s, the clearance is judged at the slices only,
-//! and a walk may pass a part of a spacing beyond its range. So a verdict of "lost" is a proof, up to the sampling of
-//! the curve (`spacing`), that no motion within the velocity limits kept both the task and
-//! the clearance from that start; "kept" is what the sampling could not rule out.
+//! and a walk may pass a part of a spacing beyond its range. So a verdict of "lost" is a
+//! proof, up to the sampling of the curve (`spacing`; a sample Newton cannot bring onto the
+//! target, near a singular posture, is lost too), that no motion within the velocity limits
+//! kept both the task and the clearance from that start; "kept" is what the sampling could
+//! not rule out.
 
 use crate::control::selfmotion::SelfMotion;
 use crate::davies::virtual_chain::TaskMask;
