@@ -131,6 +131,7 @@ pub fn in_time(
         clear: Vec::new(),
         credit: Vec::new(),
         shift: Vec::new(),
+        tangent: vec![0.0; n],
         q: vec![0.0; n],
         b: vec![0.0; n],
         last: vec![0.0; n],
@@ -219,6 +220,10 @@ struct Walk {
     credit: Vec<[f64; 2]>,
     /// Each sample's move onto the slice's target.
     shift: Vec<f64>,
+    /// The way along the curve each sample's credits point (the unit null vector of its
+    /// last walk, `n` each; zero for the start): the basis may flip its sign from one slice
+    /// to the next.
+    tangent: Vec<f64>,
     q: Vec<f64>,
     b: Vec<f64>,
     last: Vec<f64>,
@@ -260,6 +265,7 @@ impl Walk {
         let n = at.robot.dof();
         let mut kept = Vec::with_capacity(self.samples.len());
         let (mut clear, mut credit) = (Vec::new(), Vec::new());
+        let mut tangent = Vec::with_capacity(self.tangent.len());
         self.shift.clear();
         for i in 0..self.clear.len() {
             self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
@@ -269,11 +275,13 @@ impl Walk {
                 self.shift.extend(self.q.iter().zip(before).map(|(a, b)| a - b));
                 clear.push(c);
                 credit.push(self.credit[i]);
+                tangent.extend_from_slice(&self.tangent[i * n..(i + 1) * n]);
             }
         }
         self.samples = kept;
         self.clear = clear;
         self.credit = credit;
+        self.tangent = tangent;
         Ok(())
     }
 
@@ -294,6 +302,11 @@ impl Walk {
                 continue;
             }
             self.b.copy_from_slice(self.sm.direction(0));
+            let before = &self.tangent[i * n..(i + 1) * n];
+            if self.b.iter().zip(before).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
+                self.b.iter_mut().for_each(|b| *b = -*b);
+            }
+            self.tangent[i * n..(i + 1) * n].copy_from_slice(&self.b);
             let Some((lo, hi)) = range(robot, &self.shift[i * n..(i + 1) * n], &self.b, o.slice) else {
                 *gone = true;
                 continue;
@@ -333,6 +346,8 @@ impl Walk {
                         } else {
                             [up + s, down - s]
                         });
+                        // The walk's way, turned back to the origin's orientation.
+                        self.tangent.extend(self.last.iter().map(|l| sign * l));
                         if self.clear.len() > o.max_samples {
                             return Ok(false);
                         }
@@ -370,11 +385,13 @@ impl Walk {
                 continue;
             }
             self.samples.copy_within(i * n..(i + 1) * n, k * n);
+            self.tangent.copy_within(i * n..(i + 1) * n, k * n);
             self.clear[k] = self.clear[i];
             self.credit[k] = self.credit[i];
             k += 1;
         }
         self.samples.truncate(k * n);
+        self.tangent.truncate(k * n);
         self.clear.truncate(k);
         self.credit.truncate(k);
         Ok(true)
