@@ -180,14 +180,12 @@ fn scene(arm: &Arm, geometry: &RobotGeometry, rng: &mut ChaCha8Rng, index: usize
 
 /// The smallest clearance of a moving link over the run, whether every number was finite,
 /// and the first time the run gave up the task (off by more than 1e-4 m or 1e-3 rad) or
-/// the clearance (below the safety distance less the slack).
-struct Watch(f64, bool, Option<f64>);
+/// the clearance (below the safety distance less the slack); whether to print each step.
+struct Watch(f64, bool, Option<f64>, bool);
 
 impl Observer for Watch {
     fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
-        // `ASSUR_TRACE="6R (position)#60"` prints that scene's steps: time, nearest moving
-        // link, task error, chains and their authorities, guards (binding), the escape.
-        if std::env::var("ASSUR_TRACE").is_ok_and(|n| n == scene.name) {
+        if self.3 {
             let near = v
                 .report
                 .pairs
@@ -262,7 +260,10 @@ impl Tally {
     /// Runs `s` (of `arm`, tallied under `kind` when given, else fixed or moving obstacles)
     /// and checks the rule of the module docs.
     fn run(&mut self, arm: &'static str, kind: Option<&'static str>, s: &Scene) {
-        let mut watch = Watch(f64::INFINITY, true, None);
+        // `ASSUR_TRACE="6R (position)#60"` prints that scene's steps: time, nearest moving
+        // link, task error, chains and their authorities, guards (binding), the escape.
+        let trace = std::env::var("ASSUR_TRACE").is_ok_and(|n| n == s.name);
+        let mut watch = Watch(f64::INFINITY, true, None, trace);
         let summary = sim::run(s, Some(&mut watch)).unwrap();
         // `ASSUR_SCENE="6R (position)#15"` prints that scene's summary.
         if std::env::var("ASSUR_SCENE").is_ok_and(|n| n == s.name) {
