@@ -707,3 +707,26 @@ fn assur_run_prints_the_verdict_from_the_runs_own_posture() {
         .unwrap_or_else(|| panic!("no line of the verdict in time in:\n{text}"));
     assert!(line.contains("a clear posture was within reach"), "{line}");
 }
+
+/// `scenes/p6r_falling_ball_fast.toml`: the ball ten times as fast hits the upper arm; the
+/// instant's oracle calls the collision avoidable (a clear posture with the hand on target
+/// exists then), the verdict in time proves it was not (no motion from the start within the
+/// velocity limits stayed clear), before the collision, and the scene's `[expect]` of both
+/// holds; asked the other way, the expectation fails.
+#[test]
+fn a_ball_too_fast_is_avoidable_at_its_instant_and_not_in_time() {
+    let mut s = scene::load(crate_path("scenes/p6r_falling_ball_fast.toml")).unwrap();
+    let summary = sim::run(&s, None).unwrap();
+    assert_eq!(summary.status, RunStatus::Collision);
+    let a = summary.avoidability.clone().expect("judged");
+    assert!(a.avoidable, "{a:?}");
+    assert_eq!(a.kept_in_time, Some(false), "{a:?}");
+    let lost = a.lost_in_time_at.unwrap();
+    let hit = summary.collision.as_ref().expect("a collision").t;
+    assert!(lost <= hit, "lost at {lost} s, the collision at {hit} s");
+    assert!(summary.expect.iter().all(|e| e.pass), "{:?}", summary.expect);
+    s.expect.avoidable_in_time = Some(true);
+    let judged = sim::judge(&s, &summary);
+    let e = judged.iter().find(|e| e.key == "avoidable_in_time").unwrap();
+    assert!(!e.pass && e.actual == "false", "{e:?}");
+}

@@ -40,6 +40,11 @@ pub struct Expect {
     /// by the reachability oracle ([`crate::sim::Avoidability`]): `false` says the scene
     /// expects a violation no posture with the tip on target could have avoided.
     pub avoidable: Option<bool>,
+    /// Whether it was avoidable in time ([`crate::reach::in_time`], one free direction):
+    /// `false` says the scene expects no motion from its start, within the velocity limits
+    /// with the tip on target, to have kept the clearance (a violation unavoidable at its
+    /// instant is unavoidable in time too); `true`, that a clear posture was within reach.
+    pub avoidable_in_time: Option<bool>,
 }
 
 /// An obstacle with its scripted motion.

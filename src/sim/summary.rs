@@ -587,6 +587,20 @@ pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
             actual == Some(b),
         );
     }
+    if let Some(b) = e.avoidable_in_time {
+        // Unavoidable at its instant is unavoidable in time; else the verdict in time, if
+        // it judged.
+        let actual =
+            s.avoidability
+                .as_ref()
+                .and_then(|a| if a.avoidable { a.kept_in_time } else { Some(false) });
+        push(
+            "avoidable_in_time",
+            b.to_string(),
+            actual.map_or_else(|| "not judged in time".to_string(), |a| a.to_string()),
+            actual == Some(b),
+        );
+    }
     if let Some(st) = &e.status {
         push(
             "status",
