@@ -590,10 +590,10 @@ pub fn judge(scene: &Scene, s: &Summary) -> Vec<ExpectResult> {
     if let Some(b) = e.avoidable_in_time {
         // Unavoidable at its instant is unavoidable in time; else the verdict in time, if
         // it judged.
-        let actual =
-            s.avoidability
-                .as_ref()
-                .and_then(|a| if a.avoidable { a.kept_in_time } else { Some(false) });
+        let actual = s
+            .avoidability
+            .as_ref()
+            .and_then(|a| if a.avoidable { a.kept_in_time } else { Some(false) });
         push(
             "avoidable_in_time",
             b.to_string(),
