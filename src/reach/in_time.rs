@@ -263,26 +263,36 @@ impl Walk {
     /// dropped.
     fn follow(&mut self, at: &Slice<'_>) -> Result<(), ReachError> {
         let n = at.robot.dof();
-        let mut kept = Vec::with_capacity(self.samples.len());
-        let (mut clear, mut credit) = (Vec::new(), Vec::new());
-        let mut tangent = Vec::with_capacity(self.tangent.len());
+        let mut dead = vec![false; self.clear.len()];
         self.shift.clear();
-        for i in 0..self.clear.len() {
-            self.q.copy_from_slice(&self.samples[i * n..(i + 1) * n]);
-            if let Some(c) = self.settle(at)? {
-                kept.extend_from_slice(&self.q);
-                let before = &self.samples[i * n..(i + 1) * n];
-                self.shift.extend(self.q.iter().zip(before).map(|(a, b)| a - b));
-                clear.push(c);
-                credit.push(self.credit[i]);
-                tangent.extend_from_slice(&self.tangent[i * n..(i + 1) * n]);
+        for (i, gone) in dead.iter_mut().enumerate() {
+            let sample = i * n..(i + 1) * n;
+            self.q.copy_from_slice(&self.samples[sample.clone()]);
+            match self.settle(at)? {
+                Some(c) => {
+                    let before = &self.samples[sample.clone()];
+                    self.shift.extend(self.q.iter().zip(before).map(|(a, b)| a - b));
+                    self.samples[sample].copy_from_slice(&self.q);
+                    self.clear[i] = c;
+                }
+                None => {
+                    // Kept in step with the samples until they are dropped together.
+                    self.shift.extend(std::iter::repeat_n(0.0, n));
+                    *gone = true;
+                }
             }
         }
-        self.samples = kept;
-        self.clear = clear;
-        self.credit = credit;
-        self.tangent = tangent;
+        compact(&mut self.shift, n, &dead);
+        self.drop_marked(n, &dead);
         Ok(())
+    }
+
+    /// Drops the samples marked in `dead` (the first `dead.len()`; later ones all stay).
+    fn drop_marked(&mut self, n: usize, dead: &[bool]) {
+        compact(&mut self.samples, n, dead);
+        compact(&mut self.tangent, n, dead);
+        compact(&mut self.clear, 1, dead);
+        compact(&mut self.credit, 1, dead);
     }
 
     /// Walks from every sample both ways along the curve as far as a slice's velocity
@@ -379,21 +389,7 @@ impl Walk {
             }
         }
         // The dropped samples out (the new ones, past `origins`, all stay).
-        let mut k = 0;
-        for i in 0..self.clear.len() {
-            if dead.get(i) == Some(&true) {
-                continue;
-            }
-            self.samples.copy_within(i * n..(i + 1) * n, k * n);
-            self.tangent.copy_within(i * n..(i + 1) * n, k * n);
-            self.clear[k] = self.clear[i];
-            self.credit[k] = self.credit[i];
-            k += 1;
-        }
-        self.samples.truncate(k * n);
-        self.tangent.truncate(k * n);
-        self.clear.truncate(k);
-        self.credit.truncate(k);
+        self.drop_marked(n, &dead);
         Ok(true)
     }
 
@@ -429,23 +425,23 @@ fn range(robot: &Robot, shift: &[f64], b: &[f64], slice: f64) -> Option<(f64, f6
     (lo <= hi).then_some((lo, hi))
 }
 
+/// Keeps the records (`stride` values each) of `v` not marked in `dead` (the first
+/// `dead.len()`; later ones all stay), in order.
+fn compact<T: Copy>(v: &mut Vec<T>, stride: usize, dead: &[bool]) {
+    let mut k = 0;
+    for i in 0..v.len() / stride {
+        if dead.get(i) == Some(&true) {
+            continue;
+        }
+        v.copy_within(i * stride..(i + 1) * stride, k * stride);
+        k += 1;
+    }
+    v.truncate(k * stride);
+}
+
 fn check(o: &InTimeOptions, t0: f64, t1: f64) -> Result<(), ReachError> {
-    for (key, v) in [("slice", o.slice), ("spacing", o.spacing)] {
-        if !(v > 0.0 && v.is_finite()) {
-            return Err(ReachError::Option {
-                key,
-                reason: format!("must be positive and finite, got {v}"),
-            });
-        }
-    }
-    for (key, v) in [("slack", o.slack), ("self_safety", o.self_safety)] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(ReachError::Option {
-                key,
-                reason: format!("must be finite and not negative, got {v}"),
-            });
-        }
-    }
+    super::positive(&[("slice", o.slice), ("spacing", o.spacing)])?;
+    super::not_negative(&[("slack", o.slack), ("self_safety", o.self_safety)])?;
     if !(t0.is_finite() && t1.is_finite() && t1 >= t0) {
         return Err(ReachError::Option {
             key: "t1",

@@ -225,25 +225,13 @@ fn keep_better(best: &mut Option<Reach>, clearance: f64, posture: &[f64], from: 
 }
 
 fn check(o: &ReachOptions) -> Result<(), ReachError> {
-    for (key, v) in [
+    positive(&[
         ("step", o.step),
         ("min_step", o.min_step),
         ("tolerance", o.tolerance),
         ("cutoff", o.cutoff),
-    ] {
-        if !(v > 0.0 && v.is_finite()) {
-            return Err(ReachError::Option {
-                key,
-                reason: format!("must be positive and finite, got {v}"),
-            });
-        }
-    }
-    if !(o.self_safety.is_finite() && o.self_safety >= 0.0) {
-        return Err(ReachError::Option {
-            key: "self_safety",
-            reason: format!("must be finite and not negative, got {}", o.self_safety),
-        });
-    }
+    ])?;
+    not_negative(&[("self_safety", o.self_safety)])?;
     if o.stop_at.is_nan() || o.stop_at <= 0.0 {
         return Err(ReachError::Option {
             key: "stop_at",
@@ -251,6 +239,28 @@ fn check(o: &ReachOptions) -> Result<(), ReachError> {
         });
     }
     Ok(())
+}
+
+/// Refuses the first option of `options` that is not positive and finite, by name.
+fn positive(options: &[(&'static str, f64)]) -> Result<(), ReachError> {
+    match options.iter().find(|(_, v)| !(*v > 0.0 && v.is_finite())) {
+        Some(&(key, v)) => Err(ReachError::Option {
+            key,
+            reason: format!("must be positive and finite, got {v}"),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Refuses the first option of `options` that is negative or not finite, by name.
+fn not_negative(options: &[(&'static str, f64)]) -> Result<(), ReachError> {
+    match options.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        Some(&(key, v)) => Err(ReachError::Option {
+            key,
+            reason: format!("must be finite and not negative, got {v}"),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// The self-collision pairs the oracle checks for a robot run from `q0`: the candidates of
