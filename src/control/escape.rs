@@ -257,11 +257,15 @@ impl Escape {
             };
             stay = stay.min(c);
             if c < a.safety_distance && !self.was_active {
+                let built = rank.is_none();
                 let r = *rank.get_or_insert_with(|| self.sm.basis(robot, q));
-                // The substep's pairs again (the basis moved the kinematics to q), for the
-                // nearest one's row.
-                let at = if tracking { &self.trial } else { q };
-                self.sm.clearance(robot, shapes, at, then, cutoff)?;
+                // The substep's pairs for the nearest one's row: measured again when the
+                // basis just moved the kinematics to q, or when the step's own clearance
+                // stood in for them.
+                if built || !(moving || tracking) {
+                    let at = if tracking { &self.trial } else { q };
+                    self.sm.clearance(robot, shapes, at, then, cutoff)?;
+                }
                 authority = authority.min(self.authority(robot, r));
             }
         }
