@@ -186,26 +186,41 @@ struct Watch(f64, bool, Option<f64>, bool);
 impl Observer for Watch {
     fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
         if self.3 {
-            let near = v
+            let (near, near_link) = v
                 .report
                 .pairs
                 .iter()
                 .filter(|p| scene.robot.link(p.link).body > 0)
-                .map(|p| p.distance)
-                .fold(f64::INFINITY, f64::min);
+                .map(|p| (p.distance, scene.robot.link(p.link).name.as_str()))
+                .fold((f64::INFINITY, "-"), |a, b| if b.0 < a.0 { b } else { a });
             let authority: Vec<String> = v
                 .report
                 .chains
                 .iter()
-                .map(|c| c.authority.map_or("-".into(), |a| format!("{a:.3}")))
+                .map(|c| {
+                    let a = c.authority.map_or("-".into(), |a| format!("{a:.3}"));
+                    let link = &scene.robot.link(c.contact.link).name;
+                    format!("{link} {:.4} {a}", c.contact.distance)
+                })
+                .collect();
+            let binding: Vec<String> = v
+                .report
+                .guards
+                .iter()
+                .filter(|g| g.binding)
+                .map(|g| {
+                    let link = &scene.robot.link(g.contact.link).name;
+                    format!("{link} {:.4}", g.contact.distance)
+                })
                 .collect();
             println!(
-                "t {:.3} nearest {near:.4} position error {:.2e} chains [{}] guards {} ({} binding) escape {:?}",
+                "t {:.3} |q̇| {:.3} nearest {near_link} {near:.4} position error {:.2e} chains [{}] guards {} (binding [{}]) escape {:?}",
                 v.t,
+                v.qdot.iter().map(|x| x * x).sum::<f64>().sqrt(),
                 v.report.position_error,
-                authority.join(" "),
+                authority.join(", "),
                 v.report.guards.len(),
-                v.report.guards.iter().filter(|g| g.binding).count(),
+                binding.join(", "),
                 v.report.escape.map(|e| (e.stay, e.gain, e.scale))
             );
         }
@@ -407,9 +422,16 @@ impl Tally {
     }
 }
 
+/// The suite's seed: `default`, or `ASSUR_SEED` for another draw of the same kinds of scene
+/// (a check on scenes nothing was tuned on: `ASSUR_SEED=7 cargo test --release --test
+/// generated -- --nocapture`).
+fn seed(default: u64) -> u64 {
+    std::env::var("ASSUR_SEED").map_or(default, |s| s.parse().expect("ASSUR_SEED: an integer"))
+}
+
 #[test]
 fn three_hundred_generated_scenes_never_violate_safety_silently() {
-    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed(9));
     let arms = arms();
     let mut tally = Tally::default();
     let mut index = 0;
@@ -450,7 +472,7 @@ fn a_hundred_and_twenty_aimed_scenes_never_violate_safety_silently() {
         nominal: vec![0.0, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
         position_only: false,
     });
-    let mut rng = ChaCha8Rng::seed_from_u64(24);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed(24));
     let mut tally = Tally::default();
     let mut index = 0;
     while tally.runs < 120 {

@@ -7,18 +7,19 @@
 //! ```text
 //! look-ahead  the horizon T, in `substeps` times t_i = i T / substeps
 //! stay        the smallest clearance of q at the t_i, obstacles moved along their twists
-//! trigger     stay < d_s for a pair with less than full authority (< 0.1); under way, the
-//!             escape goes on while stay < d_i
-//! search      for each unit null vector b_i of the task rows at q, both signs: `substeps`
-//!             steps of step/substeps along ±b_i, each projected back (Newton) onto the tip
-//!             pose at q moved along the target's feed-forward rates to the substep's time;
-//!             a path that leaves the self-motion (a joint limit, a singular posture) or
-//!             brings two of the robot's own links (the self-collision candidates) within
-//!             the self safety distance stops at its last substep before and stays there;
-//!             the path is walked at the escape's speed (substep i at
-//!             i · step / (speed · substeps), at most T) and its end held to T; the path's
-//!             score is its smallest clearance, each posture with the obstacles at its
-//!             time; the direction already taken gets 3 margins more
+//! trigger     stay < d_s for a pair with less than full authority (< 0.1), or (r ≥ 2)
+//!             stay < 0; under way, the escape goes on while stay < d_i
+//! search      for each unit null vector b_i of the task rows at q, both signs (and for
+//!             r = 2, 3 the corners Σ ±b_i/√r): `substeps` steps of step/substeps along
+//!             each, projected back (Newton) onto the tip pose at q moved along the
+//!             target's feed-forward rates to the substep's time; a path that leaves the
+//!             self-motion (a joint limit, a singular posture) or brings two of the robot's
+//!             own links (the self-collision candidates) within the self safety distance
+//!             stops at its last substep before and stays there; the path is walked at
+//!             the escape's speed (substep i at i · step / (speed · substeps), at most T)
+//!             and its end held to T; the path's score is its smallest clearance, each
+//!             posture with the obstacles at its time; the direction already taken gets 3
+//!             margins more
 //! choose      the best path, if it beats staying by `margin` × (d_i − d_s): the direction
 //!             d = unit(q_end − q)
 //! ```
@@ -30,10 +31,10 @@
 //! the chains leave free, so the escape ranks above the rest posture and below the task, the
 //! chains and the guards: in the prioritised solve it is part of the rates the regularisation
 //! stays near. A tick whose task yields while escaping stops the escape until the next search.
-//! Fixed work: at most `2 r · substeps` projections (4 Newton iterations each),
-//! `(2 r + 1) · substeps + 2 r` distance evaluations and `2 r · substeps` tests of the
-//! self-collision candidates a refresh (fewer: a path that can no longer win is dropped),
-//! none allocating, spread over the ticks: the staying prediction and the first path at the
+//! Fixed work, with P paths (2r, or 2r + 2^r for r = 2, 3): at most `P · substeps`
+//! projections (4 Newton iterations each), `(P + 1) · substeps + P` distance evaluations and
+//! `P · substeps` tests of the self-collision candidates a refresh (fewer: a path that can
+//! no longer win is dropped), none allocating, spread over the ticks: the staying prediction and the first path at the
 //! refresh, one path a tick after (the last direction kept until the search ends).
 
 use crate::control::ControlError;
@@ -64,6 +65,21 @@ const FOLLOW_NEWTON: usize = 1;
 /// Share of a joint's velocity limit the escape may fill, with the free motion.
 const HEADROOM: f64 = 0.9;
 
+/// The largest number of free directions whose corners are tried too (2^r paths more).
+const CORNERS_UP_TO: usize = 3;
+
+/// The paths of a search over `r` free directions: both signs of each, and for
+/// 2 ≤ r ≤ [`CORNERS_UP_TO`] the 2^r corners `Σ ±b_i / √r` of their cube (the way out of a
+/// 3-D self-motion is seldom along one basis vector; over the generated suites' other
+/// draws, with the trigger on predicted contact, 13 fewer avoidable violations of 240).
+fn paths(r: usize) -> usize {
+    if (2..=CORNERS_UP_TO).contains(&r) {
+        2 * r + (1 << r)
+    } else {
+        2 * r
+    }
+}
+
 /// The tip pose `tau` seconds on from `tip`, moved along the target's feed-forward rates
 /// `[v; ω]` (base frame): where the task takes the tip while an escape path is walked.
 fn ahead(tip: &Pose, rates: &[f64; 6], tau: f64) -> Pose {
@@ -87,6 +103,8 @@ pub(crate) struct Escape {
     good: Vec<f64>,
     best: Vec<f64>,
     row: Vec<f64>,
+    /// The unit joint-space direction of the path being walked.
+    way: Vec<f64>,
     /// The unit joint-space direction of the escape, when `active`.
     direction: Vec<f64>,
     active: bool,
@@ -129,6 +147,7 @@ impl Escape {
             good: vec![0.0; n],
             best: vec![0.0; n],
             row: vec![0.0; n],
+            way: vec![0.0; n],
             direction: vec![0.0; n],
             active: false,
             was_active: false,
@@ -279,10 +298,16 @@ impl Escape {
         // An escape starts when staying is predicted to come below the safety distance, for a
         // pair a chain cannot move: the smallest authority among the pairs predicted below it
         // is less than full (where a chain has authority, its first-order law is the seed's,
-        // and it suffices). Under way, it goes on until nothing is predicted within the
-        // influence distance (a pair's authority changes as the escape moves; switching on it,
-        // or on d_s, would chatter).
-        if !self.was_active && authority >= FULL_AUTHORITY {
+        // and it suffices). With two free directions or more it starts too when staying is
+        // predicted into contact: the chains may hold the pair nearest now while the obstacle
+        // goes on to a link none holds (6R #60: link4 held at authority 0.14, the ball went on
+        // to the hand, the task yielded); the escape takes one direction and leaves the others
+        // to the chains. With one it would take the chain's only one (iiwa tangent#246
+        // collided). Under way, it goes on until nothing is predicted within the influence
+        // distance (a pair's authority changes as the escape moves; switching on it, or on
+        // d_s, would chatter).
+        let contact = stay < 0.0 && self.sm.redundancy(robot) >= 2;
+        if !self.was_active && authority >= FULL_AUTHORITY && !contact {
             self.active = false;
             self.gain = 0.0;
             return Ok(());
@@ -294,7 +319,7 @@ impl Escape {
         self.origin.copy_from_slice(q);
         self.search = Some(Search {
             next: 0,
-            paths: 2 * r,
+            paths: paths(r),
             tip,
             rates: *rates,
             best: stay + e.margin * (a.influence_distance - a.safety_distance),
@@ -325,7 +350,7 @@ impl Escape {
         let dt = pace / e.substeps as f64;
         let c = search.next;
         if c < search.paths {
-            let sign = if c % 2 == 0 { h } else { -h };
+            self.way_of(c);
             self.trial.copy_from_slice(&self.origin);
             let mut score = f64::INFINITY;
             // The substeps projected onto the tip pose; a path that leaves the self-motion
@@ -348,8 +373,10 @@ impl Escape {
                 };
                 if reached + 1 == i {
                     self.good.copy_from_slice(&self.trial);
-                    let b = self.sm.direction(c / 2);
-                    self.trial.iter_mut().zip(b).for_each(|(x, b)| *x += sign * b);
+                    self.trial
+                        .iter_mut()
+                        .zip(&self.way)
+                        .for_each(|(x, b)| *x += h * b);
                     // The basis stays that of the search's posture: the projection does
                     // not touch it.
                     let tip = ahead(&search.tip, &search.rates, then.seconds);
@@ -430,6 +457,26 @@ impl Escape {
             }
         }
         Ok(())
+    }
+
+    /// Writes path `c`'s unit direction into `way`: both signs of each basis vector first,
+    /// then (r ≥ 2) every corner `Σ ±b_i / √r`.
+    fn way_of(&mut self, c: usize) {
+        let r = self.sm.rank();
+        if c < 2 * r {
+            let sign = if c.is_multiple_of(2) { 1.0 } else { -1.0 };
+            let b = self.sm.direction(c / 2);
+            self.way.iter_mut().zip(b).for_each(|(w, b)| *w = sign * b);
+            return;
+        }
+        let k = c - 2 * r;
+        let scale = 1.0 / (r as f64).sqrt();
+        self.way.iter_mut().for_each(|w| *w = 0.0);
+        for i in 0..r {
+            let sign = if k >> i & 1 == 0 { scale } else { -scale };
+            let b = self.sm.direction(i);
+            self.way.iter_mut().zip(b).for_each(|(w, b)| *w += sign * b);
+        }
     }
 
     /// The authority (DESIGN §4) of the nearest pair of the last clearance measured at the

@@ -213,6 +213,11 @@ impl SelfMotion {
         self.rank
     }
 
+    /// How many vectors the last [`SelfMotion::basis`] has.
+    pub fn rank(&self) -> usize {
+        self.rank
+    }
+
     /// Basis vector `i` of the last [`SelfMotion::basis`].
     pub fn direction(&self, i: usize) -> &[f64] {
         let n = self.step.len();
