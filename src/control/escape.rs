@@ -70,8 +70,8 @@ const CORNERS_UP_TO: usize = 3;
 
 /// The paths of a search over `r` free directions: both signs of each, and for
 /// 2 ≤ r ≤ [`CORNERS_UP_TO`] the 2^r corners `Σ ±b_i / √r` of their cube (the way out of a
-/// 3-D self-motion is seldom along one basis vector; over the generated suites' other
-/// draws, with the trigger on predicted contact, 13 fewer avoidable violations of 240).
+/// 3-D self-motion is seldom along one basis vector; with the trigger on predicted contact,
+/// over seven other draws of the generated suites, 218 avoidable violations → 207).
 fn paths(r: usize) -> usize {
     if (2..=CORNERS_UP_TO).contains(&r) {
         2 * r + (1 << r)
