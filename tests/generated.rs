@@ -186,43 +186,7 @@ struct Watch(f64, bool, Option<f64>, bool);
 impl Observer for Watch {
     fn step(&mut self, scene: &Scene, v: &StepView<'_>) {
         if self.3 {
-            let (near, near_link) = v
-                .report
-                .pairs
-                .iter()
-                .filter(|p| scene.robot.link(p.link).body > 0)
-                .map(|p| (p.distance, scene.robot.link(p.link).name.as_str()))
-                .fold((f64::INFINITY, "-"), |a, b| if b.0 < a.0 { b } else { a });
-            let authority: Vec<String> = v
-                .report
-                .chains
-                .iter()
-                .map(|c| {
-                    let a = c.authority.map_or("-".into(), |a| format!("{a:.3}"));
-                    let link = &scene.robot.link(c.contact.link).name;
-                    format!("{link} {:.4} {a}", c.contact.distance)
-                })
-                .collect();
-            let binding: Vec<String> = v
-                .report
-                .guards
-                .iter()
-                .filter(|g| g.binding)
-                .map(|g| {
-                    let link = &scene.robot.link(g.contact.link).name;
-                    format!("{link} {:.4}", g.contact.distance)
-                })
-                .collect();
-            println!(
-                "t {:.3} |q̇| {:.3} nearest {near_link} {near:.4} position error {:.2e} chains [{}] guards {} (binding [{}]) escape {:?}",
-                v.t,
-                v.qdot.iter().map(|x| x * x).sum::<f64>().sqrt(),
-                v.report.position_error,
-                authority.join(", "),
-                v.report.guards.len(),
-                binding.join(", "),
-                v.report.escape.map(|e| (e.stay, e.gain, e.scale))
-            );
+            trace(scene, v);
         }
         for p in v
             .report
@@ -240,6 +204,106 @@ impl Observer for Watch {
             && v.report.position_error.is_finite()
             && v.report.orientation_error.is_finite();
     }
+}
+
+/// The share of the velocity limits the escape fills (`control::escape`'s headroom).
+const HEADROOM: f64 = 0.9;
+
+/// The verdict in time of `s` up to `t` (as its summary judged it) with all of the velocity
+/// limits and with the escape's share of them, each witness checked (a verdict of "kept"
+/// comes with a motion that kept task and clearance): when it is lost within the share, the
+/// time it is lost there.
+fn kept_witness(s: &Scene, t: f64) -> Result<Option<f64>, String> {
+    use assur::reach::{InTimeOptions, in_time};
+    let obstacles: Vec<Obstacle> = s.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let a = &s.params.avoidance;
+    let mut options = InTimeOptions {
+        self_pairs: assur::reach::self_pairs(&s.robot, &s.geometry, a, &s.q0).map_err(|e| e.to_string())?,
+        self_safety: a.self_safety_distance,
+        ..Default::default()
+    };
+    let geometry = (&s.robot, &s.geometry);
+    let spec = (&s.robot, &s.geometry, s.params.mask);
+    let world = (s as &dyn assur::reach::Timeline, &obstacles[..]);
+    let mut lost = Vec::new();
+    for share in [1.0, HEADROOM] {
+        options.speed_share = share;
+        let v = in_time(
+            geometry,
+            s.params.mask,
+            world,
+            (0.0, t),
+            &s.q0,
+            a.safety_distance,
+            &options,
+        )
+        .map_err(|e| e.to_string())?
+        .ok_or("no verdict")?;
+        common::witness::check(spec, world, (0.0, t, a.safety_distance), &options, &v)?;
+        lost.push(v.lost_at);
+    }
+    if lost[0].is_some() {
+        return Err(format!("lost at {:?} when run again", lost[0]));
+    }
+    Ok(lost[1])
+}
+
+/// One step of a traced scene: time, posture, joint-speed norm, nearest moving link and
+/// its distance, task error, the chains (link, distance, authority), the guards (how many;
+/// the binding ones and those on the nearest link, with distance, bound, the obstacle's
+/// normal rate and the normal; `B` binding), the escape (staying, gain, scale).
+fn trace(scene: &Scene, v: &StepView<'_>) {
+    let robot = &scene.robot;
+    let nearest = v
+        .report
+        .pairs
+        .iter()
+        .filter(|p| robot.link(p.link).body > 0)
+        .min_by(|a, b| a.distance.total_cmp(&b.distance));
+    let (near, near_link) = nearest.map_or((f64::INFINITY, "-"), |p| {
+        (p.distance, robot.link(p.link).name.as_str())
+    });
+    let chains: Vec<String> = v
+        .report
+        .chains
+        .iter()
+        .map(|c| {
+            let a = c.authority.map_or("-".into(), |a| format!("{a:.3}"));
+            format!(
+                "{} {:.4} {a}",
+                robot.link(c.contact.link).name,
+                c.contact.distance
+            )
+        })
+        .collect();
+    let guards: Vec<String> = v
+        .report
+        .guards
+        .iter()
+        .filter(|g| g.binding || nearest.is_some_and(|p| p.link == g.contact.link))
+        .map(|g| {
+            format!(
+                "{} {:.4} bound {:.4} obstacle {:.4} n {:.2?}{}",
+                robot.link(g.contact.link).name,
+                g.contact.distance,
+                g.bound,
+                g.contact.obstacle_rate,
+                g.contact.normal.as_slice(),
+                if g.binding { " B" } else { "" }
+            )
+        })
+        .collect();
+    println!(
+        "t {:.3} q {:.3?} |q̇| {:.3} nearest {near_link} {near:.4} position error {:.2e} chains [{}] guards {} [{}] escape {:?}",
+        v.t,
+        v.q,
+        v.qdot.iter().map(|x| x * x).sum::<f64>().sqrt(),
+        v.report.position_error,
+        chains.join(", "),
+        v.report.guards.len(),
+        guards.join(", "),
+        v.report.escape.map(|e| (e.stay, e.gain, e.scale))
+    );
 }
 
 /// What a suite's runs gave: statuses by robot and kind (with how many the oracle calls
@@ -269,6 +333,9 @@ struct Counts {
     climb: usize,
     /// Of the avoidable ones, how many the verdict in time proves lost from the start.
     lost_in_time: usize,
+    /// Of those kept in time, how many are lost within the escape's share of the velocity
+    /// limits (only a motion faster than the controller allows itself kept them).
+    beyond_headroom: usize,
 }
 
 impl Tally {
@@ -339,6 +406,21 @@ impl Tally {
                     ));
                 }
             }
+            if a.kept_in_time == Some(true) {
+                match kept_witness(s, a.t) {
+                    Ok(Some(lost)) => {
+                        entry.beyond_headroom += 1;
+                        let line = self.avoidable.last_mut().expect("pushed above");
+                        line.push_str(&format!(
+                            " (lost at {lost:.3} s within {HEADROOM} of the velocity limits)"
+                        ));
+                    }
+                    Ok(None) => {}
+                    Err(e) => self
+                        .failures
+                        .push(format!("{}: kept in time, but its witness: {e}", s.name)),
+                }
+            }
             let clear = |c: Option<f64>| c.is_some_and(|c| c >= s.params.avoidance.safety_distance);
             if clear(a.from_run_posture) {
                 entry.local += 1;
@@ -383,9 +465,10 @@ impl Tally {
                 local,
                 climb,
                 lost_in_time,
+                beyond_headroom,
             } = c;
             println!(
-                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture, {climb} by a climb, {lost_in_time} lost in time)"
+                "  {arm:<17} {kind:<17} {status:<20} {n:>3}  ({avoidable} avoidable by the reach oracle, {local} from the run's own posture, {climb} by a climb, {lost_in_time} lost in time, {beyond_headroom} more within the escape's share of the speeds)"
             );
             if ["collision", "safety_violated", "task_relaxed"].contains(status) {
                 violations += n;
@@ -393,11 +476,12 @@ impl Tally {
                 total.local += local;
                 total.climb += climb;
                 total.lost_in_time += lost_in_time;
+                total.beyond_headroom += beyond_headroom;
             }
         }
         println!(
-            "violations the oracle calls avoidable: {} of {violations}; {} of them from the run's own posture (its branch of the self-motion), {} by a climb from it (never closer on the way); {} of them unavoidable in time from the start (one free direction: no motion within the velocity limits kept task and clearance)",
-            total.avoidable, total.local, total.climb, total.lost_in_time
+            "violations the oracle calls avoidable: {} of {violations}; {} of them from the run's own posture (its branch of the self-motion), {} by a climb from it (never closer on the way); {} of them unavoidable in time from the start (one free direction: no motion within the velocity limits kept task and clearance), {} more within {HEADROOM} of them (the escape's share)",
+            total.avoidable, total.local, total.climb, total.lost_in_time, total.beyond_headroom
         );
         for line in &self.avoidable {
             println!("  avoidable: {line}");

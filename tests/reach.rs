@@ -260,7 +260,9 @@ fn clear_arc_best(
 /// The verdict in time against brute force on the P6R and the seed's plane, the hand held
 /// at its start pose: with 4 s it reaches the best clearance of the clear arc through the
 /// start (a dense walk, to 2e-3 m: its samples are 0.02 rad apart); with the joints' speeds
-/// cut to a hundredth it gets less far in the same time, and never below the start.
+/// cut to a hundredth it gets less far in the same time, and never below the start (as far
+/// as with the option `speed_share` at 0.01). Each "kept" comes with a witness that holds
+/// what it claims; one moved off the target, or held to slower joints, does not.
 #[test]
 fn the_verdict_in_time_reaches_the_clear_arc_through_the_start_as_the_speeds_allow() {
     use assur::reach::{InTimeOptions, in_time};
@@ -308,6 +310,47 @@ fn the_verdict_in_time_reaches_the_clear_arc_through_the_start_as_the_speeds_all
         "{cc} vs start {start}, full {c}"
     );
     assert!(cut.samples < full.samples);
+    let share = in_time(
+        (robot, &scene.geometry),
+        TaskMask::POSE,
+        (&world, &obstacles),
+        (0.0, 4.0),
+        &q,
+        d_s,
+        &InTimeOptions {
+            speed_share: 0.01,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+    .unwrap();
+    assert!(
+        (share.clearance.unwrap() - cc).abs() <= 1e-9,
+        "speed_share 0.01: {:?} vs the slowed robot's {cc}",
+        share.clearance
+    );
+    // Each "kept" comes with a motion that kept both, and the check of it can fail.
+    let check = |v: &assur::reach::InTime, r: &assur::kinematics::Robot, t1| {
+        common::witness::check(
+            (r, &scene.geometry, TaskMask::POSE),
+            (&world, &obstacles),
+            (0.0, t1, d_s),
+            &options,
+            v,
+        )
+    };
+    check(&full, robot, 4.0).unwrap();
+    check(&cut, &slow, 4.0).unwrap();
+    assert_eq!(full.witness.len(), 201, "a posture a slice over 4 s");
+    let mut fast = full.clone();
+    let mid = fast.witness.len() / 2;
+    fast.witness[mid].1[3] += 0.5;
+    assert!(
+        check(&fast, robot, 4.0).is_err(),
+        "a posture moved off the target passes"
+    );
+    let err = check(&full, &slow, 4.0).unwrap_err();
+    assert!(err.contains("moved"), "{err}");
 }
 
 /// A ball 0.25 m in radius that arrives at the hand's target at t = 1 s (from 2 m away, at
@@ -368,7 +411,7 @@ fn a_ball_that_swallows_the_hand_is_lost_by_the_time_it_arrives() {
 }
 
 /// The verdict in time follows one free direction: a task that leaves more is refused by
-/// name, as is a span that runs backwards.
+/// name, as are a span that runs backwards and a share of the speeds that is not positive.
 #[test]
 fn the_verdict_in_time_refuses_what_it_cannot_follow() {
     use assur::reach::{InTimeOptions, ReachError, in_time};
@@ -393,6 +436,27 @@ fn the_verdict_in_time_refuses_what_it_cannot_follow() {
     match call(TaskMask::POSE, (1.0, 0.5)) {
         Err(ReachError::Option { key: "t1", .. }) => {}
         other => panic!("{other:?}"),
+    }
+    for share in [0.0, -0.5, f64::NAN] {
+        let options = InTimeOptions {
+            speed_share: share,
+            ..Default::default()
+        };
+        let got = in_time(
+            (&scene.robot, &scene.geometry),
+            TaskMask::POSE,
+            (&scene, &obstacles),
+            (0.0, 1.0),
+            &scene.q0,
+            0.05,
+            &options,
+        );
+        match got {
+            Err(ReachError::Option {
+                key: "speed_share", ..
+            }) => {}
+            other => panic!("speed_share {share}: {other:?}"),
+        }
     }
 }
 
@@ -436,5 +500,29 @@ fn the_verdict_in_time_keeps_what_the_default_method_kept() {
             "{name}: lost at {:?}",
             a.lost_in_time_at
         );
+        // And the motion it kept is one: its witness holds what it claims.
+        use assur::reach::{InTimeOptions, in_time};
+        let obstacles: Vec<_> = s.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+        let d_s = s.params.avoidance.safety_distance;
+        let options = InTimeOptions {
+            self_pairs: assur::reach::self_pairs(&s.robot, &s.geometry, &s.params.avoidance, &s.q0).unwrap(),
+            self_safety: s.params.avoidance.self_safety_distance,
+            ..Default::default()
+        };
+        let geometry = (&s.robot, &s.geometry);
+        let v = in_time(
+            geometry,
+            s.params.mask,
+            (&s, &obstacles),
+            (0.0, a.t),
+            &s.q0,
+            d_s,
+            &options,
+        )
+        .unwrap()
+        .expect("the start is on the target");
+        let spec = (&s.robot, &s.geometry, s.params.mask);
+        common::witness::check(spec, (&s, &obstacles), (0.0, a.t, d_s), &options, &v)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }

@@ -14,7 +14,8 @@
 //! extend    from every sample, both ways along the curve, steps of `spacing` (each
 //!           projected back), as far as the velocity limits allow with the move onto the
 //!           target: `s` along the unit null vector b with |f + s b| ≤ v · slice for every
-//!           joint (f the sample's move onto the target; first order, the limits 5% wider),
+//!           joint (v its velocity limit times `speed_share`, f the sample's move onto the
+//!           target; first order, the limits 5% wider),
 //!           plus what the last slice left under a spacing; a walk stops at a step that is
 //!           not clear or lands within half a spacing of a sample; a sample whose range
 //!           leaves out where it is (the task's own motion pushes it along the curve) is
@@ -55,6 +56,10 @@ pub struct InTimeOptions {
     pub self_pairs: Vec<(usize, usize)>,
     /// The distance those pairs must keep (m).
     pub self_safety: f64,
+    /// The share of each joint's velocity limit a motion may use (1: all of it; the escape
+    /// fills 0.9 of it, so a verdict of "kept" at 1 and "lost" at 0.9 names a violation only
+    /// a motion at more than the controller's headroom avoided).
+    pub speed_share: f64,
 }
 
 impl Default for InTimeOptions {
@@ -66,6 +71,7 @@ impl Default for InTimeOptions {
             max_samples: 3000,
             self_pairs: Vec::new(),
             self_safety: 0.0,
+            speed_share: 1.0,
         }
     }
 }
@@ -79,6 +85,13 @@ pub struct InTime {
     pub clearance: Option<f64>,
     /// The most samples held at once.
     pub samples: usize,
+    /// When kept, a motion that kept both: the clearest sample at `t1` and the samples it
+    /// came from, one posture a slice from `t0` to `t1` (empty when lost). Each posture is
+    /// on the target at its time and clear by d_s − slack; between any two, each joint moved
+    /// at most its velocity limit times the time between them, 5% wide, plus two spacings
+    /// (a walk's steps follow the curve, and a slice may take up to a spacing the last one
+    /// left).
+    pub witness: Vec<(f64, Vec<f64>)>,
 }
 
 /// The world the verdict follows: the obstacles at a time (written into the slice given, one
@@ -132,6 +145,8 @@ pub fn in_time(
         credit: Vec::new(),
         shift: Vec::new(),
         tangent: vec![0.0; n],
+        node: Vec::new(),
+        history: Lineage::default(),
         q: vec![0.0; n],
         b: vec![0.0; n],
         last: vec![0.0; n],
@@ -160,11 +175,14 @@ pub fn in_time(
             lost_at: Some(t0),
             clearance: None,
             samples: 0,
+            witness: Vec::new(),
         }));
     };
     walk.samples.extend_from_slice(&walk.q);
     walk.clear.push(c);
     walk.credit.push([0.0; 2]);
+    let root = walk.history.push(t0, &walk.q, None);
+    walk.node.push(root);
     let mut most = 1;
     let slices = ((t1 - t0) / options.slice).ceil().max(1.0) as usize;
     for k in 1..=slices {
@@ -178,24 +196,58 @@ pub fn in_time(
             obstacles: &world_now,
             options,
         };
-        walk.follow(&at)?;
+        walk.follow(&at, t)?;
         if walk.clear.is_empty() {
             return Ok(Some(InTime {
                 lost_at: Some(t),
                 clearance: None,
                 samples: most,
+                witness: Vec::new(),
             }));
         }
-        if !walk.extend(&at)? {
+        if !walk.extend(&at, t)? {
             return Ok(None);
         }
         most = most.max(walk.clear.len());
     }
+    let best = (0..walk.clear.len()).max_by(|a, b| walk.clear[*a].total_cmp(&walk.clear[*b]));
     Ok(Some(InTime {
         lost_at: None,
-        clearance: walk.clear.iter().copied().reduce(f64::max),
+        clearance: best.map(|i| walk.clear[i]),
         samples: most,
+        witness: best.map_or_else(Vec::new, |i| walk.history.path(walk.node[i], n)),
     }))
+}
+
+/// Every posture a sample held at a slice, with the one it came from (one slice earlier):
+/// the witness of a verdict of "kept" is read back from it.
+#[derive(Default)]
+struct Lineage {
+    postures: Vec<f64>,
+    times: Vec<f64>,
+    parent: Vec<Option<usize>>,
+}
+
+impl Lineage {
+    /// Records posture `q` at `t`, reached from entry `parent`; its entry.
+    fn push(&mut self, t: f64, q: &[f64], parent: Option<usize>) -> usize {
+        self.postures.extend_from_slice(q);
+        self.times.push(t);
+        self.parent.push(parent);
+        self.times.len() - 1
+    }
+
+    /// The postures from the start to entry `last`, with their times.
+    fn path(&self, last: usize, n: usize) -> Vec<(f64, Vec<f64>)> {
+        let mut path = Vec::new();
+        let mut at = Some(last);
+        while let Some(i) = at {
+            path.push((self.times[i], self.postures[i * n..(i + 1) * n].to_vec()));
+            at = self.parent[i];
+        }
+        path.reverse();
+        path
+    }
 }
 
 /// What a slice judges against: the robot, the target and the obstacles at its time.
@@ -224,6 +276,9 @@ struct Walk {
     /// last walk, `n` each; zero for the start): the basis may flip its sign from one slice
     /// to the next.
     tangent: Vec<f64>,
+    /// Each sample's entry in `history` (its posture at the last slice).
+    node: Vec<usize>,
+    history: Lineage,
     q: Vec<f64>,
     b: Vec<f64>,
     last: Vec<f64>,
@@ -259,9 +314,9 @@ impl Walk {
         Ok(Some(c))
     }
 
-    /// Every sample onto the slice's target (its move there kept in `shift`); the lost ones
-    /// dropped.
-    fn follow(&mut self, at: &Slice<'_>) -> Result<(), ReachError> {
+    /// Every sample onto the slice's target (at `t`; its move there kept in `shift`); the
+    /// lost ones dropped.
+    fn follow(&mut self, at: &Slice<'_>, t: f64) -> Result<(), ReachError> {
         let n = at.robot.dof();
         let mut dead = vec![false; self.clear.len()];
         self.shift.clear();
@@ -274,6 +329,7 @@ impl Walk {
                     self.shift.extend(self.q.iter().zip(before).map(|(a, b)| a - b));
                     self.samples[sample].copy_from_slice(&self.q);
                     self.clear[i] = c;
+                    self.node[i] = self.history.push(t, &self.q, Some(self.node[i]));
                 }
                 None => {
                     // Kept in step with the samples until they are dropped together.
@@ -293,13 +349,15 @@ impl Walk {
         compact(&mut self.tangent, n, dead);
         compact(&mut self.clear, 1, dead);
         compact(&mut self.credit, 1, dead);
+        compact(&mut self.node, 1, dead);
     }
 
     /// Walks from every sample both ways along the curve as far as a slice's velocity
     /// budget allows with its move onto the target; a sample that cannot stay where that
     /// move took it is dropped (after walking to where it can be). False when the samples
-    /// outgrow the options' bound.
-    fn extend(&mut self, at: &Slice<'_>) -> Result<bool, ReachError> {
+    /// outgrow the options' bound. A sample walked to at `t` came, in the slice, from where
+    /// its origin was at the slice before.
+    fn extend(&mut self, at: &Slice<'_>, t: f64) -> Result<bool, ReachError> {
         let (robot, o) = (at.robot, at.options);
         let n = robot.dof();
         let h = o.spacing;
@@ -317,7 +375,8 @@ impl Walk {
                 self.b.iter_mut().for_each(|b| *b = -*b);
             }
             self.tangent[i * n..(i + 1) * n].copy_from_slice(&self.b);
-            let Some((lo, hi)) = range(robot, &self.shift[i * n..(i + 1) * n], &self.b, o.slice) else {
+            let budget = o.slice * o.speed_share;
+            let Some((lo, hi)) = range(robot, &self.shift[i * n..(i + 1) * n], &self.b, budget) else {
                 *gone = true;
                 continue;
             };
@@ -358,6 +417,9 @@ impl Walk {
                         });
                         // The walk's way, turned back to the origin's orientation.
                         self.tangent.extend(self.last.iter().map(|l| sign * l));
+                        let from = self.history.parent[self.node[i]];
+                        let entry = self.history.push(t, &self.q, from);
+                        self.node.push(entry);
                         if self.clear.len() > o.max_samples {
                             return Ok(false);
                         }
@@ -403,7 +465,7 @@ impl Walk {
 }
 
 /// The range `[lo, hi]` of `s` with the move `shift + s b` within every joint's velocity
-/// limit over `slice` (first order along the unit null vector `b`; the limits 5% wider for
+/// limit over `slice` seconds (first order along the unit null vector `b`; the limits 5% wider for
 /// the curve's bend, so the range errs wide); `None` when it is empty.
 fn range(robot: &Robot, shift: &[f64], b: &[f64], slice: f64) -> Option<(f64, f64)> {
     let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -440,7 +502,11 @@ fn compact<T: Copy>(v: &mut Vec<T>, stride: usize, dead: &[bool]) {
 }
 
 fn check(o: &InTimeOptions, t0: f64, t1: f64) -> Result<(), ReachError> {
-    super::positive(&[("slice", o.slice), ("spacing", o.spacing)])?;
+    super::positive(&[
+        ("slice", o.slice),
+        ("spacing", o.spacing),
+        ("speed_share", o.speed_share),
+    ])?;
     super::not_negative(&[("slack", o.slack), ("self_safety", o.self_safety)])?;
     if !(t0.is_finite() && t1.is_finite() && t1 >= t0) {
         return Err(ReachError::Option {

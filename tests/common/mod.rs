@@ -3,6 +3,7 @@
 
 pub mod cloud;
 pub mod draw;
+pub mod witness;
 
 use std::path::{Path, PathBuf};
 
