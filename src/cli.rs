@@ -115,6 +115,11 @@ enum Command {
         /// Refuse scenes of more steps than this (duration / dt).
         #[arg(long, default_value_t = sim::DEFAULT_MAX_STEPS)]
         max_steps: u64,
+        /// Where the run's violation was avoidable in time: write the motion the verdict in
+        /// time found (task and clearance kept from the start; `t` and the joints, CSV, a
+        /// row every 0.02 s) to this file.
+        #[arg(long)]
+        witness: Option<PathBuf>,
         #[command(flatten)]
         log: LogArgs,
     },
@@ -548,6 +553,12 @@ fn print_summary(s: &Summary) {
             ),
             _ => {}
         }
+        if let Some(l) = a.lost_in_time_within_headroom_at {
+            println!(
+                "  within headroom     unavoidable within {} of the velocity limits (the escape's share): lost from t = {l:.3} s (reach oracle, in time)",
+                assur::control::avoidance::ESCAPE_HEADROOM
+            );
+        }
     }
     println!(
         "  time in status      regular {:.3} s, damped {:.3} s, singular {:.3} s",
@@ -697,7 +708,7 @@ fn too_many_steps(scene: &Scene, max: u64) -> Option<String> {
 /// (unless the scene expects `status = "collision"`), else 1.
 fn run_scene(
     path: &std::path::Path,
-    json: Option<&std::path::Path>,
+    (json, witness): (Option<&std::path::Path>, Option<&std::path::Path>),
     quiet: bool,
     method: Option<Method>,
     max_steps: u64,
@@ -716,6 +727,7 @@ fn run_scene(
     let steps = sim::step_count(&scene);
     // Output paths are checked before the run, not after it.
     check_writable(json.filter(|j| *j != std::path::Path::new("-")))?;
+    check_writable(witness)?;
     let show = !quiet && steps >= 2000 && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut progress = Progress(indicatif::ProgressBar::new(steps as u64 + 1));
     progress.0.set_style(
@@ -766,7 +778,43 @@ fn run_scene(
             std::fs::write(j, text + "\n").with_context(|| format!("cannot write {}", j.display()))?;
         }
     }
+    if let Some(w) = witness {
+        write_witness(w, &scene, &summary)?;
+    }
     Ok(i32::from(!assur::suite::passed(&scene, &summary)))
+}
+
+/// Writes the verdict in time's witness of `summary` to `path` as CSV (`t`, then the joints
+/// by name); with no witness, the header alone, and stderr says why (no violation, not
+/// judged, or lost in time).
+fn write_witness(path: &std::path::Path, scene: &sim::Scene, summary: &sim::Summary) -> Result<()> {
+    let mut text = String::from("t");
+    for j in &scene.robot.joints {
+        text.push(',');
+        text.push_str(&j.name);
+    }
+    text.push('\n');
+    match &summary.avoidability {
+        Some(a) if !a.witness.is_empty() => {
+            for (t, q) in &a.witness {
+                text.push_str(&format!("{t}"));
+                for x in q {
+                    text.push_str(&format!(",{x}"));
+                }
+                text.push('\n');
+            }
+        }
+        a => {
+            let why = match a {
+                None => "the run has no violation to judge",
+                Some(a) if a.kept_in_time == Some(false) => "the violation was unavoidable in time",
+                Some(_) => "the verdict in time did not judge the violation (it follows one free direction)",
+            };
+            eprintln!("no witness in {} (the header only): {why}", path.display());
+        }
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
 }
 
 fn run(cli: Cli) -> Result<i32> {
@@ -779,8 +827,16 @@ fn run(cli: Cli) -> Result<i32> {
             quiet,
             method,
             max_steps,
+            witness,
             log,
-        } => run_scene(&scene, json.as_deref(), quiet, method, max_steps, &log),
+        } => run_scene(
+            &scene,
+            (json.as_deref(), witness.as_deref()),
+            quiet,
+            method,
+            max_steps,
+            &log,
+        ),
         Command::Check(args) => check::check(&args),
         Command::Sweep(args) => sweep::sweep(&args).map(|_| 0),
     }

@@ -706,6 +706,59 @@ fn assur_run_prints_the_verdict_from_the_runs_own_posture() {
         .find(|l| l.trim_start().starts_with("in time"))
         .unwrap_or_else(|| panic!("no line of the verdict in time in:\n{text}"));
     assert!(line.contains("a clear posture was within reach"), "{line}");
+    // Kept within the escape's share of the speeds too: no line of the headroom.
+    assert!(verdict["lost_in_time_within_headroom_at"].is_null(), "{verdict}");
+    assert!(!text.contains("within headroom"), "{text}");
+}
+
+/// `assur run --witness F` writes the motion the verdict in time kept (the summary's
+/// witness, number for number: `t` and the joints by name, a row every 0.02 s from the
+/// start posture to the violation's instant); where the violation was lost in time, the
+/// header alone and a note on stderr saying why.
+#[test]
+fn assur_run_writes_the_witness_of_a_violation_kept_in_time() {
+    let dir = std::env::temp_dir().join(format!("assur-witness-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = "scenes/p6r_two_obstacles_one_dof.toml";
+    let csv = dir.join("kept.csv");
+    let out = common::assur(&["run", file, "--quiet", "--witness", csv.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = scene::load(crate_path(file)).unwrap();
+    let a = sim::run(&s, None).unwrap().avoidability.expect("judged");
+    assert_eq!(a.kept_in_time, Some(true));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let names: Vec<&str> = s.robot.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(lines.next(), Some(format!("t,{}", names.join(",")).as_str()));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), a.witness.len());
+    assert_eq!(
+        rows.len(),
+        (a.t / 0.02).ceil() as usize + 1,
+        "a row a slice to t = {}",
+        a.t
+    );
+    for (row, (t, q)) in rows.iter().zip(&a.witness) {
+        assert_eq!(row[0], *t);
+        assert_eq!(&row[1..], &q[..]);
+    }
+    assert_eq!(&rows[0][1..], &s.q0[..], "it starts at the scene's posture");
+    assert_eq!(rows.last().unwrap()[0], a.t, "it ends at the violation's instant");
+    let lost = dir.join("lost.csv");
+    let out = common::assur(&[
+        "run",
+        "scenes/p6r_falling_ball_fast.toml",
+        "--quiet",
+        "--witness",
+        lost.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(std::fs::read_to_string(&lost).unwrap().lines().count(), 1);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unavoidable in time"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// `scenes/p6r_falling_ball_fast.toml`: the ball ten times as fast hits the upper arm; the

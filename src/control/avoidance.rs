@@ -372,6 +372,11 @@ pub const MIN_AUTHORITY: f64 = 0.05;
 /// The authority above which a chain acts with its full law (DESIGN §4).
 pub const FULL_AUTHORITY: f64 = 0.1;
 
+/// The share of a joint's velocity limit the escape (DESIGN §4, "Escape") may fill, with the
+/// free motion: the verdict in time judges a kept violation again within it
+/// ([`crate::sim::Avoidability::lost_in_time_within_headroom_at`]).
+pub const ESCAPE_HEADROOM: f64 = 0.9;
+
 /// A chain's strength in `[0, 1]` from its authority: 0 at
 /// [`MIN_AUTHORITY`] (where the chain is dropped), 1 from
 /// [`FULL_AUTHORITY`] on, a smooth step between — so a chain fades in and out instead of

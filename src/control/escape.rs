@@ -38,7 +38,7 @@
 //! refresh, one path a tick after (the last direction kept until the search ends).
 
 use crate::control::ControlError;
-use crate::control::avoidance::{Avoidance, FULL_AUTHORITY};
+use crate::control::avoidance::{Avoidance, ESCAPE_HEADROOM, FULL_AUTHORITY};
 use crate::control::extended as rows;
 use crate::control::linalg::dot;
 use crate::control::report::EscapeReport;
@@ -62,8 +62,6 @@ const FOLLOW: f64 = 0.25;
 /// step is right to second order (four cost 0.7 M more instructions on the seed scene's run
 /// and chose the same in both generated suites).
 const FOLLOW_NEWTON: usize = 1;
-/// Share of a joint's velocity limit the escape may fill, with the free motion.
-const HEADROOM: f64 = 0.9;
 
 /// The largest number of free directions whose corners are tried too (2^r paths more).
 const CORNERS_UP_TO: usize = 3;
@@ -514,7 +512,7 @@ impl Escape {
             if delta == 0.0 || !limit.is_finite() {
                 continue;
             }
-            let room = (HEADROOM * limit).max(x.abs());
+            let room = (ESCAPE_HEADROOM * limit).max(x.abs());
             // |x + s δ| ≤ room for s in [0, 1]: the binding side is the one δ moves toward.
             let to = if delta > 0.0 {
                 (room - x) / delta

@@ -145,6 +145,16 @@ pub struct Avoidability {
     pub kept_in_time: Option<bool>,
     /// When the verdict in time lost the last clear posture within reach (s).
     pub lost_in_time_at: Option<f64>,
+    /// Where kept in time: the verdict in time again, each joint held to the share of its
+    /// velocity limit the escape fills ([`crate::control::avoidance::ESCAPE_HEADROOM`]),
+    /// lost at this time (s) — only a motion faster than the controller allows itself kept
+    /// the clearance. `None`: kept there too, or not judged.
+    pub lost_in_time_within_headroom_at: Option<f64>,
+    /// Where kept in time: the motion that kept task and clearance, a posture every 0.02 s
+    /// from the start to `t` ([`crate::reach::InTime::witness`]; `assur run --witness`
+    /// writes it as CSV). Not in the JSON.
+    #[serde(skip)]
+    pub witness: Vec<(f64, Vec<f64>)>,
 }
 
 /// Seconds spent in each solver status.
@@ -497,12 +507,13 @@ fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Opt
     )
     .ok()?;
     let avoidable = reach.as_ref().is_some_and(|r| r.clearance >= safety);
-    let in_time = if avoidable && scene.robot.dof() == scene.params.mask.count() + 1 {
-        let options = crate::reach::InTimeOptions {
-            self_pairs: options.self_pairs.clone(),
-            self_safety: options.self_safety,
-            ..Default::default()
-        };
+    let judged = avoidable && scene.robot.dof() == scene.params.mask.count() + 1;
+    let mut in_time_options = crate::reach::InTimeOptions {
+        self_pairs: options.self_pairs.clone(),
+        self_safety: options.self_safety,
+        ..Default::default()
+    };
+    let verdict = |o: &crate::reach::InTimeOptions| {
         crate::reach::in_time(
             (&scene.robot, &scene.geometry),
             scene.params.mask,
@@ -510,10 +521,16 @@ fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Opt
             (0.0, t),
             &scene.q0,
             safety,
-            &options,
+            o,
         )
         .ok()
         .flatten()
+    };
+    let in_time = if judged { verdict(&in_time_options) } else { None };
+    // Kept with all of the speeds: judged again within the escape's share of them.
+    let within_headroom = if in_time.as_ref().is_some_and(|v| v.lost_at.is_none()) {
+        in_time_options.speed_share = crate::control::avoidance::ESCAPE_HEADROOM;
+        verdict(&in_time_options).and_then(|v| v.lost_at)
     } else {
         None
     };
@@ -522,6 +539,8 @@ fn avoidability(scene: &Scene, obstacles: &[Obstacle], t: f64, q: &[f64]) -> Opt
         avoidable,
         kept_in_time: in_time.as_ref().map(|v| v.lost_at.is_none()),
         lost_in_time_at: in_time.as_ref().and_then(|v| v.lost_at),
+        lost_in_time_within_headroom_at: within_headroom,
+        witness: in_time.map(|v| v.witness).unwrap_or_default(),
         best_clearance: reach.as_ref().map(|r| r.clearance),
         joint_distance: reach.as_ref().map(|r| r.joint_distance),
         from_run_posture: reach.as_ref().and_then(|r| r.from_given),
