@@ -761,7 +761,8 @@ fn run_scene(
     }
     progress.0.finish_and_clear();
     #[cfg(feature = "rerun")]
-    if let Some(l) = logger {
+    if let Some(mut l) = logger {
+        l.log_witness(&scene, &summary)?;
         let n = l.finish()?;
         if !quiet {
             eprintln!("logged {n} steps to Rerun");

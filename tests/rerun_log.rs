@@ -149,6 +149,38 @@ fn memory_recording_holds_every_entity_once_per_logged_step() {
     assert_eq!(without_wall_time(plain), without_wall_time(logged_summary));
 }
 
+/// A violation kept in time is recorded with its witness: `world/witness/<link>`, one pose
+/// per witness posture for every link, the collision shapes once (the ghost); a run with no
+/// violation records none.
+#[test]
+fn a_violation_kept_in_time_is_recorded_with_its_witness() {
+    let scene = scene::load(crate_path("scenes/p6r_two_obstacles_one_dof.toml")).unwrap();
+    let (rec, storage) = rerun::RecordingStreamBuilder::new("assur_test").memory().unwrap();
+    let mut logger = RerunLogger::new(rec, 10);
+    let summary = sim::run(&scene, Some(&mut logger)).unwrap();
+    let a = summary.avoidability.as_ref().expect("judged");
+    assert_eq!(a.kept_in_time, Some(true));
+    let n = logger.log_witness(&scene, &summary).unwrap();
+    assert_eq!(n, a.witness.len());
+    assert!(n > 100, "{n} postures");
+    logger.finish().unwrap();
+    let t = tabulate(storage.take());
+    for l in &scene.robot.links {
+        let e = format!("world/witness/{}", assur::io::log::entity_name(&l.name));
+        let rows = t.get(&e).and_then(|c| c.get("Transform3D:translation")).copied();
+        assert_eq!(rows, Some((0, n)), "{e}");
+    }
+    assert_eq!(
+        t["world/witness/link3/collision/0"]["Cylinders3D:lengths"],
+        (1, 0)
+    );
+    let plain = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
+    let (rec, _storage) = rerun::RecordingStreamBuilder::new("assur_test").memory().unwrap();
+    let mut logger = RerunLogger::new(rec, 10);
+    let summary = sim::run(&plain, Some(&mut logger)).unwrap();
+    assert_eq!(logger.log_witness(&plain, &summary).unwrap(), 0);
+}
+
 #[test]
 fn saved_rrd_of_the_seed_scene_decodes_with_the_same_entities() {
     let scene = scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();

@@ -15,6 +15,7 @@
 //! | `world/avoidance/witness` | witness segment of every pair within the influence distance, green (safe) → red (violated) |
 //! | `world/avoidance/attachment`, `world/avoidance/z_c` | attachment points and z_c directions of the active chains (these three every tenth logged step, at events and at the last step) |
 //! | `world/task/path`, `world/task/target` | the target path (static) and the target pose axes |
+//! | `world/witness/<link>` | where a violation was kept in time ([`RerunLogger::log_witness`]): the motion that kept task and clearance, a grey ghost of the robot, one pose a 0.02 s slice from t = 0 to the violation |
 //! | `metrics/clearance/<link>/<obstacle>` | signed distance of every (moving link, obstacle) pair; `<link>/<other link>_self` for self-collision pairs within reach |
 //! | `metrics/z_c_rate`, `metrics/active_chains` | ż_c of the nearest active chain (0 when none), chain count |
 //! | `metrics/binding_guards`, `metrics/task_residual` | guards that bind (DESIGN §4), the relaxed task's rate residual (0 when exact) |
@@ -226,6 +227,38 @@ impl RerunLogger {
             .flush_blocking()
             .map_err(|e| LogError::Stream(e.to_string()))?;
         Ok(self.logged_steps)
+    }
+
+    /// Logs the witness of `summary`'s verdict in time, if it has one (a violation kept in
+    /// time: a motion from the start that kept task and clearance), as a grey ghost of the
+    /// robot under `world/witness/` on both timelines (step = t / dt, rounded); call before
+    /// [`RerunLogger::finish`]. Returns how many postures it logged (0: no witness).
+    pub fn log_witness(&mut self, scene: &Scene, summary: &crate::sim::Summary) -> Result<usize, LogError> {
+        let Some(a) = summary.avoidability.as_ref().filter(|a| !a.witness.is_empty()) else {
+            return Ok(0);
+        };
+        let robot = &scene.robot;
+        let links: Vec<String> = robot
+            .links
+            .iter()
+            .map(|l| format!("world/witness/{}", entity_name(&l.name)))
+            .collect();
+        for (l, path) in robot.links.iter().zip(&links) {
+            for (ci, c) in l.collisions.iter().enumerate() {
+                self.log_shape(&format!("{path}/collision/{ci}"), c, [170, 170, 180, 90])?;
+            }
+        }
+        for (t, q) in &a.witness {
+            let k = robot
+                .forward(q)
+                .map_err(|e| LogError::Stream(format!("the witness at {t} s: {e}")))?;
+            let step = (t / scene.dt).round() as usize;
+            for (i, path) in links.iter().enumerate() {
+                self.series
+                    .push_pose(path, step, *t, &robot.link_pose(&k, LinkId(i)));
+            }
+        }
+        Ok(a.witness.len())
     }
 
     fn keep(&mut self, r: Result<(), LogError>) {
