@@ -227,7 +227,9 @@ def run_scene(path: Path, method: str | None = None) -> dict[str, Any]:
     """The summary `assur run PATH --json -` prints."""
 
 def simulate(path: Path, method: str | None = None, integrator: str | None = None) -> dict[str, Any]:
-    """Every step: t, q, qdot, regime, and the summary."""
+    """Every step: t, q, qdot, regime, the summary, and the witness (a dict of t and q: the
+    motion that kept task and clearance where the run's violation was kept in time, a posture
+    every 0.02 s from the start; empty otherwise)."""
 
 def load_scene(path: Path, method: str | None = None) -> Scene: ...
 def sweep(

@@ -37,13 +37,15 @@ pyo3::create_exception!(
 #[pyo3(signature = (path, method=None))]
 fn run_scene<'py>(py: Python<'py>, path: PathBuf, method: Option<&str>) -> PyResult<Bound<'py, PyAny>> {
     let scene = scene::load(&path, method)?;
-    scene::run(py, &scene, None)
+    Ok(scene::run(py, &scene, None)?.0)
 }
 
 /// Runs the scene file at `path` and returns every step: a dict with `t` (steps), `q` and
 /// `qdot` (steps x dof, the posture at the start of each step and its rates), `regime` (a
-/// name per step) and `summary` (as `run_scene`). `integrator` overrides the scene's
-/// ("euler", "rk4").
+/// name per step), `summary` (as `run_scene`) and `witness` (where the run's violation was
+/// kept in time, the motion that kept task and clearance from the start: `t` and `q`, a
+/// posture every 0.02 s; empty otherwise). `integrator` overrides the scene's ("euler",
+/// "rk4").
 #[pyfunction]
 #[pyo3(signature = (path, method=None, integrator=None))]
 fn simulate<'py>(
@@ -58,9 +60,10 @@ fn simulate<'py>(
             .map_err(|_| invalid(format!("integrator `{i}` is not one of euler, rk4")))?;
     }
     let mut record = scene::Record::default();
-    let summary = scene::run(py, &scene, Some(&mut record))?;
+    let (summary, full) = scene::run(py, &scene, Some(&mut record))?;
     let d = record.into_dict(py, scene.robot.dof())?;
     d.set_item("summary", summary)?;
+    d.set_item("witness", scene::witness(py, &full, scene.robot.dof())?)?;
     Ok(d)
 }
 

@@ -72,17 +72,30 @@ pub fn load(path: &PathBuf, method: Option<&str>) -> PyResult<SimScene> {
     Ok(scene)
 }
 
-/// Runs `scene` with the GIL released; the summary as Python objects (the `--json` form).
+/// Runs `scene` with the GIL released; the summary as Python objects (the `--json` form),
+/// and as it came.
 pub fn run<'py>(
     py: Python<'py>,
     scene: &SimScene,
     observer: Option<&mut (dyn Observer + Send)>,
-) -> PyResult<Bound<'py, PyAny>> {
+) -> PyResult<(Bound<'py, PyAny>, sim::Summary)> {
     let summary = py.detach(|| {
         guarded(|| sim::run(scene, observer.map(|o| o as &mut dyn Observer)).map_err(|e| error(&e)))
     })?;
     let text = serde_json::to_string(&summary).map_err(|e| invalid(e.to_string()))?;
-    from_json(py, &text)
+    Ok((from_json(py, &text)?, summary))
+}
+
+/// The verdict in time's witness of `summary` (a violation kept in time: the motion that
+/// kept task and clearance from the start) as a dict: `t` (postures) and `q` (postures x
+/// dof); both empty when there is none.
+pub fn witness<'py>(py: Python<'py>, summary: &sim::Summary, dof: usize) -> PyResult<Bound<'py, PyDict>> {
+    let w = summary.avoidability.as_ref().map_or(&[][..], |a| &a.witness[..]);
+    let d = PyDict::new(py);
+    d.set_item("t", PyArray1::from_vec(py, w.iter().map(|(t, _)| *t).collect()))?;
+    let q: Vec<f64> = w.iter().flat_map(|(_, q)| q.iter().copied()).collect();
+    d.set_item("q", PyArray1::from_vec(py, q).reshape([w.len(), dof])?)?;
+    Ok(d)
 }
 
 #[pymethods]
@@ -218,7 +231,7 @@ impl Scene {
 
     /// Runs the scene; the summary dict of `run_scene`.
     fn run<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        run(py, &self.scene, None)
+        Ok(run(py, &self.scene, None)?.0)
     }
 
     fn __repr__(&self) -> String {

@@ -104,3 +104,23 @@ def test_the_scene_object_describes_the_file():
     np.testing.assert_allclose(pose, scene.robot.forward(scene.q0), atol=1e-12)
     assert twist.shape == (6,)
     assert scene.params["avoidance"]["safety_distance"] > 0
+
+
+def test_simulate_gives_the_witness_of_a_violation_kept_in_time(tmp_path):
+    """The witness is the one `assur run --witness` writes, number for number; it starts at
+    the scene's posture and ends at the violation's instant; a run without one has none."""
+    name = "p6r_two_obstacles_one_dof.toml"
+    rec = assur.simulate(str(ROOT / "scenes" / name))
+    a = rec["summary"]["avoidability"]
+    assert a["kept_in_time"] is True
+    w = rec["witness"]
+    assert w["q"].shape == (len(w["t"]), 7) and len(w["t"]) > 100
+    assert w["t"][0] == 0.0 and w["t"][-1] == a["t"]
+    np.testing.assert_array_equal(w["q"][0], rec["q"][0])
+    csv = tmp_path / "witness.csv"
+    subprocess.run([assur_binary(), "run", str(ROOT / "scenes" / name), "--quiet", "--witness", str(csv)], check=True)
+    rows = np.loadtxt(csv, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(rows[:, 0], w["t"])
+    np.testing.assert_array_equal(rows[:, 1:], w["q"])
+    none = assur.simulate(str(ROOT / "scenes" / "p6r_plane.toml"))["witness"]
+    assert none["t"].shape == (0,) and none["q"].shape == (0, 7)
