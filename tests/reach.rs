@@ -417,8 +417,7 @@ fn the_verdict_in_time_refuses_what_it_cannot_follow() {
     use assur::reach::{InTimeOptions, ReachError, in_time};
     let scene = assur::io::scene::load(crate_path("scenes/p6r_plane.toml")).unwrap();
     let obstacles: Vec<_> = scene.obstacles.iter().map(|o| o.obstacle.clone()).collect();
-    let options = InTimeOptions::default();
-    let call = |mask, span| {
+    let call = |mask, span, options: &InTimeOptions| {
         in_time(
             (&scene.robot, &scene.geometry),
             mask,
@@ -426,14 +425,15 @@ fn the_verdict_in_time_refuses_what_it_cannot_follow() {
             span,
             &scene.q0,
             0.05,
-            &options,
+            options,
         )
     };
-    match call(TaskMask::POSITION, (0.0, 1.0)) {
+    let options = InTimeOptions::default();
+    match call(TaskMask::POSITION, (0.0, 1.0), &options) {
         Err(ReachError::Option { key: "mask", reason }) => assert!(reason.contains("leaves 4"), "{reason}"),
         other => panic!("{other:?}"),
     }
-    match call(TaskMask::POSE, (1.0, 0.5)) {
+    match call(TaskMask::POSE, (1.0, 0.5), &options) {
         Err(ReachError::Option { key: "t1", .. }) => {}
         other => panic!("{other:?}"),
     }
@@ -442,16 +442,7 @@ fn the_verdict_in_time_refuses_what_it_cannot_follow() {
             speed_share: share,
             ..Default::default()
         };
-        let got = in_time(
-            (&scene.robot, &scene.geometry),
-            TaskMask::POSE,
-            (&scene, &obstacles),
-            (0.0, 1.0),
-            &scene.q0,
-            0.05,
-            &options,
-        );
-        match got {
+        match call(TaskMask::POSE, (0.0, 1.0), &options) {
             Err(ReachError::Option {
                 key: "speed_share", ..
             }) => {}
