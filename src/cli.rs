@@ -786,8 +786,8 @@ fn run_scene(
 }
 
 /// Writes the verdict in time's witness of `summary` to `path` as CSV (`t`, then the joints
-/// by name); with no witness, the header alone, and stderr says why (no violation, not
-/// judged, or lost in time).
+/// by name); with no witness, the header alone, and stderr says why (no violation, one
+/// unavoidable at its instant or in time, or not judged in time).
 fn write_witness(path: &std::path::Path, scene: &sim::Scene, summary: &sim::Summary) -> Result<()> {
     let mut text = String::from("t");
     for j in &scene.robot.joints {
@@ -808,8 +808,11 @@ fn write_witness(path: &std::path::Path, scene: &sim::Scene, summary: &sim::Summ
         a => {
             let why = match a {
                 None => "the run has no violation to judge",
+                Some(a) if !a.avoidable => "the violation was unavoidable at its instant",
                 Some(a) if a.kept_in_time == Some(false) => "the violation was unavoidable in time",
-                Some(_) => "the verdict in time did not judge the violation (it follows one free direction)",
+                Some(_) => {
+                    "the verdict in time did not judge the violation (it follows one free direction, from a start on the target)"
+                }
             };
             eprintln!("no witness in {} (the header only): {why}", path.display());
         }

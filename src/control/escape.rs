@@ -34,8 +34,9 @@
 //! Fixed work, with P paths (2r, or 2r + 2^r for r = 2, 3): at most `P · substeps`
 //! projections (4 Newton iterations each), `(P + 1) · substeps + P` distance evaluations and
 //! `P · substeps` tests of the self-collision candidates a refresh (fewer: a path that can
-//! no longer win is dropped), none allocating, spread over the ticks: the staying prediction and the first path at the
-//! refresh, one path a tick after (the last direction kept until the search ends).
+//! no longer win is dropped), none allocating, spread over the ticks: the staying prediction
+//! and the first path at the refresh, one path a tick after (the last direction kept until
+//! the search ends).
 
 use crate::control::ControlError;
 use crate::control::avoidance::{Avoidance, ESCAPE_HEADROOM, FULL_AUTHORITY};
