@@ -9,10 +9,13 @@
 //! anything milder; a violation the verdict in time calls lost at some time was given up by
 //! the run itself by then (task off by 1e-4 m or clearance under d_s − 2 mm, within a slice:
 //! the run is a motion from the same start within the same limits, a witness against a
-//! wrong verdict). Every scene starts clear of the safety distance.
-//! `cargo test --release --test generated -- --nocapture` prints the statuses by robot and
-//! by fixed or moving obstacles (by aim, in the aimed suite), how many violations the
-//! reachability oracle calls avoidable, and the collisions among fixed obstacles.
+//! wrong verdict); one it calls kept comes with a witness that holds what it claims (on the
+//! target, clear, within the speeds: `common::witness`), and is judged again within the
+//! escape's share of the speeds as the summary says. Every scene starts clear of the safety
+//! distance. `cargo test --release --test generated -- --nocapture` prints the statuses by
+//! robot and by fixed or moving obstacles (by aim, in the aimed suite), how many violations
+//! the reachability oracle calls avoidable, and the collisions among fixed obstacles;
+//! `ASSUR_SEED=n` draws both suites from another seed.
 
 mod common;
 
