@@ -212,54 +212,6 @@ impl Observer for Watch {
 /// The share of the velocity limits the escape fills.
 const HEADROOM: f64 = assur::control::avoidance::ESCAPE_HEADROOM;
 
-/// The verdict in time of `s` up to `a.t`, judged again with all of the velocity limits and
-/// with the escape's share of them: each witness holds what it claims (a verdict of "kept"
-/// comes with a motion that kept task and clearance), and the summary's witness and its
-/// time lost within the share are these.
-fn kept_witness(s: &Scene, a: &assur::sim::Avoidability) -> Result<(), String> {
-    use assur::reach::{InTimeOptions, in_time};
-    let obstacles: Vec<Obstacle> = s.obstacles.iter().map(|o| o.obstacle.clone()).collect();
-    let p = &s.params.avoidance;
-    let mut options = InTimeOptions {
-        self_pairs: assur::reach::self_pairs(&s.robot, &s.geometry, p, &s.q0).map_err(|e| e.to_string())?,
-        self_safety: p.self_safety_distance,
-        ..Default::default()
-    };
-    let geometry = (&s.robot, &s.geometry);
-    let spec = (&s.robot, &s.geometry, s.params.mask);
-    let world = (s as &dyn assur::reach::Timeline, &obstacles[..]);
-    let mut verdicts = Vec::new();
-    for share in [1.0, HEADROOM] {
-        options.speed_share = share;
-        let v = in_time(
-            geometry,
-            s.params.mask,
-            world,
-            (0.0, a.t),
-            &s.q0,
-            p.safety_distance,
-            &options,
-        )
-        .map_err(|e| e.to_string())?
-        .ok_or("no verdict")?;
-        common::witness::check(spec, world, (0.0, a.t, p.safety_distance), &options, &v)?;
-        verdicts.push(v);
-    }
-    if verdicts[0].lost_at.is_some() || verdicts[0].witness != a.witness {
-        return Err(format!(
-            "judged again: lost at {:?}, or another witness",
-            verdicts[0].lost_at
-        ));
-    }
-    if verdicts[1].lost_at != a.lost_in_time_within_headroom_at {
-        return Err(format!(
-            "within the headroom lost at {:?}, the summary says {:?}",
-            verdicts[1].lost_at, a.lost_in_time_within_headroom_at
-        ));
-    }
-    Ok(())
-}
-
 /// One step of a traced scene: time, posture, joint-speed norm, nearest moving link and
 /// its distance, task error, the chains (link, distance, authority), the guards (how many;
 /// the binding ones and those on the nearest link, with distance, bound, the obstacle's
@@ -419,7 +371,7 @@ impl Tally {
                 }
             }
             if a.kept_in_time == Some(true)
-                && let Err(e) = kept_witness(s, a)
+                && let Err(e) = common::witness::rejudge(s, a)
             {
                 self.failures
                     .push(format!("{}: kept in time, but its witness: {e}", s.name));

@@ -491,29 +491,8 @@ fn the_verdict_in_time_keeps_what_the_default_method_kept() {
             "{name}: lost at {:?}",
             a.lost_in_time_at
         );
-        // And the motion it kept is one: its witness holds what it claims.
-        use assur::reach::{InTimeOptions, in_time};
-        let obstacles: Vec<_> = s.obstacles.iter().map(|o| o.obstacle.clone()).collect();
-        let d_s = s.params.avoidance.safety_distance;
-        let options = InTimeOptions {
-            self_pairs: assur::reach::self_pairs(&s.robot, &s.geometry, &s.params.avoidance, &s.q0).unwrap(),
-            self_safety: s.params.avoidance.self_safety_distance,
-            ..Default::default()
-        };
-        let geometry = (&s.robot, &s.geometry);
-        let v = in_time(
-            geometry,
-            s.params.mask,
-            (&s, &obstacles),
-            (0.0, a.t),
-            &s.q0,
-            d_s,
-            &options,
-        )
-        .unwrap()
-        .expect("the start is on the target");
-        let spec = (&s.robot, &s.geometry, s.params.mask);
-        common::witness::check(spec, (&s, &obstacles), (0.0, a.t, d_s), &options, &v)
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        // And the motion it kept is one: its witness holds what it claims, and judged again
+        // (also within the escape's share of the speeds) it is the summary's.
+        common::witness::rejudge(&s, &a).unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }

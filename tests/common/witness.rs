@@ -1,9 +1,11 @@
 //! The witness of a verdict in time of "kept", checked against what it claims.
 
+use assur::control::avoidance::ESCAPE_HEADROOM;
 use assur::control::selfmotion::SelfMotion;
 use assur::davies::virtual_chain::TaskMask;
 use assur::kinematics::Robot;
-use assur::reach::{InTime, InTimeOptions, Timeline};
+use assur::reach::{InTime, InTimeOptions, Timeline, in_time};
+use assur::sim::{Avoidability, Scene};
 use assur::world::{Ahead, Obstacle, RobotGeometry};
 
 /// How much wider than the velocity limits the verdict takes a slice's range.
@@ -84,6 +86,53 @@ pub fn check(
                 }
             }
         }
+    }
+    Ok(())
+}
+
+/// The verdict in time of `s` up to `a.t`, judged again with all of the velocity limits and
+/// with the escape's share of them: each witness holds what it claims (a verdict of "kept"
+/// comes with a motion that kept task and clearance), and the summary's witness and its
+/// time lost within the share are these.
+pub fn rejudge(s: &Scene, a: &Avoidability) -> Result<(), String> {
+    let obstacles: Vec<Obstacle> = s.obstacles.iter().map(|o| o.obstacle.clone()).collect();
+    let p = &s.params.avoidance;
+    let mut options = InTimeOptions {
+        self_pairs: assur::reach::self_pairs(&s.robot, &s.geometry, p, &s.q0).map_err(|e| e.to_string())?,
+        self_safety: p.self_safety_distance,
+        ..Default::default()
+    };
+    let geometry = (&s.robot, &s.geometry);
+    let spec = (&s.robot, &s.geometry, s.params.mask);
+    let world = (s as &dyn Timeline, &obstacles[..]);
+    let mut verdicts = Vec::new();
+    for share in [1.0, ESCAPE_HEADROOM] {
+        options.speed_share = share;
+        let v = in_time(
+            geometry,
+            s.params.mask,
+            world,
+            (0.0, a.t),
+            &s.q0,
+            p.safety_distance,
+            &options,
+        )
+        .map_err(|e| e.to_string())?
+        .ok_or("no verdict")?;
+        check(spec, world, (0.0, a.t, p.safety_distance), &options, &v)?;
+        verdicts.push(v);
+    }
+    if verdicts[0].lost_at.is_some() || verdicts[0].witness != a.witness {
+        return Err(format!(
+            "judged again: lost at {:?}, or another witness",
+            verdicts[0].lost_at
+        ));
+    }
+    if verdicts[1].lost_at != a.lost_in_time_within_headroom_at {
+        return Err(format!(
+            "within the headroom lost at {:?}, the summary says {:?}",
+            verdicts[1].lost_at, a.lost_in_time_within_headroom_at
+        ));
     }
     Ok(())
 }
